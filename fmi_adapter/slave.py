@@ -1,0 +1,288 @@
+"""A pythonfmu slave base class that never lets an exception escape.
+
+pythonfmu turns a Python exception into fmi2Fatal and leaves the host process unsafe,
+and it can report nothing between fmi2Discard and fmi2Fatal. :class:`GuardedSlave`
+therefore catches everything, logs it through the FMI logger, and sets the Integer
+variable ``fmi_status`` (value reference 0). The FMU's binary (``status_shim.c``)
+reads that flag after the calls that can fail and returns fmi2Error where it says so.
+
+It also provides what every model FMU here needs and pythonfmu does not: array ports
+(``name[i]``, 1-based), a check that inputs are finite before a step and outputs after
+it, the whole internal state in FMI get/set state and serialisation, and an honest
+ModelStructure (output dependencies and initial unknowns).
+
+A model subclasses it and implements :meth:`initialize`, :meth:`advance`,
+:meth:`internal_state` and :meth:`restore_internal_state`.
+"""
+from __future__ import annotations
+
+import io
+import math
+import traceback
+from typing import Any, Callable, Sequence
+from xml.etree.ElementTree import Element, SubElement
+
+import numpy as np
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu.enums import Fmi2Initial, Fmi2Status
+from pythonfmu.variables import Boolean
+
+STATUS_VALUE_REFERENCE = 0
+"""``fmi_status`` is registered first, so pythonfmu gives it value reference 0."""
+
+OK, DISCARD, ERROR = int(Fmi2Status.ok), int(Fmi2Status.discard), int(Fmi2Status.error)
+
+_KINDS = {"real": Real, "integer": Integer, "boolean": Boolean, "string": String}
+_CAUSALITY = {c.name: c for c in Fmi2Causality}
+_VARIABILITY = {v.name: v for v in Fmi2Variability}
+
+
+class SlaveError(Exception):
+    """A refusal the slave reports as fmi2Error with this message (bad parameter or input)."""
+
+
+class GuardedSlave(Fmi2Slave):
+    """Base class of the project's FMUs (see the module docstring)."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.fmi_status = OK
+        self.register_variable(
+            Integer(
+                "fmi_status",
+                causality=Fmi2Causality.local,
+                variability=Fmi2Variability.discrete,
+                description="Status of the last FMI call as the slave saw it "
+                "(0 ok, 2 discard, 3 error); read by the FMU's binary to report fmi2Error",
+            )
+        )
+        self._initialized = False
+        self._output_dependencies: dict[str, list[str]] = {}
+        self._real_inputs: list[tuple[str, Callable[[], float]]] = []
+        self._real_outputs: list[tuple[str, Callable[[], float]]] = []
+
+    # --- declaring variables ---------------------------------------------------------------
+
+    def add_variable(
+        self,
+        name: str,
+        kind: str,
+        causality: str,
+        description: str,
+        getter: Callable[[], Any],
+        setter: Callable[[Any], None] | None = None,
+        variability: str | None = None,
+    ) -> None:
+        """Register one scalar variable.
+
+        kind: real | integer | boolean | string. causality: parameter | input | output |
+        calculatedParameter | local. variability defaults to fixed for parameters,
+        discrete for non-real variables and continuous otherwise (pythonfmu's own default
+        for Integer/Boolean, continuous, is illegal).
+        """
+        if variability is None:
+            if causality in ("parameter", "calculatedParameter"):
+                variability = "fixed"
+            else:
+                variability = "continuous" if kind == "real" else "discrete"
+        initial = Fmi2Initial.calculated if causality == "calculatedParameter" else None
+        var = _KINDS[kind](
+            name,
+            causality=_CAUSALITY[causality],
+            variability=_VARIABILITY[variability],
+            description=description,
+            initial=initial,
+            getter=getter,
+            setter=setter,
+        )
+        self.register_variable(var, nested=False)
+        if kind == "real" and causality == "input":
+            self._real_inputs.append((name, getter))
+        if kind == "real" and causality == "output":
+            self._real_outputs.append((name, getter))
+
+    def add_scalar(self, name: str, kind: str, causality: str, description: str, **options) -> None:
+        """Register the attribute ``self.<name>`` as a scalar variable."""
+        setter = None if causality in ("output", "calculatedParameter") else (lambda v: setattr(self, name, v))
+        self.add_variable(name, kind, causality, description, lambda: getattr(self, name), setter, **options)
+
+    def add_array(
+        self,
+        name: str,
+        size: int,
+        causality: str,
+        description: Callable[[int], str],
+        attribute: str | None = None,
+        **options,
+    ) -> list[str]:
+        """Register ``self.<attribute>`` (a float array of ``size``) as ``name[1]..name[size]``.
+
+        ``description(i)`` gives the text of element i (1-based). The attribute is looked
+        up at every access, so the model may replace the array. Returns the names.
+        """
+        attribute = attribute or name
+        names = []
+        for i in range(size):
+            var_name = f"{name}[{i + 1}]"
+
+            def getter(i=i):
+                return float(getattr(self, attribute)[i])
+
+            def setter(value, i=i):
+                getattr(self, attribute)[i] = value
+
+            writable = causality not in ("output", "calculatedParameter")
+            self.add_variable(var_name, "real", causality, description(i + 1), getter,
+                              setter if writable else None, **options)
+            names.append(var_name)
+        return names
+
+    def declare_dependencies(self, outputs: Sequence[str], inputs: Sequence[str]) -> None:
+        """State that ``outputs`` depend directly on ``inputs`` (FMI ModelStructure).
+        Outputs not declared depend on no input directly."""
+        for out in outputs:
+            self._output_dependencies[out] = list(inputs)
+
+    # --- what a model implements -----------------------------------------------------------
+
+    def initialize(self) -> None:
+        """Build the model from the parameters; raise SlaveError or ValueError to refuse."""
+        raise NotImplementedError
+
+    def advance(self, current_time: float, step_size: float) -> None:
+        """Advance the model by one communication step (inputs are finite)."""
+        raise NotImplementedError
+
+    def internal_state(self) -> dict[str, np.ndarray]:
+        """Everything not held in a registered variable that determines the future."""
+        raise NotImplementedError
+
+    def restore_internal_state(self, state: dict[str, np.ndarray]) -> None:
+        raise NotImplementedError
+
+    def check_inputs(self, current_time: float) -> None:
+        """Refuse a step whose real inputs are not finite; a model may override."""
+        for name, getter in self._real_inputs:
+            value = getter()
+            if not math.isfinite(value):
+                raise SlaveError(f"input {name} = {value!r} at t = {current_time:g} is not finite; step refused")
+
+    # --- FMI calls, guarded ----------------------------------------------------------------
+
+    def _fail(self, where: str, exc: BaseException) -> None:
+        if isinstance(exc, (SlaveError, ValueError)):
+            message = f"{where}: {exc}"
+        else:  # a bug: keep the traceback for the log
+            message = f"{where}: internal error {exc!r}\n{traceback.format_exc()}"
+        self.fmi_status = ERROR
+        self.log(message, Fmi2Status.error)
+
+    def exit_initialization_mode(self):
+        self.fmi_status = OK
+        try:
+            self.initialize()
+            self._check_outputs("initialization")
+            self._initialized = True
+        except Exception as exc:  # noqa: BLE001 - nothing may escape a slave
+            self._initialized = False
+            self._fail("exitInitializationMode", exc)
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        self.fmi_status = OK
+        if not self._initialized:
+            self._fail("doStep", SlaveError("the FMU was not initialised successfully; no step is possible"))
+            return False
+        snapshot = None
+        try:
+            self.check_inputs(current_time)
+            snapshot = self.internal_state()
+            with np.errstate(all="ignore"):  # overflow is reported by _check_outputs instead
+                self.advance(current_time, step_size)
+            self._check_outputs(f"t = {current_time + step_size:g}")
+            return True
+        except Exception as exc:  # noqa: BLE001 - nothing may escape a slave
+            if snapshot is not None:
+                self.restore_internal_state(snapshot)  # a refused step changes nothing
+            self._fail("doStep", exc)
+            return False
+
+    def _check_outputs(self, when: str) -> None:
+        for name, getter in self._real_outputs:
+            value = getter()
+            if not math.isfinite(value):
+                raise SlaveError(f"output {name} became {value!r} at {when} (the model diverged); step refused")
+
+    # --- FMU state -------------------------------------------------------------------------
+
+    def _get_fmu_state(self) -> dict[str, Any]:
+        self.fmi_status = OK
+        try:
+            state = {
+                f"var:{v.name}": v.getter()
+                for v in self.vars.values()
+                if v.setter is not None and v.name != "fmi_status"
+            }
+            state.update({f"internal:{k}": np.array(v, copy=True) for k, v in self.internal_state().items()})
+            state["initialized"] = self._initialized
+            return state
+        except Exception as exc:  # noqa: BLE001
+            self._fail("getFMUstate", exc)
+            return {}
+
+    def _set_fmu_state(self, state: dict[str, Any]) -> None:
+        self.fmi_status = OK
+        try:
+            if not state:
+                raise SlaveError("the FMU state is empty (it was not saved successfully)")
+            by_name = {v.name: v for v in self.vars.values()}
+            for key, value in state.items():
+                if key.startswith("var:"):
+                    by_name[key[4:]].setter(value.item() if isinstance(value, np.ndarray) else value)
+            self._initialized = bool(state["initialized"])
+            internal = {k[9:]: v for k, v in state.items() if k.startswith("internal:")}
+            if internal:
+                self.restore_internal_state(internal)
+        except Exception as exc:  # noqa: BLE001
+            self._fail("setFMUstate", exc)
+
+    @staticmethod
+    def _fmu_state_to_bytes(state: dict[str, Any]) -> bytes:
+        # numpy's .npz keeps every float bit for bit and loads without pickle.
+        buffer = io.BytesIO()
+        np.savez(buffer, **{k: np.asarray(v) for k, v in state.items()})
+        return buffer.getvalue()
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes) -> dict[str, Any]:
+        try:
+            with np.load(io.BytesIO(data), allow_pickle=False) as npz:
+                return {k: npz[k] for k in npz.files}
+        except Exception:  # noqa: BLE001 - reported by _set_fmu_state as an empty state
+            return {}
+
+    # --- model description -----------------------------------------------------------------
+
+    def to_xml(self, model_options: dict[str, str] = dict()) -> Element:  # noqa: B006 - pythonfmu's signature
+        """pythonfmu's model description with an honest ModelStructure: output
+        dependencies as declared, and the initial unknowns FMI 2 requires."""
+        root = super().to_xml(model_options)
+        structure = root.find("ModelStructure")
+        for child in list(structure):
+            structure.remove(child)
+        index = {v.name: i + 1 for i, v in enumerate(self.vars.values())}
+        outputs = [v for v in self.vars.values() if v.causality == Fmi2Causality.output]
+        if outputs:
+            node = SubElement(structure, "Outputs")
+            for v in outputs:
+                deps = " ".join(str(index[n]) for n in self._output_dependencies.get(v.name, []))
+                SubElement(node, "Unknown", index=str(index[v.name]), dependencies=deps)
+        initial_unknowns = [
+            v for v in self.vars.values()
+            if v.causality == Fmi2Causality.calculatedParameter
+            or (v.causality == Fmi2Causality.output and v.initial != Fmi2Initial.exact)
+        ]
+        if initial_unknowns:
+            node = SubElement(structure, "InitialUnknowns")
+            for v in initial_unknowns:  # no 'dependencies': they may depend on every known
+                SubElement(node, "Unknown", index=str(index[v.name]))
+        return root

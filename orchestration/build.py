@@ -1,0 +1,201 @@
+"""Build the project's FMUs with pythonfmu.
+
+Each FMU ships the packages it needs (plant, controller, fmi_adapter) under one parent
+package named after a hash of their sources, ``rijke_<hash>``; the slave script's module
+is ``rijke_<model>_<hash>``. pythonfmu FMUs share ``sys.modules`` within a process, so
+FMUs built from different sources can never pick up each other's code, and FMUs built
+from the same sources share identical modules. N, K and S go into
+``resources/rijke_build.json``, read by the slave at instantiation.
+
+FMUs are rebuilt when missing or stale (other sources or other options).
+"""
+from __future__ import annotations
+
+import ast
+import hashlib
+import importlib
+import json
+import re
+import shutil
+import sys
+import tempfile
+import zipfile
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import pythonfmu
+from pythonfmu.builder import FmuBuilder
+
+from fmi_adapter.shim import install_status_shim
+
+SHIPPED_PACKAGES = ("plant", "fmi_adapter")
+BUILD_CONFIG = "rijke_build.json"
+
+
+def default_fmu_dir() -> Path:
+    """``fmus/`` in the current directory (the project root when run from a clone)."""
+    return Path.cwd() / "fmus"
+
+
+def package_dir(package: str) -> Path:
+    """Where a shipped package's sources are (a clone or site-packages)."""
+    return Path(importlib.import_module(package).__file__).resolve().parent
+
+
+@dataclass(frozen=True)
+class ModelRecipe:
+    """What one FMU is made of: its slave script and class (= model identifier)."""
+
+    model_identifier: str
+    package: str  # the package holding the slave script
+    script: str  # the slave script's file name in that package
+    short_name: str
+
+
+RECIPES = {
+    "RijkePlant": ModelRecipe("RijkePlant", "plant", "fmu.py", "plant"),
+}
+
+
+@dataclass(frozen=True)
+class BuildOptions:
+    """Build-time sizes: N modes, K actuators, S sensors."""
+
+    modes: int = 2
+    actuators: int = 2
+    sensors: int = 4
+
+    def validate(self) -> None:
+        for name, value in asdict(self).items():
+            if not isinstance(value, int) or value < 1:
+                raise ValueError(f"--{name} must be an integer >= 1, got {value!r}")
+        if self.sensors < self.modes:
+            raise ValueError(f"--sensors must be >= --modes = {self.modes} (S >= N), got {self.sensors}")
+
+
+class BuildError(RuntimeError):
+    """An FMU could not be built."""
+
+
+def _source_files() -> list[tuple[str, Path]]:
+    files = []
+    for package in SHIPPED_PACKAGES:
+        root = package_dir(package)
+        files += sorted(
+            (package, p.relative_to(root)) for p in root.rglob("*")
+            if p.suffix in (".py", ".c") and "__pycache__" not in p.parts
+        )
+    return files
+
+
+def source_hash() -> str:
+    """A hash of every shipped source file and the pythonfmu version (12 hex digits)."""
+    digest = hashlib.sha256(pythonfmu.__version__.encode())
+    for package, relative in _source_files():
+        digest.update(f"{package}/{relative.as_posix()}".encode())
+        digest.update((package_dir(package) / relative).read_bytes())
+    return digest.hexdigest()[:12]
+
+
+_IMPORT = re.compile(r"^(\s*)from\s+(" + "|".join(SHIPPED_PACKAGES) + r")(\.|\s)", re.MULTILINE)
+
+
+def rewrite_imports(source: str, prefix: str, filename: str = "<source>") -> str:
+    """Point ``from plant...`` (and the other shipped packages) at ``prefix.plant...``.
+
+    Only the ``from X import y`` form can be rewritten faithfully, so a plain
+    ``import plant`` is refused with a BuildError.
+    """
+    for node in ast.walk(ast.parse(source, filename)):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                if alias.name.split(".")[0] in SHIPPED_PACKAGES:
+                    raise BuildError(
+                        f"{filename}:{node.lineno}: use 'from {alias.name} import ...' "
+                        f"instead of 'import {alias.name}' in code shipped in an FMU"
+                    )
+    return _IMPORT.sub(lambda m: f"{m.group(1)}from {prefix}.{m.group(2)}{m.group(3)}", source)
+
+
+def _stage(staging: Path, recipe: ModelRecipe, options: BuildOptions, digest: str) -> tuple[Path, list[Path]]:
+    prefix = f"rijke_{digest}"
+    package_root = staging / prefix
+    package_root.mkdir()
+    (package_root / "__init__.py").write_text(f'"""rijke-cosim sources {digest}, shipped inside an FMU."""\n')
+    for package, relative in _source_files():
+        src = package_dir(package) / relative
+        if src.suffix != ".py":  # the shim's C source is compiled, not shipped
+            continue
+        dst = package_root / package / relative
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        dst.write_text(rewrite_imports(src.read_text(), prefix, str(src)))
+    script_src = package_dir(recipe.package) / recipe.script
+    script = staging / f"rijke_{recipe.short_name}_{digest}.py"
+    script.write_text(rewrite_imports(script_src.read_text(), prefix, str(script_src)))
+    config = staging / BUILD_CONFIG
+    config.write_text(json.dumps({**asdict(options), "source_hash": digest, "model": recipe.model_identifier}, indent=1))
+    return script, [package_root, config]
+
+
+def fmu_build_info(fmu: Path) -> dict | None:
+    """The build configuration recorded in an FMU, or None if it has none."""
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            return json.loads(z.read(f"resources/{BUILD_CONFIG}"))
+    except (OSError, KeyError, zipfile.BadZipFile, json.JSONDecodeError):
+        return None
+
+
+def is_current(fmu: Path, model: str, options: BuildOptions) -> bool:
+    """True if ``fmu`` exists and was built from these sources with these options."""
+    info = fmu_build_info(fmu)
+    expected = {**asdict(options), "source_hash": source_hash(), "model": model}
+    return info is not None and all(info.get(k) == v for k, v in expected.items())
+
+
+def build_fmu(model: str, options: BuildOptions = BuildOptions(), dest: Path | None = None) -> Path:
+    """Build one FMU (``model`` is a key of RECIPES) and return its path.
+
+    ``dest`` is the .fmu file to write (default ``fmus/<model>.fmu``). Written to a
+    temporary file first and moved into place, so a failed build never leaves a
+    half-written FMU.
+    """
+    if model not in RECIPES:
+        raise BuildError(f"unknown model {model!r}; known: {', '.join(RECIPES)}")
+    options.validate()
+    recipe = RECIPES[model]
+    dest = Path(dest) if dest is not None else default_fmu_dir() / f"{model}.fmu"
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    digest = source_hash()
+    modules_before = set(sys.modules)
+    path_before = list(sys.path)
+    with tempfile.TemporaryDirectory(prefix="rijke_build_") as tmp:
+        staging = Path(tmp) / "stage"
+        staging.mkdir()
+        script, project_files = _stage(staging, recipe, options, digest)
+        tmp_fmu = Path(tmp) / f"{model}.fmu"
+        try:
+            FmuBuilder.build_FMU(
+                script, dest=tmp_fmu, project_files=project_files,
+                canGetAndSetFMUstate=True, canSerializeFMUstate=True,
+            )
+        except Exception as exc:  # pythonfmu raises bare exceptions; say which model failed
+            raise BuildError(f"pythonfmu could not build {model}: {exc}") from exc
+        finally:
+            # pythonfmu imported the staged modules into this process: forget them, so
+            # that loading the built FMU here imports the FMU's own copy.
+            for name in set(sys.modules) - modules_before:
+                if name.startswith("rijke_"):
+                    del sys.modules[name]
+            sys.path[:] = path_before
+        install_status_shim(tmp_fmu, recipe.model_identifier)
+        shutil.move(tmp_fmu, dest)
+    return dest
+
+
+def ensure_fmu(model: str, options: BuildOptions = BuildOptions(), dest: Path | None = None) -> Path:
+    """Build ``model`` unless an up-to-date FMU is already at ``dest``."""
+    dest = Path(dest) if dest is not None else default_fmu_dir() / f"{model}.fmu"
+    if is_current(dest, model, options):
+        return dest
+    return build_fmu(model, options, dest)

@@ -1,0 +1,166 @@
+"""RijkePlant: the duct of :mod:`plant` as an FMI 2.0 co-simulation slave (pythonfmu).
+
+A thin adapter: it maps FMI variables to :class:`plant.dynamics.DuctSimulation` and
+back; the physics lives in the plant package. N, K and S are fixed when the FMU is built
+(``rijke-cosim build --modes N --actuators K --sensors S``) and read from
+``resources/rijke_build.json``.
+
+Imports are absolute (``from plant...``): the builder ships these packages under a name
+unique to their source, so FMUs built from different sources never collide.
+"""
+import json
+import math
+from dataclasses import fields
+from pathlib import Path
+
+import numpy as np
+
+# pythonfmu's loader finds the model class by the literal text "class X(Fmi2Slave):".
+from fmi_adapter.slave import GuardedSlave as Fmi2Slave
+from fmi_adapter.slave import SlaveError
+from plant.dynamics import DEFAULT_MAX_STEP, DuctSimulation
+from plant.parameters import PhysicalConstants, default_initial_eta, duct_parameters
+
+BUILD_CONFIG = "rijke_build.json"
+
+CONSTANT_DESCRIPTIONS = {
+    "rho0": "Mean density rho0 [kg/m3]",
+    "c_v": "Specific heat at constant volume c_v [J/(kg K)]",
+    "L0": "Duct length L0 [m]",
+    "c0": "Speed of sound c0 [m/s]",
+    "T0": "Mean temperature T0 [K]",
+    "d_w": "Hot-wire diameter d_w [m]",
+    "p0": "Mean pressure p0 [Pa]",
+    "thermal_conductivity": "Thermal conductivity of the gas lambda [W/(m K)]",
+    "gamma": "Ratio of specific heats gamma [-]",
+    "L_w": "Hot-wire length L_w [m]",
+    "u0": "Mean flow velocity u0 [m/s]",
+    "T_w": "Hot-wire temperature T_w [K]",
+    "duct_area": "Duct cross-section S [m2]",
+}
+
+
+def read_build_config(resources: str | None) -> dict:
+    """The build options written by the builder (N, K, S, source hash)."""
+    if resources is None:
+        raise SlaveError("the FMU has no resources folder; it cannot read its build configuration")
+    with open(Path(resources) / BUILD_CONFIG) as f:
+        return json.load(f)
+
+
+class RijkePlant(Fmi2Slave):
+    """Rijke duct: N acoustic modes, a hot wire with King's-law heat release and delay,
+    K monopole actuators and S pressure/velocity sensors (nondimensional)."""
+
+    author = "rijke-cosim"
+    description = (
+        "Rijke-tube thermoacoustic plant: modal Galerkin duct with hot-wire heat release "
+        "(expanded, linear_delay or kings_law), monopole actuators and sensor arrays"
+    )
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        config = read_build_config(self.resources)
+        n, k, s = int(config["modes"]), int(config["actuators"]), int(config["sensors"])
+        self.n_modes, self.n_actuators, self.n_sensors = n, k, s
+        defaults = duct_parameters(n, k, s)
+        self.simulation: DuctSimulation | None = None
+        self.start_time = 0.0
+        self.sample = 0
+
+        for name, text in CONSTANT_DESCRIPTIONS.items():
+            setattr(self, name, float(getattr(defaults.constants, name)))
+            self.add_scalar(name, "real", "parameter", text)
+        self.x_f = defaults.x_heater
+        self.add_scalar("x_f", "real", "parameter", "Heater position x_f in (0, 1) [-]")
+        self.tau = defaults.tau
+        self.add_scalar("tau", "real", "parameter", "Heat-release time delay tau >= 0, in units of L0/c0 [-]")
+        self.heat_release = "kings_law"
+        self.add_scalar("heat_release", "string", "parameter",
+                        "Heat-release model: expanded (paper eq. 11), linear_delay or kings_law")
+        self.zeta = np.array(defaults.damping)
+        self.add_array("zeta", n, "parameter", lambda j: f"Damping coefficient of mode {j} (>= 0) [-]")
+        self.x_actuator = np.array(defaults.x_actuator)
+        self.add_array("x_actuator", k, "parameter", lambda i: f"Position of actuator {i} in (0, 1) [-]")
+        self.alpha_actuator = np.array(defaults.actuator_area)
+        self.add_array("alpha_actuator", k, "parameter", lambda i: f"Area ratio alpha of actuator {i} (> 0) [-]")
+        self.x_sensor = np.array(defaults.x_sensor)
+        self.add_array("x_sensor", s, "parameter", lambda i: f"Position of sensor {i} in (0, 1) [-]")
+        self.eta_start = default_initial_eta(n)
+        self.add_array("eta_start", n, "parameter", lambda j: f"Initial modal amplitude eta_{j}(0) [-]")
+        self.eta_dot_start = np.zeros(n)
+        self.add_array("eta_dot_start", n, "parameter", lambda j: f"Initial modal rate d eta_{j}/dt (0) [-]")
+        self.noise_std = 0.0
+        self.add_scalar("noise_std", "real", "parameter",
+                        "Standard deviation of Gaussian noise added to every sensor reading (>= 0; 0 = off) [-]")
+        self.noise_seed = 0
+        self.add_scalar("noise_seed", "integer", "parameter", "Seed of the sensor noise")
+        self.max_internal_step = DEFAULT_MAX_STEP
+        self.add_scalar("max_internal_step", "real", "parameter",
+                        "Longest internal RK4 step (> 0); each communication step is split into equal sub-steps [-]")
+        self.kings_constant = defaults.kings_constant
+        self.add_scalar("kings_constant", "real", "calculatedParameter",
+                        "King's constant K, computed from the physical parameters [-]")
+
+        self.actuator = np.zeros(k)
+        self.add_array("actuator", k, "input", lambda i: f"Command u_{i} of actuator {i} [-]")
+        self.disturbance = np.zeros(n)
+        self.add_array("disturbance", n, "input",
+                       lambda j: f"External disturbance acceleration d_{j} added to the equation of mode {j} [-]")
+
+        self.pressure = np.zeros(s)
+        self.add_array("pressure", s, "output", lambda i: f"Acoustic pressure p at sensor {i} [-]")
+        self.velocity = np.zeros(s)
+        self.add_array("velocity", s, "output", lambda i: f"Acoustic velocity v at sensor {i} [-]")
+        self.eta = np.zeros(n)
+        self.add_array("eta", n, "output", lambda j: f"Modal amplitude eta_{j} [-]")
+        self.eta_dot = np.zeros(n)
+        self.add_array("eta_dot", n, "output", lambda j: f"Modal rate d eta_{j}/dt [-]")
+        self.acoustic_energy = 0.0
+        self.add_scalar("acoustic_energy", "real", "output",
+                        "Acoustic energy in the duct, integral of (p^2 + v^2)/2 over x [-]")
+        # Every output is a function of the state only: no direct feedthrough from
+        # actuator or disturbance inputs (the default of declare_dependencies).
+
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self.start_time = float(start_time)
+
+    def initialize(self) -> None:
+        constants = PhysicalConstants(**{f.name: float(getattr(self, f.name)) for f in fields(PhysicalConstants)})
+        params = duct_parameters(
+            self.n_modes, self.n_actuators, self.n_sensors,
+            x_heater=float(self.x_f), tau=float(self.tau), damping=self.zeta,
+            x_actuator=self.x_actuator, actuator_area=self.alpha_actuator, x_sensor=self.x_sensor,
+            heat_release=str(self.heat_release), constants=constants,
+        )
+        if not (math.isfinite(self.noise_std) and self.noise_std >= 0):
+            raise SlaveError(f"noise_std must be finite and >= 0, got {self.noise_std!r}")
+        self.kings_constant = params.kings_constant
+        self.simulation = DuctSimulation(params, self.eta_start, self.eta_dot_start,
+                                         self.start_time, float(self.max_internal_step))
+        self.sample = 0
+        self._update_outputs()
+
+    def advance(self, current_time: float, step_size: float) -> None:
+        sim = self.simulation
+        if abs(current_time - sim.time) > 1e-9 * max(1.0, abs(sim.time)):
+            raise SlaveError(f"doStep from t = {current_time!r}, but the plant is at t = {sim.time!r}")
+        sim.step(step_size, self.actuator, self.disturbance)
+        self.sample += 1
+        self._update_outputs()
+
+    def _update_outputs(self) -> None:
+        sim = self.simulation
+        self.pressure, self.velocity = sim.measure(float(self.noise_std), int(self.noise_seed), self.sample)
+        self.eta, self.eta_dot = sim.eta.copy(), sim.eta_dot.copy()
+        self.acoustic_energy = sim.acoustic_energy()
+
+    def internal_state(self) -> dict:
+        if self.simulation is None:
+            return {}
+        return {**self.simulation.get_state(), "sample": np.array(self.sample)}
+
+    def restore_internal_state(self, state: dict) -> None:
+        self.simulation.set_state(state)
+        self.sample = int(state["sample"])
+        self._update_outputs()

@@ -1,0 +1,54 @@
+"""A minimal fmpy driver for tests: one FMU, logging on, messages kept.
+
+Deliberately independent of orchestration/master.py, so the FMU tests do not trust the
+code they are meant to check the FMUs against.
+"""
+from __future__ import annotations
+
+from fmpy import extract, read_model_description
+from fmpy.simulation import instantiate_fmu
+
+
+class LoadedFMU:
+    """An instantiated co-simulation FMU with name-based access."""
+
+    def __init__(self, path, unzip_dir=None):
+        self.md = read_model_description(str(path))
+        self.unzip_dir = unzip_dir or extract(str(path))
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.types = {v.name: v.type for v in self.md.modelVariables}
+        self.messages: list[tuple[int, str]] = []
+        self.fmu = instantiate_fmu(self.unzip_dir, self.md, "CoSimulation", debug_logging=True, logger=self._log)
+
+    def _log(self, env, name, status, category, message):
+        self.messages.append((status, message.decode(errors="replace")))
+
+    def errors(self) -> list[str]:
+        return [m for s, m in self.messages if s >= 3]
+
+    def set(self, values: dict) -> None:
+        for name, value in values.items():
+            vr, kind = [self.vr[name]], self.types[name]
+            if kind == "Real":
+                self.fmu.setReal(vr, [float(value)])
+            elif kind == "Integer":
+                self.fmu.setInteger(vr, [int(value)])
+            elif kind == "Boolean":
+                self.fmu.setBoolean(vr, [bool(value)])
+            else:
+                self.fmu.setString(vr, [str(value)])
+
+    def real(self, *names: str) -> list[float]:
+        return self.fmu.getReal([self.vr[n] for n in names])
+
+    def initialize(self, parameters: dict | None = None, start_time: float = 0.0) -> None:
+        self.fmu.setupExperiment(startTime=start_time)
+        self.fmu.enterInitializationMode()
+        self.set(parameters or {})
+        self.fmu.exitInitializationMode()
+
+    def free(self) -> None:
+        try:
+            self.fmu.terminate()
+        finally:
+            self.fmu.freeInstance()

@@ -1,0 +1,86 @@
+"""The FMU builder: unique module names, import rewriting, staleness, and two FMUs
+built from different sources running side by side in one process."""
+import os
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+
+from fmu_helpers import LoadedFMU
+from orchestration.build import (
+    BuildError,
+    BuildOptions,
+    fmu_build_info,
+    is_current,
+    package_dir,
+    rewrite_imports,
+    source_hash,
+)
+
+
+def test_rewrite_imports_targets_only_shipped_packages():
+    src = "from plant.modes import a\nfrom plantx import b\nif x:\n    from fmi_adapter import c\nfrom . import d\n"
+    out = rewrite_imports(src, "rijke_abc")
+    assert out == (
+        "from rijke_abc.plant.modes import a\nfrom plantx import b\nif x:\n"
+        "    from rijke_abc.fmi_adapter import c\nfrom . import d\n"
+    )
+
+
+def test_plain_import_of_a_shipped_package_is_refused():
+    with pytest.raises(BuildError, match="from plant import"):
+        rewrite_imports("import plant\n", "rijke_abc")
+
+
+def test_fmu_records_its_build_and_is_current(plant_fmu):
+    info = fmu_build_info(plant_fmu)
+    assert info == {"modes": 2, "actuators": 2, "sensors": 4, "source_hash": source_hash(), "model": "RijkePlant"}
+    assert is_current(plant_fmu, "RijkePlant", BuildOptions())
+    assert not is_current(plant_fmu, "RijkePlant", BuildOptions(modes=3, actuators=3))
+    names = zipfile.ZipFile(plant_fmu).namelist()
+    assert f"resources/rijke_{source_hash()}/plant/dynamics.py" in names
+    assert f"resources/rijke_plant_{source_hash()}.py" in names
+
+
+def build_from_modified_copy(tmp_path: Path) -> Path:
+    """Build RijkePlant from a copy of the sources whose damping law differs (0.08 j^2)."""
+    src = tmp_path / "src"
+    for package in ("plant", "fmi_adapter", "orchestration"):
+        shutil.copytree(package_dir(package), src / package, ignore=shutil.ignore_patterns("__pycache__"))
+    params = src / "plant" / "parameters.py"
+    params.write_text(params.read_text().replace("0.04 * j**2 + 0.004", "0.08 * j**2 + 0.004"))
+    fmu = tmp_path / "Modified.fmu"
+    code = ("from orchestration.build import build_fmu, BuildOptions;"
+            f"build_fmu('RijkePlant', BuildOptions(), dest={str(fmu)!r})")
+    env = {**os.environ, "PYTHONPATH": str(src)}
+    subprocess.run([sys.executable, "-c", code], check=True, env=env, cwd=tmp_path)
+    return fmu
+
+
+def test_fmus_from_different_sources_do_not_collide(plant_fmu, tmp_path):
+    modified = build_from_modified_copy(tmp_path)
+    assert fmu_build_info(modified)["source_hash"] != source_hash()
+
+    def zeta1_and_final_eta(path):
+        fmu = LoadedFMU(path)
+        fmu.initialize({"heat_release": "expanded"})
+        for n in range(100):
+            fmu.fmu.doStep(n * 0.01, 0.01)
+        result = fmu.real("zeta[1]", "eta[1]", "eta[2]")
+        fmu.free()
+        return result
+
+    original_first = zeta1_and_final_eta(plant_fmu)
+    modified_result = zeta1_and_final_eta(modified)  # loaded second, in the same process
+    original_again = zeta1_and_final_eta(plant_fmu)
+    assert original_first[0] == pytest.approx(0.044)
+    assert modified_result[0] == pytest.approx(0.084)
+    assert original_again == original_first
+    assert not np.allclose(modified_result[1:], original_first[1:])
+    start = {v.name: v.start for v in read_model_description(str(modified)).modelVariables}
+    assert float(start["zeta[1]"]) == pytest.approx(0.084)

@@ -1,0 +1,70 @@
+"""Parameters against the numbers printed in spec §6, and their validation."""
+import math
+
+import numpy as np
+import pytest
+
+from plant import PhysicalConstants, damping_coefficients, default_time_delay, duct_parameters, kings_constant
+
+
+def test_kings_constant_matches_spec():
+    assert kings_constant(PhysicalConstants()) == pytest.approx(5.2995, abs=5e-5)
+
+
+def test_default_delay_matches_spec():
+    assert default_time_delay(PhysicalConstants()) == pytest.approx(0.11467, abs=5e-6)
+
+
+def test_damping_matches_table_and_extends_by_formula():
+    assert damping_coefficients(3) == pytest.approx([0.0440, 0.1657, 0.3669], abs=5e-5)
+    j = 10
+    assert damping_coefficients(10)[-1] == pytest.approx(0.04 * j**2 + 0.004 * math.sqrt(j))
+
+
+def test_spec_defaults():
+    p = duct_parameters(2)
+    assert p.x_actuator == (0.25, 0.75)
+    assert p.x_sensor == (0.15, 0.35, 0.55, 0.85)
+    assert p.actuator_area == (0.01, 0.01)
+    assert p.x_heater == 0.7
+    assert duct_parameters(3).x_actuator == (0.2, 0.5, 0.8)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 10, 20])
+def test_any_number_of_modes_gets_valid_defaults(n):
+    p = duct_parameters(n, n_sensors=max(4, n + 2))
+    assert p.n_modes == n and p.n_actuators == n and len(p.damping) == n
+
+
+@pytest.mark.parametrize(
+    "overrides, needle",
+    [
+        (dict(x_heater=1.2), "x_f"),
+        (dict(x_heater=0.0), "x_f"),
+        (dict(x_actuator=(0.25, 1.5)), "x_actuator[2]"),
+        (dict(x_sensor=(0.15, -0.1, 0.5, 0.8)), "x_sensor[2]"),
+        (dict(tau=-0.1), "tau"),
+        (dict(damping=(0.04, -0.1)), "zeta[2]"),
+        (dict(x_actuator=(0.5, 0.5)), "rank-deficient"),
+        (dict(x_sensor=(0.3,)), "S >= N"),
+        (dict(heat_release="quadratic"), "heat_release"),
+        (dict(actuator_area=(0.01, 0.0)), "alpha_actuator[2]"),
+        (dict(constants=PhysicalConstants(T_w=200.0)), "T_w"),
+    ],
+)
+def test_bad_parameters_are_refused_by_name(overrides, needle):
+    with pytest.raises(ValueError, match=needle.replace("[", r"\[").replace("]", r"\]")):
+        duct_parameters(2, **overrides)
+
+
+def test_zero_modes_refused():
+    with pytest.raises(ValueError, match="n_modes"):
+        duct_parameters(0)
+
+
+def test_node_sensors_refused():
+    # x = 0.5 is a velocity node of mode 1 and a pressure node of mode 2: two sensors
+    # there cannot see both modes.
+    with pytest.raises(ValueError, match="rank-deficient"):
+        duct_parameters(2, n_sensors=2, x_sensor=(0.5, 0.5))
+    assert np.isfinite(duct_parameters(2, n_sensors=2, x_sensor=(0.2, 0.6)).x_sensor).all()
