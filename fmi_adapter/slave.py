@@ -17,8 +17,10 @@ A model subclasses it and implements :meth:`initialize`, :meth:`advance`,
 from __future__ import annotations
 
 import io
+import json
 import math
 import traceback
+from pathlib import Path
 from typing import Any, Callable, Sequence
 from xml.etree.ElementTree import Element, SubElement
 
@@ -37,8 +39,20 @@ _CAUSALITY = {c.name: c for c in Fmi2Causality}
 _VARIABILITY = {v.name: v for v in Fmi2Variability}
 
 
+BUILD_CONFIG = "rijke_build.json"
+"""Build options the builder writes into an FMU's resources folder."""
+
+
 class SlaveError(Exception):
     """A refusal the slave reports as fmi2Error with this message (bad parameter or input)."""
+
+
+def read_build_config(resources: str | None) -> dict:
+    """The build options of this FMU (N, K, S, source hash), from its resources folder."""
+    if resources is None:
+        raise SlaveError("the FMU has no resources folder; it cannot read its build configuration")
+    with open(Path(resources) / BUILD_CONFIG) as f:
+        return json.load(f)
 
 
 class GuardedSlave(Fmi2Slave):
@@ -142,6 +156,10 @@ class GuardedSlave(Fmi2Slave):
         Outputs not declared depend on no input directly."""
         for out in outputs:
             self._output_dependencies[out] = list(inputs)
+
+    def warn(self, message: str) -> None:
+        """Log a warning through the FMI logger."""
+        self.log(message, Fmi2Status.warning)
 
     # --- what a model implements -----------------------------------------------------------
 

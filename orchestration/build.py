@@ -27,9 +27,9 @@ import pythonfmu
 from pythonfmu.builder import FmuBuilder
 
 from fmi_adapter.shim import install_status_shim
+from fmi_adapter.slave import BUILD_CONFIG
 
-SHIPPED_PACKAGES = ("plant", "fmi_adapter")
-BUILD_CONFIG = "rijke_build.json"
+SHIPPED_PACKAGES = ("plant", "controller", "fmi_adapter")
 
 
 def default_fmu_dir() -> Path:
@@ -54,6 +54,7 @@ class ModelRecipe:
 
 RECIPES = {
     "RijkePlant": ModelRecipe("RijkePlant", "plant", "fmu.py", "plant"),
+    "LearningController": ModelRecipe("LearningController", "controller", "fmu.py", "controller"),
 }
 
 

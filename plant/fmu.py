@@ -8,45 +8,16 @@ back; the physics lives in the plant package. N, K and S are fixed when the FMU 
 Imports are absolute (``from plant...``): the builder ships these packages under a name
 unique to their source, so FMUs built from different sources never collide.
 """
-import json
 import math
 from dataclasses import fields
-from pathlib import Path
 
 import numpy as np
 
 # pythonfmu's loader finds the model class by the literal text "class X(Fmi2Slave):".
 from fmi_adapter.slave import GuardedSlave as Fmi2Slave
-from fmi_adapter.slave import SlaveError
+from fmi_adapter.slave import SlaveError, read_build_config
 from plant.dynamics import DEFAULT_MAX_STEP, DuctSimulation
-from plant.parameters import PhysicalConstants, default_initial_eta, duct_parameters
-
-BUILD_CONFIG = "rijke_build.json"
-
-CONSTANT_DESCRIPTIONS = {
-    "rho0": "Mean density rho0 [kg/m3]",
-    "c_v": "Specific heat at constant volume c_v [J/(kg K)]",
-    "L0": "Duct length L0 [m]",
-    "c0": "Speed of sound c0 [m/s]",
-    "T0": "Mean temperature T0 [K]",
-    "d_w": "Hot-wire diameter d_w [m]",
-    "p0": "Mean pressure p0 [Pa]",
-    "thermal_conductivity": "Thermal conductivity of the gas lambda [W/(m K)]",
-    "gamma": "Ratio of specific heats gamma [-]",
-    "L_w": "Hot-wire length L_w [m]",
-    "u0": "Mean flow velocity u0 [m/s]",
-    "T_w": "Hot-wire temperature T_w [K]",
-    "duct_area": "Duct cross-section S [m2]",
-}
-
-
-def read_build_config(resources: str | None) -> dict:
-    """The build options written by the builder (N, K, S, source hash)."""
-    if resources is None:
-        raise SlaveError("the FMU has no resources folder; it cannot read its build configuration")
-    with open(Path(resources) / BUILD_CONFIG) as f:
-        return json.load(f)
-
+from plant.parameters import CONSTANT_DESCRIPTIONS, PhysicalConstants, default_initial_eta, duct_parameters
 
 class RijkePlant(Fmi2Slave):
     """Rijke duct: N acoustic modes, a hot wire with King's-law heat release and delay,

@@ -68,6 +68,24 @@ class PhysicalConstants:
             raise ValueError(f"T_w must be > T0 = {self.T0}, got {self.T_w!r}")
 
 
+CONSTANT_DESCRIPTIONS = {
+    "rho0": "Mean density rho0 [kg/m3]",
+    "c_v": "Specific heat at constant volume c_v [J/(kg K)]",
+    "L0": "Duct length L0 [m]",
+    "c0": "Speed of sound c0 [m/s]",
+    "T0": "Mean temperature T0 [K]",
+    "d_w": "Hot-wire diameter d_w [m]",
+    "p0": "Mean pressure p0 [Pa]",
+    "thermal_conductivity": "Thermal conductivity of the gas lambda [W/(m K)]",
+    "gamma": "Ratio of specific heats gamma [-]",
+    "L_w": "Hot-wire length L_w [m]",
+    "u0": "Mean flow velocity u0 [m/s]",
+    "T_w": "Hot-wire temperature T_w [K]",
+    "duct_area": "Duct cross-section S [m2]",
+}
+"""Description (with unit) of every field of PhysicalConstants, for FMI variables."""
+
+
 def kings_constant(c: PhysicalConstants) -> float:
     """King's constant K of spec §2 (nondimensional); 5.2995 with Table 2."""
     return (

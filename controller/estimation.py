@@ -1,0 +1,39 @@
+"""Modal reconstruction from the sensor array (spec §4): least squares on the modal
+matrices of the plant's sensors (the same functions the plant measures with)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from plant.sensors import sensor_matrices
+
+
+@dataclass(frozen=True)
+class ModalEstimator:
+    """eta = V^+ v, eta_dot = P^+ p for S sensors and N modes.
+
+    Attributes:
+        velocity_pinv: V^+, shape (N, S)
+        pressure_pinv: P^+, shape (N, S)
+    """
+
+    velocity_pinv: np.ndarray
+    pressure_pinv: np.ndarray
+
+    def estimate(self, pressure: np.ndarray, velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(eta, eta_dot), each shape (N,), from readings of shape (S,)."""
+        return self.velocity_pinv @ velocity, self.pressure_pinv @ pressure
+
+
+def modal_estimator(x_sensor, n_modes: int) -> ModalEstimator:
+    """Least-squares reconstruction for sensors at ``x_sensor``; exact for noise-free
+    readings when S >= N and the sensor matrices have full column rank."""
+    velocity, pressure = sensor_matrices(x_sensor, n_modes)
+    for label, matrix in (("velocity", velocity), ("pressure", pressure)):
+        if np.linalg.matrix_rank(matrix, tol=1e-8) < n_modes:
+            raise ValueError(
+                f"x_sensor = {tuple(np.round(x_sensor, 6))} cannot reconstruct N = {n_modes} modes "
+                f"from {label} readings (rank-deficient sensor matrix; need S >= N off the nodes)"
+            )
+    return ModalEstimator(np.linalg.pinv(velocity), np.linalg.pinv(pressure))

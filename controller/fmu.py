@@ -1,0 +1,199 @@
+"""LearningController: the controller of :mod:`controller` as an FMI 2.0 co-simulation
+slave (pythonfmu).
+
+A thin adapter. At each doStep(t_n, h) it reads the sensor inputs set at t_n, takes
+sample n (learning update for n >= 1, then the command u_n) and outputs u_n, held over
+[t_n, t_n + h): a zero-order hold whose sample period is the communication step. At
+exitInitializationMode it outputs the command for the initial inputs without learning.
+The actuator outputs depend directly on the sensor inputs (declared in ModelStructure).
+
+N, K and S are fixed at build time (``resources/rijke_build.json``); the nominal model's
+physical parameters and positions carry the plant's names, so one value can feed both.
+"""
+import math
+from dataclasses import fields
+
+import numpy as np
+
+# pythonfmu's loader finds the model class by the literal text "class X(Fmi2Slave):".
+from fmi_adapter.slave import GuardedSlave as Fmi2Slave
+from fmi_adapter.slave import SlaveError, read_build_config
+from controller.estimation import modal_estimator
+from controller.learning import LearningController as SampledController
+from controller.learning import LearningSettings, nominal_model
+from plant.parameters import CONSTANT_DESCRIPTIONS, PhysicalConstants, duct_parameters
+
+FEEDBACK_MODES = ("sensors", "modal")
+BAD_INPUT_POLICIES = ("error", "hold")
+
+
+class LearningController(Fmi2Slave):
+    """Learning-enabled robust controller (Reyhanoglu & Jafari 2025): feedback
+    linearisation with gains k1, k2 and disturbance estimate d_hat learnt online."""
+
+    author = "rijke-cosim"
+    description = (
+        "Learning-enabled robust controller for thermoacoustic oscillations: feedback "
+        "linearisation on a nominal modal model; k1, k2 and d_hat learn by gradient descent"
+    )
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        config = read_build_config(self.resources)
+        n, k, s = int(config["modes"]), int(config["actuators"]), int(config["sensors"])
+        self.n_modes, self.n_actuators, self.n_sensors = n, k, s
+        defaults = duct_parameters(n, k, s, heat_release="expanded")
+        settings = LearningSettings()
+        self.controller: SampledController | None = None
+        self.estimator = None
+        self.held_commands = 0
+
+        # nominal model: the plant's parameters, same names
+        for name, text in CONSTANT_DESCRIPTIONS.items():
+            setattr(self, name, float(getattr(defaults.constants, name)))
+            self.add_scalar(name, "real", "parameter", f"Nominal model: {text}")
+        self.x_f = defaults.x_heater
+        self.add_scalar("x_f", "real", "parameter", "Nominal model: heater position x_f in (0, 1) [-]")
+        self.tau = defaults.tau
+        self.add_scalar("tau", "real", "parameter", "Nominal model: heat-release time delay tau >= 0 [-]")
+        self.zeta = np.array(defaults.damping)
+        self.add_array("zeta", n, "parameter", lambda j: f"Nominal model: damping coefficient of mode {j} [-]")
+        self.x_actuator = np.array(defaults.x_actuator)
+        self.add_array("x_actuator", k, "parameter", lambda i: f"Position of actuator {i} in (0, 1) [-]")
+        self.alpha_actuator = np.array(defaults.actuator_area)
+        self.add_array("alpha_actuator", k, "parameter", lambda i: f"Area ratio alpha of actuator {i} (> 0) [-]")
+        self.x_sensor = np.array(defaults.x_sensor)
+        self.add_array("x_sensor", s, "parameter", lambda i: f"Position of sensor {i} in (0, 1) [-]")
+        self.mass_scale = 1.0
+        self.add_scalar("mass_scale", "real", "parameter",
+                        "Model uncertainty s: the nominal model uses M_hat = s M (> 0; paper Case 3: 0.75, 1.25) [-]")
+
+        # learning
+        for name, text in (
+            ("k1d", "Target gain k1d of the error dynamics c = z2' + k2d z2 + k1d z1"),
+            ("k2d", "Target gain k2d of the error dynamics c = z2' + k2d z2 + k1d z1"),
+            ("alpha1", "Learning rate of k1 (>= 0)"),
+            ("alpha2", "Learning rate of k2 (>= 0)"),
+            ("alpha_d", "Learning rate of d_hat (>= 0)"),
+            ("u_max", "Actuator saturation |u_k| <= u_max (> 0), or 0 for none"),
+        ):
+            setattr(self, name, float(getattr(settings, name)))
+            self.add_scalar(name, "real", "parameter", f"{text} [-]")
+        self.k1_start, self.k2_start = 1.0, 1.0
+        self.add_scalar("k1_start", "real", "parameter", "Initial gain k1(0) [-]")
+        self.add_scalar("k2_start", "real", "parameter", "Initial gain k2(0) [-]")
+        self.d_hat_start = np.zeros(n)
+        self.add_array("d_hat_start", n, "parameter", lambda j: f"Initial disturbance estimate d_hat_{j}(0) [-]")
+        self.feedback = "sensors"
+        self.add_scalar("feedback", "string", "parameter",
+                        "Feedback: 'sensors' (reconstruct eta, eta_dot from pressure and velocity by least "
+                        "squares) or 'modal' (use the eta, eta_dot inputs directly)")
+        self.on_bad_input = "error"
+        self.add_scalar("on_bad_input", "string", "parameter",
+                        "Non-finite feedback: 'error' (refuse the step with fmi2Error) or 'hold' "
+                        "(keep the last command, skip learning, count it in held_commands)")
+
+        # inputs
+        self.pressure = np.zeros(s)
+        pressure = self.add_array("pressure", s, "input", lambda i: f"Acoustic pressure at sensor {i} [-]")
+        self.velocity = np.zeros(s)
+        velocity = self.add_array("velocity", s, "input", lambda i: f"Acoustic velocity at sensor {i} [-]")
+        self.eta = np.zeros(n)
+        eta = self.add_array("eta", n, "input", lambda j: f"Modal amplitude eta_{j} (used when feedback = 'modal') [-]")
+        self.eta_dot = np.zeros(n)
+        eta_dot = self.add_array("eta_dot", n, "input",
+                                 lambda j: f"Modal rate d eta_{j}/dt (used when feedback = 'modal') [-]")
+
+        # outputs
+        self.actuator = np.zeros(k)
+        actuator = self.add_array("actuator", k, "output", lambda i: f"Command u_{i} to actuator {i}, held over the step [-]")
+        self.k1, self.k2 = 1.0, 1.0
+        self.add_scalar("k1", "real", "output", "Learnt gain k1 [-]")
+        self.add_scalar("k2", "real", "output", "Learnt gain k2 [-]")
+        self.d_hat = np.zeros(n)
+        self.add_array("d_hat", n, "output", lambda j: f"Disturbance estimate d_hat_{j} [-]")
+        self.cost = 0.0
+        self.add_scalar("cost", "real", "output", "Cost C = c^T c / 2 at the last learning update [-]")
+        self.stability_condition_met = False
+        self.add_scalar("stability_condition_met", "boolean", "output",
+                        "Paper eq. (30) holds for the initial gains (necessary, not sufficient)")
+        self.add_scalar("held_commands", "integer", "output",
+                        "Steps whose feedback was non-finite and whose command was held (on_bad_input = 'hold')")
+        self.declare_dependencies(actuator, pressure + velocity + eta + eta_dot)
+
+    def initialize(self) -> None:
+        for name, allowed in (("feedback", FEEDBACK_MODES), ("on_bad_input", BAD_INPUT_POLICIES)):
+            if getattr(self, name) not in allowed:
+                raise SlaveError(f"{name} must be one of {', '.join(allowed)}; got {getattr(self, name)!r}")
+        constants = PhysicalConstants(**{f.name: float(getattr(self, f.name)) for f in fields(PhysicalConstants)})
+        params = duct_parameters(
+            self.n_modes, self.n_actuators, self.n_sensors,
+            x_heater=float(self.x_f), tau=float(self.tau), damping=self.zeta,
+            x_actuator=self.x_actuator, actuator_area=self.alpha_actuator, x_sensor=self.x_sensor,
+            heat_release="expanded", constants=constants,
+        )
+        if not (math.isfinite(self.mass_scale) and self.mass_scale > 0):
+            raise SlaveError(f"mass_scale must be finite and > 0, got {self.mass_scale!r}")
+        settings = LearningSettings(float(self.k1d), float(self.k2d), float(self.alpha1),
+                                    float(self.alpha2), float(self.alpha_d), float(self.u_max))
+        self.controller = SampledController(nominal_model(params, float(self.mass_scale)), settings,
+                                            float(self.k1_start), float(self.k2_start), self.d_hat_start)
+        self.estimator = modal_estimator(params.x_sensor, self.n_modes)
+        self.stability_condition_met = self.controller.stability_condition_met
+        if self.stability_condition_met:
+            self.log("stability condition (30) holds for the initial gains")
+        else:
+            self.log("stability condition (30) does NOT hold for the initial gains; the run continues")
+        self.held_commands = 0
+        z1, z2 = self._feedback()
+        self.actuator = self.controller.preview(z1, z2) if np.all(np.isfinite(np.r_[z1, z2])) else np.zeros(self.n_actuators)
+        self._update_outputs()
+
+    def _feedback(self) -> tuple[np.ndarray, np.ndarray]:
+        if self.feedback == "modal":
+            return self.eta.copy(), self.eta_dot.copy()
+        return self.estimator.estimate(self.pressure, self.velocity)
+
+    def _used_inputs(self) -> list[tuple[str, np.ndarray]]:
+        if self.feedback == "modal":
+            return [("eta", self.eta), ("eta_dot", self.eta_dot)]
+        return [("pressure", self.pressure), ("velocity", self.velocity)]
+
+    def check_inputs(self, current_time: float) -> None:
+        """Only the feedback in use must be finite; with on_bad_input = 'hold' a bad
+        reading holds the command instead (see advance)."""
+        if self.on_bad_input == "hold":
+            return
+        for name, values in self._used_inputs():
+            bad = np.nonzero(~np.isfinite(values))[0]
+            if bad.size:
+                raise SlaveError(f"input {name}[{bad[0] + 1}] = {values[bad[0]]!r} at t = {current_time:g} "
+                                 "is not finite; step refused")
+
+    def advance(self, current_time: float, step_size: float) -> None:
+        z1, z2 = self._feedback()
+        if np.all(np.isfinite(z1)) and np.all(np.isfinite(z2)):
+            self.actuator = self.controller.sample(current_time, z1, z2).copy()
+        else:  # on_bad_input == "hold"; check_inputs refused the step otherwise
+            self.held_commands += 1
+            self.warn(f"non-finite feedback at t = {current_time:g}: command held "
+                      f"({self.held_commands} held so far)")
+        self._update_outputs()
+
+    def _update_outputs(self) -> None:
+        learning = self.controller.learning
+        self.k1, self.k2, self.d_hat = learning.k1, learning.k2, learning.d_hat.copy()
+        self.cost = self.controller.last_cost
+
+    def internal_state(self) -> dict:
+        if self.controller is None:
+            return {}
+        return {**self.controller.get_state(), "actuator": self.actuator.copy(),
+                "held_commands": np.array(self.held_commands)}
+
+    def restore_internal_state(self, state: dict) -> None:
+        self.controller.set_state(state)
+        self.actuator = np.array(state["actuator"], dtype=float)
+        self.held_commands = int(state["held_commands"])
+        self._update_outputs()
+

@@ -1,0 +1,226 @@
+"""The learning-enabled robust controller of Reyhanoglu & Jafari (spec §5).
+
+With the nominal model f_hat(z) = -M_hat^-1 (G_hat z1 + C_hat z2), g_hat = M_hat^-1 B_hat
+(from :func:`plant.modes.modal_matrices`, with M_hat = s M):
+
+    u = g_hat^-1 ( -f_hat(z) - k1 z1 - k2 z2 - d_hat )          (pseudo-inverse for K > N)
+
+The gains k1, k2 and the disturbance estimate d_hat descend the gradient of
+C = c^T c / 2, c = z2' + k2d z2 + k1d z1 (the target error dynamics):
+
+    k1' = a1 c^T z1,   k2' = a2 c^T z2,   d_hat' = a_d c
+
+Sampled with period h: at sample n >= 1, z2' is estimated by the backward difference of
+the reconstructed eta_dot, the learning state is advanced by explicit Euler over h, and
+then u_n is computed with the updated values and held on [t_n, t_n + h). Sample 0 only
+computes u_0.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from plant.modes import modal_matrices
+from plant.parameters import DuctParameters
+
+
+@dataclass(frozen=True)
+class NominalModel:
+    """The controller's model of the plant: z2' = f_hat(z) + g_hat u (N modes, K actuators).
+
+    Attributes:
+        stiffness: M_hat^-1 G_hat, shape (N, N)
+        damping: M_hat^-1 C_hat, shape (N, N)
+        input_matrix: g_hat = M_hat^-1 B_hat, shape (N, K)
+        input_inverse: g_hat^-1 (K = N) or its Moore-Penrose pseudo-inverse (K > N), shape (K, N)
+        mass_scale: s of M_hat = s M
+    """
+
+    stiffness: np.ndarray
+    damping: np.ndarray
+    input_matrix: np.ndarray
+    input_inverse: np.ndarray
+    mass_scale: float
+
+    def drift(self, z1: np.ndarray, z2: np.ndarray) -> np.ndarray:
+        """f_hat(z) = -(M_hat^-1 G_hat z1 + M_hat^-1 C_hat z2), shape (N,)."""
+        return -(self.stiffness @ z1 + self.damping @ z2)
+
+
+def nominal_model(params: DuctParameters, mass_scale: float = 1.0) -> NominalModel:
+    """The nominal model from the plant's parameters and the mass factor s (spec §5).
+
+    Raises ValueError for K < N (the law cannot place N accelerations with fewer
+    actuators) and for a g_hat that is singular or numerically so (condition > 1e12).
+    """
+    n, k = params.n_modes, params.n_actuators
+    if k < n:
+        raise ValueError(f"the controller needs K >= N actuators (K = {k}, N = {n}): g_hat has no right inverse")
+    mats = modal_matrices(params, mass_scale)
+    stiffness, damping = mats.f_matrices
+    g = mats.input_matrix
+    singular_values = np.linalg.svd(g, compute_uv=False)
+    if singular_values[-1] <= 1e-12 * singular_values[0]:
+        raise ValueError(
+            f"the nominal input matrix g_hat is singular for x_actuator = {params.x_actuator} "
+            "(an actuator on a node of some mode, or two actuators coupled alike to all modes)"
+        )
+    inverse = np.linalg.inv(g) if k == n else np.linalg.pinv(g)
+    return NominalModel(stiffness, damping, g, inverse, float(mass_scale))
+
+
+@dataclass(frozen=True)
+class LearningSettings:
+    """Target gains and learning rates (spec §6 defaults).
+
+    Attributes:
+        k1d, k2d: target closed-loop gains of c = z2' + k2d z2 + k1d z1
+        alpha1, alpha2, alpha_d: learning rates of k1, k2, d_hat (>= 0; all 0 gives the
+            fixed-gain feedback-linearising controller)
+        u_max: actuator saturation |u_k| <= u_max; 0 means no saturation
+    """
+
+    k1d: float = 1.1
+    k2d: float = 1.5
+    alpha1: float = 1.5
+    alpha2: float = 1.2
+    alpha_d: float = 1.5
+    u_max: float = 0.0
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first setting out of range."""
+        for name in ("k1d", "k2d"):
+            value = getattr(self, name)
+            if not math.isfinite(value):
+                raise ValueError(f"{name} must be finite, got {value!r}")
+        for name in ("alpha1", "alpha2", "alpha_d", "u_max"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
+
+    def fixed_gain(self) -> "LearningSettings":
+        """The same settings with learning off (alpha = 0): the baseline controller."""
+        return replace(self, alpha1=0.0, alpha2=0.0, alpha_d=0.0)
+
+
+@dataclass
+class LearningState:
+    """What the controller learns: the gains k1, k2 and the disturbance estimate d_hat (N,)."""
+
+    k1: float = 1.0
+    k2: float = 1.0
+    d_hat: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    def copy(self) -> "LearningState":
+        return LearningState(self.k1, self.k2, self.d_hat.copy())
+
+
+def stability_condition(k1: float, k2: float, settings: LearningSettings) -> bool:
+    """Paper eq. (30): (k2 + a_d)(k1 + a_d k2d) > k1d a_d. Necessary, not sufficient."""
+    a_d = settings.alpha_d
+    return (k2 + a_d) * (k1 + a_d * settings.k2d) > settings.k1d * a_d
+
+
+def target_error(z1: np.ndarray, z2: np.ndarray, z2_dot: np.ndarray, settings: LearningSettings) -> np.ndarray:
+    """c = z2' + k2d z2 + k1d z1, shape (N,)."""
+    return z2_dot + settings.k2d * z2 + settings.k1d * z1
+
+
+def cost(c: np.ndarray) -> float:
+    """C = c^T c / 2."""
+    return 0.5 * float(c @ c)
+
+
+def cost_gradient(c: np.ndarray, z1: np.ndarray, z2: np.ndarray) -> tuple[float, float, np.ndarray]:
+    """(dC/dk1, dC/dk2, dC/dd_hat) with dc/dk_i = -z_i and dc/dd_hat = -I (spec §5)."""
+    return -float(c @ z1), -float(c @ z2), -c
+
+
+def learning_update(
+    state: LearningState, c: np.ndarray, z1: np.ndarray, z2: np.ndarray, h: float, settings: LearningSettings
+) -> LearningState:
+    """One explicit-Euler step of gradient descent over h: theta <- theta - h alpha dC/dtheta."""
+    g1, g2, gd = cost_gradient(c, z1, z2)
+    return LearningState(
+        k1=state.k1 - h * settings.alpha1 * g1,
+        k2=state.k2 - h * settings.alpha2 * g2,
+        d_hat=state.d_hat - h * settings.alpha_d * gd,
+    )
+
+
+def control_law(model: NominalModel, state: LearningState, z1: np.ndarray, z2: np.ndarray, u_max: float = 0.0) -> np.ndarray:
+    """u = g_hat^-1 (-f_hat(z) - k1 z1 - k2 z2 - d_hat), clipped to |u_k| <= u_max if u_max > 0; shape (K,)."""
+    u = model.input_inverse @ (-model.drift(z1, z2) - state.k1 * z1 - state.k2 * z2 - state.d_hat)
+    return np.clip(u, -u_max, u_max) if u_max > 0 else u
+
+
+class LearningController:
+    """The sampled controller: call :meth:`sample` once per communication point.
+
+    Args:
+        model: the nominal model.
+        settings: target gains and learning rates (validated).
+        k1_start, k2_start: initial gains; d_hat_start: initial d_hat, shape (N,) (default 0).
+    """
+
+    def __init__(self, model: NominalModel, settings: LearningSettings = LearningSettings(),
+                 k1_start: float = 1.0, k2_start: float = 1.0, d_hat_start=None):
+        settings.validate()
+        n = model.stiffness.shape[0]
+        for name, value in (("k1_start", k1_start), ("k2_start", k2_start)):
+            if not math.isfinite(value):
+                raise ValueError(f"{name} must be finite, got {value!r}")
+        d_hat = np.zeros(n) if d_hat_start is None else np.array(d_hat_start, dtype=float).reshape(-1)
+        if d_hat.shape != (n,) or not np.all(np.isfinite(d_hat)):
+            raise ValueError(f"d_hat_start must be {n} finite values, got {d_hat.tolist()}")
+        self.model = model
+        self.settings = settings
+        self.learning = LearningState(float(k1_start), float(k2_start), d_hat)
+        self.samples = 0
+        self.last_time = math.nan
+        self.last_z2 = np.zeros(n)
+        self.last_cost = 0.0
+        self.command = np.zeros(model.input_matrix.shape[1])
+
+    @property
+    def stability_condition_met(self) -> bool:
+        return stability_condition(self.learning.k1, self.learning.k2, self.settings)
+
+    def preview(self, z1: np.ndarray, z2: np.ndarray) -> np.ndarray:
+        """The command for the current gains without taking a sample (for initial outputs)."""
+        return control_law(self.model, self.learning, z1, z2, self.settings.u_max)
+
+    def sample(self, t: float, z1: np.ndarray, z2: np.ndarray) -> np.ndarray:
+        """Take sample n at time t from the modal state (z1, z2) = (eta, eta_dot): update
+        the learning state (n >= 1), then return and hold u_n, shape (K,)."""
+        if self.samples > 0:
+            h = t - self.last_time
+            if not h > 0:
+                raise ValueError(f"sample at t = {t!r} is not after the previous one at t = {self.last_time!r}")
+            z2_dot = (z2 - self.last_z2) / h  # backward difference: z2' is not measured
+            c = target_error(z1, z2, z2_dot, self.settings)
+            self.last_cost = cost(c)
+            self.learning = learning_update(self.learning, c, z1, z2, h, self.settings)
+        self.command = control_law(self.model, self.learning, z1, z2, self.settings.u_max)
+        self.last_time, self.last_z2 = float(t), np.array(z2, dtype=float)
+        self.samples += 1
+        return self.command
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        """Everything that determines the future, as numpy arrays (copies)."""
+        return {
+            "k1": np.array(self.learning.k1), "k2": np.array(self.learning.k2),
+            "d_hat": self.learning.d_hat.copy(), "samples": np.array(self.samples),
+            "last_time": np.array(self.last_time), "last_z2": self.last_z2.copy(),
+            "last_cost": np.array(self.last_cost), "command": self.command.copy(),
+        }
+
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
+        self.learning = LearningState(float(state["k1"]), float(state["k2"]), np.array(state["d_hat"], dtype=float))
+        self.samples = int(state["samples"])
+        self.last_time = float(state["last_time"])
+        self.last_z2 = np.array(state["last_z2"], dtype=float)
+        self.last_cost = float(state["last_cost"])
+        self.command = np.array(state["command"], dtype=float)

@@ -1,0 +1,130 @@
+"""The learning-enabled controller as a library: gradient, closed loop, estimation."""
+import numpy as np
+import pytest
+
+from controller import (
+    LearningController,
+    LearningSettings,
+    LearningState,
+    control_law,
+    cost,
+    cost_gradient,
+    learning_update,
+    modal_estimator,
+    nominal_model,
+    stability_condition,
+    target_error,
+)
+from orchestration.metrics import settling_time
+from orchestration.monolithic import closed_loop
+from plant import DuctSimulation, default_initial_eta, duct_parameters, modal_acceleration, plant_model
+
+SETTINGS = LearningSettings()
+
+
+def closed_loop_cost(params, state, z1, z2, d):
+    """C after one instant of the true closed loop: the plant's own acceleration under
+    the command the law gives for ``state`` (exact nominal model, expanded plant)."""
+    u = control_law(nominal_model(params), state, z1, z2)
+    model = plant_model(params)
+    z2_dot = modal_acceleration(model, z1, z2, 0.0, model.input_matrix @ u + d)
+    return cost(target_error(z1, z2, z2_dot, SETTINGS))
+
+
+def test_updates_follow_the_negative_finite_difference_gradient():
+    params = duct_parameters(2, heat_release="expanded")
+    rng = np.random.default_rng(4)
+    z1, z2, d = rng.standard_normal(2), rng.standard_normal(2), rng.standard_normal(2)
+    state = LearningState(0.7, 1.3, np.array([0.2, -0.1]))
+    eps = 1e-6
+
+    def perturbed(k1=0.0, k2=0.0, dd=np.zeros(2)):
+        return closed_loop_cost(params, LearningState(state.k1 + k1, state.k2 + k2, state.d_hat + dd), z1, z2, d)
+
+    fd = [(perturbed(k1=eps) - perturbed(k1=-eps)) / (2 * eps), (perturbed(k2=eps) - perturbed(k2=-eps)) / (2 * eps)]
+    fd_d = [(perturbed(dd=eps * e) - perturbed(dd=-eps * e)) / (2 * eps) for e in np.eye(2)]
+
+    u = control_law(nominal_model(params), state, z1, z2)
+    model = plant_model(params)
+    c = target_error(z1, z2, modal_acceleration(model, z1, z2, 0.0, model.input_matrix @ u + d), SETTINGS)
+    g1, g2, gd = cost_gradient(c, z1, z2)
+    np.testing.assert_allclose([g1, g2, *gd], [*fd, *fd_d], rtol=1e-6)
+
+    h = 0.01
+    new = learning_update(state, c, z1, z2, h, SETTINGS)
+    np.testing.assert_allclose(
+        [new.k1 - state.k1, new.k2 - state.k2, *(new.d_hat - state.d_hat)],
+        [-h * SETTINGS.alpha1 * fd[0], -h * SETTINGS.alpha2 * fd[1], *(-h * SETTINGS.alpha_d * np.array(fd_d))],
+        rtol=1e-6,
+    )
+    # a small step along the update lowers the closed-loop cost
+    assert closed_loop_cost(params, new, z1, z2, d) < closed_loop_cost(params, state, z1, z2, d)
+
+
+def test_nominal_model_with_s_1_is_the_plants_expanded_model():
+    params = duct_parameters(3, heat_release="expanded")
+    model, nominal = plant_model(params), nominal_model(params, 1.0)
+    rng = np.random.default_rng(5)
+    z1, z2, u = rng.standard_normal(3), rng.standard_normal(3), rng.standard_normal(3)
+    np.testing.assert_allclose(nominal.drift(z1, z2) + nominal.input_matrix @ u,
+                               modal_acceleration(model, z1, z2, 0.0, model.input_matrix @ u), rtol=1e-12)
+
+
+def test_modal_reconstruction_is_exact_without_noise():
+    params = duct_parameters(3, heat_release="kings_law")
+    sim = DuctSimulation(params, default_initial_eta(3), [0.3, -0.2, 0.1])
+    sim.step(0.37, np.zeros(3))
+    eta, eta_dot = modal_estimator(params.x_sensor, 3).estimate(*sim.measure())
+    np.testing.assert_allclose(eta, sim.eta, atol=1e-12)
+    np.testing.assert_allclose(eta_dot, sim.eta_dot, atol=1e-12)
+
+
+def test_controller_refuses_fewer_actuators_than_modes_and_singular_models():
+    with pytest.raises(ValueError, match="K >= N"):
+        nominal_model(duct_parameters(3, n_actuators=2))
+    with pytest.raises(ValueError, match="alpha1"):
+        LearningController(nominal_model(duct_parameters(2)), LearningSettings(alpha1=-1.0))
+    with pytest.raises(ValueError, match="mass_scale"):
+        nominal_model(duct_parameters(2), mass_scale=0.0)
+
+
+def test_stability_condition():
+    assert stability_condition(1.0, 1.0, SETTINGS)  # (1 + 1.5)(1 + 2.25) = 8.125 > 1.65
+    assert not stability_condition(-2.0, -1.0, SETTINGS)
+
+
+def run_case(n, variant, settings=SETTINGS, k=None, h=0.01):
+    params = duct_parameters(n, n_actuators=k, heat_release=variant)
+    plant = DuctSimulation(params, default_initial_eta(n))
+    ctl = LearningController(nominal_model(params), settings)
+    return closed_loop(plant, ctl, h, 50.0)
+
+
+@pytest.mark.parametrize("case, n", [("case1", 2), ("case4", 3)])
+def test_learning_controller_suppresses_the_oscillation(case, n):
+    learning = run_case(n, "expanded")
+    fixed = run_case(n, "expanded", SETTINGS.fixed_gain())
+    t = learning.time
+    t_learn = settling_time(t, learning.eta_norm, 1e-3)
+    t_fixed = settling_time(t, fixed.eta_norm, 1e-3)
+    print(f"{case}: 0.1 % settling: learning {t_learn:.2f}, fixed gain {t_fixed:.2f}; "
+          f"k1 = {learning.k1[-1]:.4f}, k2 = {learning.k2[-1]:.4f}")
+    assert t_learn < 50 and t_fixed < 50
+    assert t_learn < t_fixed  # learning the gains speeds the decay (paper's claim, nominal model)
+    last10 = t >= 40
+    assert np.ptp(learning.k1[last10]) < 1e-3 and np.ptp(learning.k2[last10]) < 1e-3  # the gains converge
+    assert np.all(fixed.k1 == 1.0)
+
+
+def test_learning_survives_the_nonlinear_plant_where_fixed_gain_fails():
+    learning = run_case(2, "kings_law")
+    assert settling_time(learning.time, learning.eta_norm, 1e-3) < 50
+    with np.errstate(all="ignore"):
+        fixed = run_case(2, "kings_law", SETTINGS.fixed_gain())
+    assert not fixed.eta_norm[-1] < fixed.eta_norm[0]
+
+
+def test_more_actuators_than_modes_use_the_pseudo_inverse():
+    result = run_case(2, "expanded", k=3)
+    assert settling_time(result.time, result.eta_norm, 1e-3) < 50
+    assert result.actuator.shape[1] == 3
