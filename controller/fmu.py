@@ -10,8 +10,6 @@ The actuator outputs depend directly on the sensor inputs (declared in ModelStru
 N, K and S are fixed at build time (``resources/rijke_build.json``); the nominal model's
 physical parameters and positions carry the plant's names, so one value can feed both.
 """
-import math
-from dataclasses import fields
 
 import numpy as np
 
@@ -19,9 +17,9 @@ import numpy as np
 from fmi_adapter.slave import GuardedSlave as Fmi2Slave
 from fmi_adapter.slave import SlaveError, read_build_config
 from controller.estimation import modal_estimator
+from controller.learning import CONTROLLER_VALUE_NAMES, LearningSettings, learning_controller_from_values
 from controller.learning import LearningController as SampledController
-from controller.learning import LearningSettings, nominal_model
-from plant.parameters import CONSTANT_DESCRIPTIONS, PhysicalConstants, duct_parameters
+from plant.parameters import CONSTANT_DESCRIPTIONS, duct_parameters
 
 FEEDBACK_MODES = ("sensors", "modal")
 BAD_INPUT_POLICIES = ("error", "hold")
@@ -52,15 +50,15 @@ class LearningController(Fmi2Slave):
         for name, text in CONSTANT_DESCRIPTIONS.items():
             setattr(self, name, float(getattr(defaults.constants, name)))
             self.add_scalar(name, "real", "parameter", f"Nominal model: {text}")
-        self.x_f = defaults.x_heater
+        self.x_f = defaults.x_f
         self.add_scalar("x_f", "real", "parameter", "Nominal model: heater position x_f in (0, 1) [-]")
         self.tau = defaults.tau
         self.add_scalar("tau", "real", "parameter", "Nominal model: heat-release time delay tau >= 0 [-]")
-        self.zeta = np.array(defaults.damping)
+        self.zeta = np.array(defaults.zeta)
         self.add_array("zeta", n, "parameter", lambda j: f"Nominal model: damping coefficient of mode {j} [-]")
         self.x_actuator = np.array(defaults.x_actuator)
         self.add_array("x_actuator", k, "parameter", lambda i: f"Position of actuator {i} in (0, 1) [-]")
-        self.alpha_actuator = np.array(defaults.actuator_area)
+        self.alpha_actuator = np.array(defaults.alpha_actuator)
         self.add_array("alpha_actuator", k, "parameter", lambda i: f"Area ratio alpha of actuator {i} (> 0) [-]")
         self.x_sensor = np.array(defaults.x_sensor)
         self.add_array("x_sensor", s, "parameter", lambda i: f"Position of sensor {i} in (0, 1) [-]")
@@ -125,20 +123,9 @@ class LearningController(Fmi2Slave):
         for name, allowed in (("feedback", FEEDBACK_MODES), ("on_bad_input", BAD_INPUT_POLICIES)):
             if getattr(self, name) not in allowed:
                 raise SlaveError(f"{name} must be one of {', '.join(allowed)}; got {getattr(self, name)!r}")
-        constants = PhysicalConstants(**{f.name: float(getattr(self, f.name)) for f in fields(PhysicalConstants)})
-        params = duct_parameters(
-            self.n_modes, self.n_actuators, self.n_sensors,
-            x_heater=float(self.x_f), tau=float(self.tau), damping=self.zeta,
-            x_actuator=self.x_actuator, actuator_area=self.alpha_actuator, x_sensor=self.x_sensor,
-            heat_release="expanded", constants=constants,
-        )
-        if not (math.isfinite(self.mass_scale) and self.mass_scale > 0):
-            raise SlaveError(f"mass_scale must be finite and > 0, got {self.mass_scale!r}")
-        settings = LearningSettings(float(self.k1d), float(self.k2d), float(self.alpha1),
-                                    float(self.alpha2), float(self.alpha_d), float(self.u_max))
-        self.controller = SampledController(nominal_model(params, float(self.mass_scale)), settings,
-                                            float(self.k1_start), float(self.k2_start), self.d_hat_start)
-        self.estimator = modal_estimator(params.x_sensor, self.n_modes)
+        values = {name: getattr(self, name) for name in CONTROLLER_VALUE_NAMES}
+        self.controller = learning_controller_from_values(self.n_modes, self.n_actuators, self.n_sensors, values)
+        self.estimator = modal_estimator(self.x_sensor, self.n_modes)
         self.stability_condition_met = self.controller.stability_condition_met
         if self.stability_condition_met:
             self.log("stability condition (30) holds for the initial gains")

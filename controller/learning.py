@@ -18,12 +18,13 @@ computes u_0.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
+from typing import Any, Mapping
 
 import numpy as np
 
 from plant.modes import modal_matrices
-from plant.parameters import DuctParameters
+from plant.parameters import DUCT_VALUE_NAMES, DuctParameters, duct_parameters_from_values
 
 
 @dataclass(frozen=True)
@@ -224,3 +225,30 @@ class LearningController:
         self.last_z2 = np.array(state["last_z2"], dtype=float)
         self.last_cost = float(state["last_cost"])
         self.command = np.array(state["command"], dtype=float)
+
+
+CONTROLLER_VALUE_NAMES = (
+    *(n for n in DUCT_VALUE_NAMES if n != "heat_release"),
+    "mass_scale", *(f.name for f in fields(LearningSettings)), "k1_start", "k2_start", "d_hat_start",
+)
+"""The names (as the controller FMU names its parameters) that
+:func:`learning_controller_from_values` takes."""
+
+
+def learning_controller_from_values(
+    n_modes: int, n_actuators: int, n_sensors: int, values: Mapping[str, Any]
+) -> LearningController:
+    """A LearningController from values named as the controller FMU's parameters; missing
+    names keep the spec defaults. The nominal model is the expanded one (spec §5)."""
+    unknown = sorted(set(values) - set(CONTROLLER_VALUE_NAMES))
+    if unknown:
+        raise ValueError(f"unknown controller parameter(s) {', '.join(unknown)}")
+    duct = duct_parameters_from_values(
+        n_modes, n_actuators, n_sensors,
+        {k: v for k, v in values.items() if k in DUCT_VALUE_NAMES} | {"heat_release": "expanded"},
+    )
+    settings = LearningSettings(**{f.name: float(values[f.name]) for f in fields(LearningSettings) if f.name in values})
+    return LearningController(
+        nominal_model(duct, float(values.get("mass_scale", 1.0))), settings,
+        float(values.get("k1_start", 1.0)), float(values.get("k2_start", 1.0)), values.get("d_hat_start"),
+    )

@@ -14,13 +14,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any, Mapping
 
 import numpy as np
 
 from .delay import DelayHistory
 from .heat_release import heat_release, uses_true_delay
 from .modes import acoustic_energy, mode_numbers, modal_matrices
-from .parameters import DuctParameters, validate
+from .parameters import DUCT_VALUE_NAMES, DuctParameters, default_initial_eta, duct_parameters_from_values, validate
 from .sensors import sensor_matrices, sensor_noise
 
 DEFAULT_MAX_STEP = 0.005
@@ -58,7 +59,7 @@ def plant_model(p: DuctParameters) -> PlantModel:
     velocity, pressure = sensor_matrices(p.x_sensor, p.n_modes)
     return PlantModel(
         params=p,
-        zeta=np.asarray(p.damping, dtype=float),
+        zeta=np.asarray(p.zeta, dtype=float),
         omega_sq=w**2,
         heat_forcing=-2.0 * (p.constants.gamma - 1.0) * w * mats.phi_f,
         psi_f=mats.psi_f,
@@ -95,6 +96,8 @@ class DuctSimulation:
         eta_start, eta_dot_start: initial modal state, shape (N,) each.
         start_time: t0.
         max_step: the longest internal RK4 step (> 0).
+        noise_std, noise_seed: Gaussian noise on every sensor reading (std >= 0; 0 = off);
+            the noise of a reading is a function of (seed, number of steps taken).
     """
 
     def __init__(
@@ -104,9 +107,15 @@ class DuctSimulation:
         eta_dot_start=None,
         start_time: float = 0.0,
         max_step: float = DEFAULT_MAX_STEP,
+        noise_std: float = 0.0,
+        noise_seed: int = 0,
     ):
         if not (math.isfinite(max_step) and max_step > 0):
             raise ValueError(f"max_internal_step must be finite and > 0, got {max_step!r}")
+        if not (math.isfinite(noise_std) and noise_std >= 0):
+            raise ValueError(f"noise_std must be finite and >= 0, got {noise_std!r}")
+        self.noise_std, self.noise_seed = float(noise_std), int(noise_seed)
+        self.steps = 0
         self.model = plant_model(params)
         n = params.n_modes
         self.max_step = float(max_step)
@@ -166,6 +175,7 @@ class DuctSimulation:
                 if self.history is not None:
                     self.history.append(self.time, *self._heater_velocity())
                     self.history.discard_before(self.time - self.params.tau)
+        self.steps += 1
 
     def _delayed(self, t: float) -> float:
         if self.history is None:
@@ -202,9 +212,9 @@ class DuctSimulation:
         """p at the sensors, noise-free, shape (S,)."""
         return self.model.pressure_matrix @ self.eta_dot
 
-    def measure(self, noise_std: float = 0.0, seed: int = 0, sample: int = 0) -> tuple[np.ndarray, np.ndarray]:
-        """(pressure, velocity) at the sensors with optional Gaussian noise, each shape (S,)."""
-        noise_p, noise_v = sensor_noise(seed, sample, self.params.n_sensors, noise_std)
+    def measure(self) -> tuple[np.ndarray, np.ndarray]:
+        """(pressure, velocity) at the sensors with the configured noise, each shape (S,)."""
+        noise_p, noise_v = sensor_noise(self.noise_seed, self.steps, self.params.n_sensors, self.noise_std)
         return self.pressures() + noise_p, self.velocities() + noise_v
 
     def acoustic_energy(self) -> float:
@@ -214,7 +224,8 @@ class DuctSimulation:
 
     def get_state(self) -> dict[str, np.ndarray]:
         """Everything that determines the future: a dict of numpy arrays (copies)."""
-        state = {"time": np.array(self.time), "eta": self.eta.copy(), "eta_dot": self.eta_dot.copy()}
+        state = {"time": np.array(self.time), "steps": np.array(self.steps),
+                 "eta": self.eta.copy(), "eta_dot": self.eta_dot.copy()}
         if self.history is not None:
             state.update({f"history_{k}": v for k, v in self.history.to_arrays().items()})
         return state
@@ -222,9 +233,33 @@ class DuctSimulation:
     def set_state(self, state: dict[str, np.ndarray]) -> None:
         """Restore a state from :meth:`get_state`, bit for bit."""
         self.time = float(state["time"])
+        self.steps = int(state["steps"])
         self.eta = np.array(state["eta"], dtype=float)
         self.eta_dot = np.array(state["eta_dot"], dtype=float)
         if self.history is not None:
             self.history = DelayHistory.from_arrays(
                 {k: state[f"history_{k}"] for k in ("t", "v", "dv", "start_time")}
             )
+
+
+SIMULATION_VALUE_NAMES = DUCT_VALUE_NAMES + ("eta_start", "eta_dot_start", "max_internal_step", "noise_std", "noise_seed")
+"""The names (as the plant FMU names its parameters) that :func:`duct_simulation_from_values` takes."""
+
+
+def duct_simulation_from_values(
+    n_modes: int, n_actuators: int, n_sensors: int, values: Mapping[str, Any], start_time: float = 0.0
+) -> DuctSimulation:
+    """A DuctSimulation from values named as the plant FMU's parameters; missing names
+    keep their defaults (eta_start = spec §6, eta_dot_start = 0)."""
+    values = dict(values)
+    options = {k: values.pop(k) for k in SIMULATION_VALUE_NAMES[len(DUCT_VALUE_NAMES):] if k in values}
+    params = duct_parameters_from_values(n_modes, n_actuators, n_sensors, values)
+    return DuctSimulation(
+        params,
+        options.get("eta_start", default_initial_eta(n_modes)),
+        options.get("eta_dot_start"),
+        start_time,
+        float(options.get("max_internal_step", DEFAULT_MAX_STEP)),
+        float(options.get("noise_std", 0.0)),
+        int(options.get("noise_seed", 0)),
+    )

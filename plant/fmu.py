@@ -8,16 +8,13 @@ back; the physics lives in the plant package. N, K and S are fixed when the FMU 
 Imports are absolute (``from plant...``): the builder ships these packages under a name
 unique to their source, so FMUs built from different sources never collide.
 """
-import math
-from dataclasses import fields
-
 import numpy as np
 
 # pythonfmu's loader finds the model class by the literal text "class X(Fmi2Slave):".
 from fmi_adapter.slave import GuardedSlave as Fmi2Slave
 from fmi_adapter.slave import SlaveError, read_build_config
-from plant.dynamics import DEFAULT_MAX_STEP, DuctSimulation
-from plant.parameters import CONSTANT_DESCRIPTIONS, PhysicalConstants, default_initial_eta, duct_parameters
+from plant.dynamics import DEFAULT_MAX_STEP, SIMULATION_VALUE_NAMES, DuctSimulation, duct_simulation_from_values
+from plant.parameters import CONSTANT_DESCRIPTIONS, default_initial_eta, duct_parameters
 
 class RijkePlant(Fmi2Slave):
     """Rijke duct: N acoustic modes, a hot wire with King's-law heat release and delay,
@@ -37,23 +34,22 @@ class RijkePlant(Fmi2Slave):
         defaults = duct_parameters(n, k, s)
         self.simulation: DuctSimulation | None = None
         self.start_time = 0.0
-        self.sample = 0
 
         for name, text in CONSTANT_DESCRIPTIONS.items():
             setattr(self, name, float(getattr(defaults.constants, name)))
             self.add_scalar(name, "real", "parameter", text)
-        self.x_f = defaults.x_heater
+        self.x_f = defaults.x_f
         self.add_scalar("x_f", "real", "parameter", "Heater position x_f in (0, 1) [-]")
         self.tau = defaults.tau
         self.add_scalar("tau", "real", "parameter", "Heat-release time delay tau >= 0, in units of L0/c0 [-]")
         self.heat_release = "kings_law"
         self.add_scalar("heat_release", "string", "parameter",
                         "Heat-release model: expanded (paper eq. 11), linear_delay or kings_law")
-        self.zeta = np.array(defaults.damping)
+        self.zeta = np.array(defaults.zeta)
         self.add_array("zeta", n, "parameter", lambda j: f"Damping coefficient of mode {j} (>= 0) [-]")
         self.x_actuator = np.array(defaults.x_actuator)
         self.add_array("x_actuator", k, "parameter", lambda i: f"Position of actuator {i} in (0, 1) [-]")
-        self.alpha_actuator = np.array(defaults.actuator_area)
+        self.alpha_actuator = np.array(defaults.alpha_actuator)
         self.add_array("alpha_actuator", k, "parameter", lambda i: f"Area ratio alpha of actuator {i} (> 0) [-]")
         self.x_sensor = np.array(defaults.x_sensor)
         self.add_array("x_sensor", s, "parameter", lambda i: f"Position of sensor {i} in (0, 1) [-]")
@@ -97,19 +93,11 @@ class RijkePlant(Fmi2Slave):
         self.start_time = float(start_time)
 
     def initialize(self) -> None:
-        constants = PhysicalConstants(**{f.name: float(getattr(self, f.name)) for f in fields(PhysicalConstants)})
-        params = duct_parameters(
-            self.n_modes, self.n_actuators, self.n_sensors,
-            x_heater=float(self.x_f), tau=float(self.tau), damping=self.zeta,
-            x_actuator=self.x_actuator, actuator_area=self.alpha_actuator, x_sensor=self.x_sensor,
-            heat_release=str(self.heat_release), constants=constants,
+        values = {name: getattr(self, name) for name in SIMULATION_VALUE_NAMES}
+        self.simulation = duct_simulation_from_values(
+            self.n_modes, self.n_actuators, self.n_sensors, values, self.start_time
         )
-        if not (math.isfinite(self.noise_std) and self.noise_std >= 0):
-            raise SlaveError(f"noise_std must be finite and >= 0, got {self.noise_std!r}")
-        self.kings_constant = params.kings_constant
-        self.simulation = DuctSimulation(params, self.eta_start, self.eta_dot_start,
-                                         self.start_time, float(self.max_internal_step))
-        self.sample = 0
+        self.kings_constant = self.simulation.params.kings_constant
         self._update_outputs()
 
     def advance(self, current_time: float, step_size: float) -> None:
@@ -117,21 +105,17 @@ class RijkePlant(Fmi2Slave):
         if abs(current_time - sim.time) > 1e-9 * max(1.0, abs(sim.time)):
             raise SlaveError(f"doStep from t = {current_time!r}, but the plant is at t = {sim.time!r}")
         sim.step(step_size, self.actuator, self.disturbance)
-        self.sample += 1
         self._update_outputs()
 
     def _update_outputs(self) -> None:
         sim = self.simulation
-        self.pressure, self.velocity = sim.measure(float(self.noise_std), int(self.noise_seed), self.sample)
+        self.pressure, self.velocity = sim.measure()
         self.eta, self.eta_dot = sim.eta.copy(), sim.eta_dot.copy()
         self.acoustic_energy = sim.acoustic_energy()
 
     def internal_state(self) -> dict:
-        if self.simulation is None:
-            return {}
-        return {**self.simulation.get_state(), "sample": np.array(self.sample)}
+        return {} if self.simulation is None else self.simulation.get_state()
 
     def restore_internal_state(self, state: dict) -> None:
         self.simulation.set_state(state)
-        self.sample = int(state["sample"])
         self._update_outputs()

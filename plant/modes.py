@@ -41,10 +41,10 @@ def actuator_matrix(x_actuator, n_modes: int) -> np.ndarray:
     return np.sin(np.outer(mode_numbers(n_modes), np.atleast_1d(x_actuator)))
 
 
-def heat_coupling(x_heater: float, n_modes: int) -> tuple[np.ndarray, np.ndarray]:
+def heat_coupling(x_f: float, n_modes: int) -> tuple[np.ndarray, np.ndarray]:
     """(phi_f, psi_f) = (sin(j pi x_f), cos(j pi x_f)), each shape (N,)."""
     w = mode_numbers(n_modes)
-    return np.sin(w * x_heater), np.cos(w * x_heater)
+    return np.sin(w * x_f), np.cos(w * x_f)
 
 
 @dataclass(frozen=True)
@@ -104,12 +104,12 @@ def modal_matrices(p: DuctParameters, mass_scale: float = 1.0) -> ModalMatrices:
     n = p.n_modes
     w = mode_numbers(n)
     a = heat_release_gain(p)
-    phi_f, psi_f = heat_coupling(p.x_heater, n)
+    phi_f, psi_f = heat_coupling(p.x_f, n)
     coupling = np.outer(phi_f, psi_f)
     m = np.diag(mass_scale / w)
-    d_d = m @ np.diag(p.damping)
+    d_d = m @ np.diag(p.zeta)
     w_mat = m @ np.diag(w**2)
-    b = -2.0 * p.constants.gamma * actuator_matrix(p.x_actuator, n) * np.asarray(p.actuator_area)
+    b = -2.0 * p.constants.gamma * actuator_matrix(p.x_actuator, n) * np.asarray(p.alpha_actuator)
     return ModalMatrices(
         M=m,
         C=d_d - a * p.tau * coupling,

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -138,22 +139,22 @@ class DuctParameters:
 
     Attributes:
         n_modes: number of Galerkin modes N >= 1
-        x_heater: heater position x_f in (0, 1)
+        x_f: heater position x_f in (0, 1)
         tau: heat-release time delay (>= 0), in units of L0/c0
-        damping: zeta_j, shape (N,), each >= 0
+        zeta: damping coefficients zeta_j, shape (N,), each >= 0
         x_actuator: actuator positions in (0, 1), shape (K,)
-        actuator_area: area ratios alpha_k, shape (K,)
+        alpha_actuator: area ratios alpha_k, shape (K,)
         x_sensor: sensor positions in (0, 1), shape (S,), S >= N
         heat_release: one of HEAT_RELEASE_VARIANTS
         constants: the dimensional constants (King's constant is derived from them)
     """
 
     n_modes: int = 2
-    x_heater: float = 0.7
+    x_f: float = 0.7
     tau: float = field(default_factory=lambda: default_time_delay(PhysicalConstants()))
-    damping: tuple[float, ...] = ()
+    zeta: tuple[float, ...] = ()
     x_actuator: tuple[float, ...] = ()
-    actuator_area: tuple[float, ...] = ()
+    alpha_actuator: tuple[float, ...] = ()
     x_sensor: tuple[float, ...] = ()
     heat_release: str = "kings_law"
     constants: PhysicalConstants = field(default_factory=PhysicalConstants)
@@ -195,20 +196,42 @@ def duct_parameters(
         raise ValueError(f"n_sensors must be an integer >= 1, got {n_sensors!r}")
     values = dict(
         n_modes=int(n_modes),
-        damping=tuple(damping_coefficients(n_modes)),
+        zeta=tuple(damping_coefficients(n_modes)),
         x_actuator=default_actuator_positions(k),
-        actuator_area=(DEFAULT_ACTUATOR_AREA,) * k,
+        alpha_actuator=(DEFAULT_ACTUATOR_AREA,) * k,
         x_sensor=default_sensor_positions(n_sensors, n_modes),
     )
     values.update(overrides)
-    for name in ("damping", "x_actuator", "actuator_area", "x_sensor"):
+    for name in ("zeta", "x_actuator", "alpha_actuator", "x_sensor"):
         values[name] = tuple(float(v) for v in np.atleast_1d(values[name]))
-    for name in ("x_heater", "tau"):
+    for name in ("x_f", "tau"):
         if name in values:
             values[name] = float(values[name])
     params = DuctParameters(**values)
     validate(params)
     return params
+
+
+DUCT_VALUE_NAMES = (
+    "x_f", "tau", "zeta", "x_actuator", "alpha_actuator", "x_sensor", "heat_release", *CONSTANT_DESCRIPTIONS,
+)
+"""The names (as the FMUs name their parameters) that :func:`duct_parameters_from_values` takes."""
+
+
+def duct_parameters_from_values(
+    n_modes: int, n_actuators: int, n_sensors: int, values: Mapping[str, Any]
+) -> DuctParameters:
+    """DuctParameters from values named as the FMU parameters are (``x_f``, ``zeta``,
+    ``rho0``, ...; arrays as sequences). Missing names keep the spec defaults; an
+    unknown name raises ValueError. The result is validated."""
+    unknown = sorted(set(values) - set(DUCT_VALUE_NAMES))
+    if unknown:
+        raise ValueError(f"unknown duct parameter(s) {', '.join(unknown)}; known: {', '.join(DUCT_VALUE_NAMES)}")
+    constants = replace(PhysicalConstants(), **{k: float(v) for k, v in values.items() if k in CONSTANT_DESCRIPTIONS})
+    others = {k: v for k, v in values.items() if k not in CONSTANT_DESCRIPTIONS}
+    if "heat_release" in others:
+        others["heat_release"] = str(others["heat_release"])
+    return duct_parameters(n_modes, n_actuators, n_sensors, constants=constants, **others)
 
 
 def _check_open_unit_interval(name: str, values) -> None:
@@ -221,7 +244,7 @@ def _check_open_unit_interval(name: str, values) -> None:
 def validate(p: DuctParameters) -> None:
     """Raise ValueError naming the first parameter outside its allowed range.
 
-    Checks N >= 1; x_f and every position in (0, 1); tau >= 0; damping >= 0 with N
+    Checks N >= 1; x_f and every position in (0, 1); tau >= 0; zeta >= 0 with N
     entries; actuator areas > 0; S >= N; a heat-release variant from
     HEAT_RELEASE_VARIANTS; an actuator matrix sin(j pi x_ak) of full rank min(N, K);
     sensor matrices of full column rank N (so the modes can be reconstructed).
@@ -236,22 +259,22 @@ def validate(p: DuctParameters) -> None:
         raise ValueError(
             f"heat_release must be one of {', '.join(HEAT_RELEASE_VARIANTS)}; got {p.heat_release!r}"
         )
-    _check_open_unit_interval("x_f", p.x_heater)
+    _check_open_unit_interval("x_f", p.x_f)
     if not (math.isfinite(p.tau) and p.tau >= 0):
         raise ValueError(f"tau must be finite and >= 0, got {p.tau!r}")
-    if len(p.damping) != p.n_modes:
-        raise ValueError(f"damping must have N = {p.n_modes} entries, got {len(p.damping)}")
-    for j, z in enumerate(p.damping, start=1):
+    if len(p.zeta) != p.n_modes:
+        raise ValueError(f"zeta must have N = {p.n_modes} entries, got {len(p.zeta)}")
+    for j, z in enumerate(p.zeta, start=1):
         if not (math.isfinite(z) and z >= 0):
             raise ValueError(f"zeta[{j}] must be finite and >= 0, got {z!r}")
     if p.n_actuators < 1:
         raise ValueError("x_actuator must give at least one actuator position")
     _check_open_unit_interval("x_actuator", p.x_actuator)
-    if len(p.actuator_area) != p.n_actuators:
+    if len(p.alpha_actuator) != p.n_actuators:
         raise ValueError(
-            f"alpha_actuator must have K = {p.n_actuators} entries, got {len(p.actuator_area)}"
+            f"alpha_actuator must have K = {p.n_actuators} entries, got {len(p.alpha_actuator)}"
         )
-    for k, a in enumerate(p.actuator_area, start=1):
+    for k, a in enumerate(p.alpha_actuator, start=1):
         if not (math.isfinite(a) and a > 0):
             raise ValueError(f"alpha_actuator[{k}] must be finite and > 0, got {a!r}")
     if p.n_sensors < p.n_modes:

@@ -25,30 +25,30 @@ def test_spec_defaults():
     p = duct_parameters(2)
     assert p.x_actuator == (0.25, 0.75)
     assert p.x_sensor == (0.15, 0.35, 0.55, 0.85)
-    assert p.actuator_area == (0.01, 0.01)
-    assert p.x_heater == 0.7
+    assert p.alpha_actuator == (0.01, 0.01)
+    assert p.x_f == 0.7
     assert duct_parameters(3).x_actuator == (0.2, 0.5, 0.8)
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 10, 20])
 def test_any_number_of_modes_gets_valid_defaults(n):
     p = duct_parameters(n, n_sensors=max(4, n + 2))
-    assert p.n_modes == n and p.n_actuators == n and len(p.damping) == n
+    assert p.n_modes == n and p.n_actuators == n and len(p.zeta) == n
 
 
 @pytest.mark.parametrize(
     "overrides, needle",
     [
-        (dict(x_heater=1.2), "x_f"),
-        (dict(x_heater=0.0), "x_f"),
+        (dict(x_f=1.2), "x_f"),
+        (dict(x_f=0.0), "x_f"),
         (dict(x_actuator=(0.25, 1.5)), "x_actuator[2]"),
         (dict(x_sensor=(0.15, -0.1, 0.5, 0.8)), "x_sensor[2]"),
         (dict(tau=-0.1), "tau"),
-        (dict(damping=(0.04, -0.1)), "zeta[2]"),
+        (dict(zeta=(0.04, -0.1)), "zeta[2]"),
         (dict(x_actuator=(0.5, 0.5)), "rank-deficient"),
         (dict(x_sensor=(0.3,)), "S >= N"),
         (dict(heat_release="quadratic"), "heat_release"),
-        (dict(actuator_area=(0.01, 0.0)), "alpha_actuator[2]"),
+        (dict(alpha_actuator=(0.01, 0.0)), "alpha_actuator[2]"),
         (dict(constants=PhysicalConstants(T_w=200.0)), "T_w"),
     ],
 )
