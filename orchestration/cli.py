@@ -55,16 +55,72 @@ def cmd_build(args) -> int:
     return 0
 
 
-def cmd_open_loop(args) -> int:
-    from .open_loop import simulate_open_loop
+def _print_result(result, out_dir: Path) -> None:
+    from .results import summarize
 
-    files = simulate_open_loop(
-        _build_options(args), variant=args.plant_variant, stop_time=args.stop_time,
-        step=args.step, out_dir=Path(args.out),
+    summary = summarize(result)
+    line = f"{result.name}: {result.status}"
+    if "settling_time_0.1pct" in summary:
+        t1, t01 = summary.get("settling_time_1pct"), summary.get("settling_time_0.1pct")
+        fmt = lambda t: "not reached" if t is None else f"{t:.2f}"  # noqa: E731
+        line += f", settles to 1 % at t = {fmt(t1)}, to 0.1 % at t = {fmt(t01)}"
+    if "peak_abs_actuator" in summary:
+        line += f", peak |u| = {summary['peak_abs_actuator']:.4g}"
+    if "final_k1" in summary:
+        line += f", k1 = {summary['final_k1']:.4g}, k2 = {summary['final_k2']:.4g}"
+    print(line)
+    if result.error:
+        print(f"  {result.error}")
+    print(f"  results in {out_dir}/{result.name}.{{csv,json}} and {result.name}_*.png")
+
+
+def _parse_sets(pairs: list[str]) -> dict:
+    from .scenario import parse_value
+
+    sets = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            raise CommandError(f"--set {pair!r}: write component.variable=value")
+        sets[key.strip()] = parse_value(value.strip())
+    return sets
+
+
+def cmd_run(args) -> int:
+    from .run import run
+    from .scenario import load_scenario
+
+    scenario = load_scenario(args.scenario).with_overrides(
+        step=args.step, stop_time=args.stop_time, algorithm=args.algorithm,
+        plant_variant=args.plant_variant, sets=_parse_sets(args.set),
     )
-    for f in files:
-        print(f"wrote {f}")
+    out_dir = Path(args.out) if args.out else Path("results") / scenario.name
+    results = run(scenario, out_dir, mode="monolithic" if args.monolithic else "cosimulation",
+                  fmu_dir=args.fmu_dir, progress=sys.stderr.isatty())
+    for result in results:
+        _print_result(result, out_dir)
+    return 0 if all(r.complete for r in results) else EXIT_FAILED
+
+
+def cmd_list(args) -> int:
+    from .scenario import available_scenarios, load_scenario
+
+    for name in available_scenarios():
+        s = load_scenario(name)
+        runs = f" (runs: {', '.join(r.name for r in s.runs)})" if s.runs else ""
+        print(f"{name:<12} {s.description}{runs}")
     return 0
+
+
+def cmd_paper(args) -> int:
+    from .paper import run_paper
+
+    out_dir = Path(args.out)
+    results, files = run_paper(out_dir, fmu_dir=args.fmu_dir, progress=sys.stderr.isatty())
+    for result in results:
+        _print_result(result, out_dir)
+    print(f"figures: {', '.join(f.name for f in files)}")
+    return 0 if all(r.complete for r in results) else EXIT_FAILED
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -79,13 +135,28 @@ def make_parser() -> argparse.ArgumentParser:
     b.add_argument("--out", default="fmus", help="folder for the FMUs (default fmus/)")
     b.set_defaults(func=cmd_build)
 
-    o = sub.add_parser("open-loop", help="simulate the plant FMU alone with fmpy; write CSV and PNG")
-    _add_build_options(o)
-    o.add_argument("--plant-variant", default="expanded", help="expanded | linear_delay | kings_law")
-    o.add_argument("--stop-time", type=float, default=50.0, help="horizon (default 50)")
-    o.add_argument("--step", type=float, default=0.01, help="communication step (default 0.01)")
-    o.add_argument("--out", default="results/open_loop", help="output folder")
-    o.set_defaults(func=cmd_open_loop)
+    r = sub.add_parser("run", help="co-simulate a scenario; write CSV, JSON and PNG results")
+    r.add_argument("scenario", help="a shipped scenario (see 'list') or a .toml file")
+    r.add_argument("--step", type=float, help="communication step h")
+    r.add_argument("--stop-time", type=float, help="stop time")
+    r.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], help="co-simulation algorithm")
+    r.add_argument("--plant-variant", choices=["expanded", "linear_delay", "kings_law"],
+                   help="heat-release model of the plant")
+    r.add_argument("--set", action="append", default=[], metavar="COMPONENT.NAME=VALUE",
+                   help="set a parameter or start value (repeatable); shared.NAME for a shared value")
+    r.add_argument("--out", help="output folder (default results/<scenario>)")
+    r.add_argument("--monolithic", action="store_true",
+                   help="run the library code in one loop without FMI (the coupling-error reference)")
+    r.add_argument("--fmu-dir", default=None, help="where the FMUs are built (default fmus/)")
+    r.set_defaults(func=cmd_run)
+
+    ls = sub.add_parser("list", help="list the shipped scenarios")
+    ls.set_defaults(func=cmd_list)
+
+    p = sub.add_parser("paper", help="run the paper's open loop and Cases 1-4; write the figure set")
+    p.add_argument("--out", default="results/paper", help="output folder (default results/paper)")
+    p.add_argument("--fmu-dir", default=None, help="where the FMUs are built (default fmus/)")
+    p.set_defaults(func=cmd_paper)
     return parser
 
 
@@ -99,10 +170,18 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, OSError) as exc:
         print(f"rijke-cosim: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("rijke-cosim: interrupted", file=sys.stderr)
+        return 130
     except Exception as exc:  # noqa: BLE001 - one line, never a traceback
         from fmi_adapter.shim import ShimBuildError
-        from .build import BuildError
 
+        from .build import BuildError
+        from .run import RunError
+
+        if isinstance(exc, RunError):
+            print(f"rijke-cosim: error: {exc}", file=sys.stderr)
+            return EXIT_USAGE
         kind = "build failed" if isinstance(exc, (BuildError, ShimBuildError)) else "failed"
         print(f"rijke-cosim: {kind}: {exc}", file=sys.stderr)
         return EXIT_FAILED

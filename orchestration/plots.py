@@ -1,7 +1,9 @@
-"""Result plots (matplotlib, headless): structured arrays with a 'time' field in, PNG out."""
+"""Figures like the paper's (matplotlib, headless): modes, actuator commands, gains and
+disturbance estimates per run, and a comparison of runs."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Callable, Sequence
 
 import matplotlib
 
@@ -10,20 +12,73 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
-def _columns(result: np.ndarray, prefix: str) -> list[str]:
-    return [n for n in result.dtype.names if n.startswith(prefix)]
+def _save(fig, path: Path, atomic: Callable | None) -> Path:
+    def write(target: Path) -> None:
+        fig.savefig(target, dpi=120, format="png")
+
+    if atomic is None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write(path)
+    else:
+        atomic(path, write)
+    plt.close(fig)
+    return path
 
 
-def plot_modes(result: np.ndarray, path: Path, title: str, prefix: str = "eta[") -> Path:
-    """eta_j(t) for every mode column whose name starts with ``prefix``; one PNG."""
-    fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
-    for name in _columns(result, prefix):
-        ax.plot(result["time"], result[name], label=name, lw=1.0)
+def _lines(ax, t, columns: dict[str, np.ndarray], ylabel: str, title: str) -> None:
+    for label, values in columns.items():
+        ax.plot(t, values, label=label, lw=1.0)
     ax.set_xlabel("time t [-]")
-    ax.set_ylabel("modal amplitude [-]")
+    ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="best")
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return Path(path)
+    if columns:
+        ax.legend(loc="best", fontsize="small")
+
+
+def plot_run(result, out_dir: Path, atomic: Callable | None = None) -> list[Path]:
+    """<name>_modes.png, and with a controller <name>_actuators.png, <name>_gains.png,
+    <name>_d_hat.png."""
+    rows, t = result.rows, result.rows["time"]
+    status = "" if result.complete else f" ({result.status} at t = {t[-1]:g})"
+    title = f"{result.name}{status}"
+    files = []
+    plant = result.roles.get("plant")
+    if plant is not None:
+        fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
+        _lines(ax, t, {c.split(".", 1)[1]: rows[c] for c in result.columns(f"{plant}.eta")},
+               "modal amplitude eta_j [-]", f"{title}: modes")
+        files.append(_save(fig, out_dir / f"{result.name}_modes.png", atomic))
+    controller = result.roles.get("controller")
+    if controller is not None:
+        fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
+        _lines(ax, t, {c.split(".", 1)[1]: rows[c] for c in result.columns(f"{controller}.actuator")},
+               "actuator command u_k [-]", f"{title}: actuator commands")
+        files.append(_save(fig, out_dir / f"{result.name}_actuators.png", atomic))
+        fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
+        _lines(ax, t, {k: rows[f"{controller}.{k}"] for k in ("k1", "k2") if f"{controller}.{k}" in rows.dtype.names},
+               "gain [-]", f"{title}: learnt gains")
+        files.append(_save(fig, out_dir / f"{result.name}_gains.png", atomic))
+        fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
+        _lines(ax, t, {c.split(".", 1)[1]: rows[c] for c in result.columns(f"{controller}.d_hat")},
+               "disturbance estimate [-]", f"{title}: disturbance estimates")
+        files.append(_save(fig, out_dir / f"{result.name}_d_hat.png", atomic))
+    return files
+
+
+def plot_comparison(results: Sequence, path: Path, atomic: Callable | None = None) -> Path:
+    """||eta(t)|| / ||eta(0)|| of several runs on a log scale."""
+    fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
+    for r in results:
+        norm = r.state_norm()
+        if norm is not None:
+            ax.semilogy(r.rows["time"], norm / norm[0], label=r.name, lw=1.0)
+    for level, text in ((1e-2, "1 %"), (1e-3, "0.1 %")):
+        ax.axhline(level, color="grey", lw=0.6, ls="--")
+        ax.text(0, level, text, va="bottom", fontsize="small", color="grey")
+    ax.set_xlabel("time t [-]")
+    ax.set_ylabel("||eta(t)|| / ||eta(0)||")
+    ax.set_title("Comparison of the cases")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(loc="best", fontsize="small")
+    return _save(fig, path, atomic)

@@ -1,0 +1,228 @@
+"""One FMI 2.0 co-simulation FMU instance, through fmpy's FMU2Slave. FMI only: no physics.
+
+Each FMU file is extracted once per process and the folder reused by every instance.
+Instances are created with logging on and a logger callback, so the FMU's messages
+(including the reason for an fmi2Error) reach the user and the error messages here.
+"""
+from __future__ import annotations
+
+import atexit
+import logging
+import shutil
+from ctypes import byref
+from dataclasses import dataclass
+from pathlib import Path
+
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+from fmpy import calloc, free
+
+log = logging.getLogger("rijke_cosim.fmu")
+
+STATUS_NAMES = ("ok", "warning", "discard", "error", "fatal", "pending")
+
+_extracted: dict[tuple[str, float], str] = {}
+
+
+def _cleanup_extracted() -> None:
+    for folder in _extracted.values():
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+atexit.register(_cleanup_extracted)
+
+
+def extracted(path: Path) -> str:
+    """The folder the FMU at ``path`` is extracted to (once per process and file version)."""
+    path = Path(path).resolve()
+    key = (str(path), path.stat().st_mtime)
+    if key not in _extracted:
+        _extracted[key] = extract(str(path))
+    return _extracted[key]
+
+
+class ComponentError(RuntimeError):
+    """An FMU could not be loaded, or an FMI call failed; the message says why."""
+
+
+@dataclass(frozen=True)
+class Variable:
+    """What the master needs of one model variable."""
+
+    name: str
+    value_reference: int
+    type: str  # Real | Integer | Boolean | String
+    causality: str
+    variability: str
+    start: object
+
+
+class FMUComponent:
+    """An instantiated co-simulation FMU, addressed by variable name.
+
+    Args:
+        name: the instance name (used in messages and result columns).
+        path: the .fmu file.
+    """
+
+    def __init__(self, name: str, path: Path):
+        self.name = name
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise ComponentError(f"{name}: FMU file {self.path} does not exist")
+        try:
+            md = read_model_description(str(self.path))
+        except Exception as exc:  # fmpy raises plain exceptions for unreadable FMUs
+            raise ComponentError(f"{name}: cannot read {self.path}: {exc}") from exc
+        if md.fmiVersion != "2.0" or md.coSimulation is None:
+            raise ComponentError(f"{name}: {self.path} is not an FMI 2.0 co-simulation FMU")
+        self.model_description = md
+        self.variables = {
+            v.name: Variable(v.name, v.valueReference, v.type, v.causality, v.variability, v.start)
+            for v in md.modelVariables
+        }
+        self.feedthrough = self._feedthrough(md)
+        self.messages: list[tuple[int, str]] = []
+        self._callbacks = self._make_callbacks()
+        try:
+            self.fmu = FMU2Slave(
+                guid=md.guid, unzipDirectory=extracted(self.path),
+                modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name,
+            )
+            self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
+        except Exception as exc:
+            raise ComponentError(f"{name}: cannot instantiate {self.path.name}: {self.last_error() or exc}") from exc
+
+    @staticmethod
+    def _feedthrough(md) -> dict[str, set[str] | None]:
+        """Per output, the inputs it depends on directly (None: unknown, i.e. all)."""
+        result = {}
+        for unknown in md.outputs:
+            deps = unknown.dependencies
+            result[unknown.variable.name] = None if deps is None else {
+                d.name for d in deps if d.causality == "input"
+            }
+        return result
+
+    def _make_callbacks(self) -> fmi2CallbackFunctions:
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(self._log_message)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:  # fmpy's proxy formats the printf-style message before it reaches Python
+            from fmpy.logging import addLoggerProxy
+
+            addLoggerProxy(byref(callbacks))
+        except Exception:  # noqa: BLE001 - unformatted messages are still messages
+            pass
+        return callbacks
+
+    def _log_message(self, env, instance_name, status, category, message) -> None:
+        text = message.decode("utf-8", errors="replace") if isinstance(message, bytes) else str(message)
+        self.messages.append((int(status), text))
+        level = logging.ERROR if status >= 3 else logging.WARNING if status >= 1 else logging.INFO
+        log.log(level, "[%s] %s", self.name, text)
+
+    def last_error(self) -> str | None:
+        """The newest message the FMU logged with status error or fatal."""
+        errors = [m for s, m in self.messages if s >= 3]
+        return errors[-1] if errors else None
+
+    def _call(self, what: str, function, *args):
+        try:
+            return function(*args)
+        except FMICallException as exc:
+            reason = self.last_error()
+            raise ComponentError(f"{self.name}: {what} failed" + (f": {reason}" if reason else f" ({exc})")) from exc
+
+    # --- variables ---------------------------------------------------------------------
+
+    def names(self, causality: str) -> list[str]:
+        return [v.name for v in self.variables.values() if v.causality == causality]
+
+    def variable(self, name: str) -> Variable:
+        try:
+            return self.variables[name]
+        except KeyError:
+            raise ComponentError(f"{self.name} has no variable {name!r}") from None
+
+    def expand(self, name: str) -> list[str]:
+        """``name`` itself, or all elements ``name[1]``, ``name[2]``, ... of an array."""
+        if name in self.variables:
+            return [name]
+        elements = [v for v in self.variables if v.startswith(name + "[") and v.endswith("]")]
+        if not elements:
+            raise ComponentError(f"{self.name} has no variable {name!r}")
+        return sorted(elements, key=lambda v: int(v[len(name) + 1:-1]) if v[len(name) + 1:-1].isdigit() else v)
+
+    def set_value(self, name: str, value) -> None:
+        var = self.variable(name)
+        vr = [var.value_reference]
+        if var.type == "Real":
+            self._call(f"setting {name}", self.fmu.setReal, vr, [float(value)])
+        elif var.type in ("Integer", "Enumeration"):
+            self._call(f"setting {name}", self.fmu.setInteger, vr, [int(value)])
+        elif var.type == "Boolean":
+            self._call(f"setting {name}", self.fmu.setBoolean, vr, [bool(value)])
+        else:
+            self._call(f"setting {name}", self.fmu.setString, vr, [str(value)])
+
+    def get_value(self, name: str):
+        var = self.variable(name)
+        vr = [var.value_reference]
+        if var.type == "Real":
+            return self._call(f"getting {name}", self.fmu.getReal, vr)[0]
+        if var.type in ("Integer", "Enumeration"):
+            return self._call(f"getting {name}", self.fmu.getInteger, vr)[0]
+        if var.type == "Boolean":
+            return bool(self._call(f"getting {name}", self.fmu.getBoolean, vr)[0])
+        return self._call(f"getting {name}", self.fmu.getString, vr)[0].decode()
+
+    def get_many(self, kind: str, value_references: list[int]) -> list:
+        """Values of one type (Real, Integer or Boolean) in one FMI call."""
+        get = {"Real": self.fmu.getReal, "Integer": self.fmu.getInteger, "Boolean": self.fmu.getBoolean}[kind]
+        return self._call(f"get{kind}", get, value_references)
+
+    def get_reals(self, value_references: list[int]) -> list[float]:
+        return self._call("getReal", self.fmu.getReal, value_references)
+
+    def set_reals(self, value_references: list[int], values) -> None:
+        self._call("setReal", self.fmu.setReal, value_references, list(values))
+
+    # --- life cycle --------------------------------------------------------------------
+
+    def setup(self, start_time: float, stop_time: float) -> None:
+        self._call("setupExperiment", self.fmu.setupExperiment, None, start_time, stop_time)
+
+    def enter_initialization(self) -> None:
+        self._call("enterInitializationMode", self.fmu.enterInitializationMode)
+
+    def exit_initialization(self) -> None:
+        self._call("exitInitializationMode", self.fmu.exitInitializationMode)
+
+    def do_step(self, t: float, h: float) -> None:
+        self._call(f"doStep at t = {t:g}", self.fmu.doStep, t, h)
+
+    def get_state(self):
+        return self._call("getFMUstate", self.fmu.getFMUstate)
+
+    def set_state(self, state) -> None:
+        self._call("setFMUstate", self.fmu.setFMUstate, state)
+
+    def free(self) -> None:
+        """Terminate (if possible) and free the instance; never raises."""
+        try:
+            self.fmu.terminate()
+        except Exception:  # noqa: BLE001 - an instance in error cannot terminate
+            pass
+        try:
+            self.fmu.freeInstance()
+        except Exception:  # noqa: BLE001
+            pass

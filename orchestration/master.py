@@ -1,0 +1,183 @@
+"""The co-simulation master: FMI components, connections, algorithms and time. No physics.
+
+Algorithms, at each communication point t_n = t_0 + n h:
+
+- ``gauss-seidel``: components step one after another in ``order``; each first takes
+  its inputs from the newest outputs of its sources. With a controller whose commands
+  depend directly on its inputs stepped before the plant, the command of t_n uses the
+  measurement of t_n. The default order is derived from the FMUs' ModelStructure: a
+  component whose connected output depends directly on its inputs steps before the
+  component that consumes it.
+- ``jacobi``: every component takes its inputs from the outputs at t_n, then all step
+  from t_n: a one-step delay on every connection with direct feedthrough.
+
+Connections copy Real outputs to Real inputs (arrays element by element).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from graphlib import CycleError, TopologicalSorter
+
+from .components import ComponentError, FMUComponent
+
+ALGORITHMS = ("gauss-seidel", "jacobi")
+
+
+class MasterError(ValueError):
+    """A configuration the master cannot run (bad connection, algebraic loop, ...)."""
+
+
+@dataclass(frozen=True)
+class Connection:
+    """source.output -> target.input (scalar variable names)."""
+
+    source: str
+    output: str
+    target: str
+    input: str
+
+    def __str__(self) -> str:
+        return f"{self.source}.{self.output} -> {self.target}.{self.input}"
+
+
+def split_name(qualified: str, components: dict[str, FMUComponent]) -> tuple[str, str]:
+    """'plant.eta[1]' -> ('plant', 'eta[1]'), checking that the component exists."""
+    component, _, variable = qualified.partition(".")
+    if component not in components or not variable:
+        known = ", ".join(components)
+        raise MasterError(f"unknown component in {qualified!r} (components: {known}); write component.variable")
+    return component, variable
+
+
+def connect(source: str, target: str, components: dict[str, FMUComponent]) -> list[Connection]:
+    """Connections for 'plant.pressure' -> 'controller.pressure' (arrays element-wise)."""
+    src, out = split_name(source, components)
+    dst, inp = split_name(target, components)
+    try:
+        outs, ins = components[src].expand(out), components[dst].expand(inp)
+    except ComponentError as exc:
+        raise MasterError(f"connection {source} -> {target}: {exc}") from None
+    if len(outs) != len(ins):
+        raise MasterError(f"connection {source} -> {target}: {len(outs)} outputs but {len(ins)} inputs")
+    return [Connection(src, o, dst, i) for o, i in zip(outs, ins)]
+
+
+def connect_by_name(a: str, b: str, components: dict[str, FMUComponent]) -> list[Connection]:
+    """Every output of one component that is an input of the other, by equal name."""
+    result = []
+    for src, dst in ((a, b), (b, a)):
+        inputs = set(components[dst].names("input"))
+        result += [Connection(src, name, dst, name) for name in components[src].names("output") if name in inputs]
+    if not result:
+        raise MasterError(f"{a} and {b} share no variable name between an output and an input")
+    return result
+
+
+class Master:
+    """Co-simulates ``components`` joined by ``connections``.
+
+    Args:
+        components: name -> instantiated component.
+        connections: scalar connections (see :func:`connect`, :func:`connect_by_name`).
+        algorithm: "gauss-seidel" or "jacobi".
+        order: the Gauss-Seidel stepping order (default: derived, see module docstring).
+    """
+
+    def __init__(self, components: dict[str, FMUComponent], connections: list[Connection],
+                 algorithm: str = "gauss-seidel", order: list[str] | None = None):
+        if algorithm not in ALGORITHMS:
+            raise MasterError(f"algorithm must be one of {', '.join(ALGORITHMS)}; got {algorithm!r}")
+        self.components = components
+        self.connections = list(connections)
+        self.algorithm = algorithm
+        self._check_connections()
+        self.order = self._check_order(order) if order is not None else self.derived_order()
+        # value references grouped per (source, target) pair: one getReal/setReal each
+        self._links = []
+        for src in components:
+            for dst in components:
+                conns = [c for c in self.connections if c.source == src and c.target == dst]
+                if conns:
+                    self._links.append((
+                        components[src], [components[src].variables[c.output].value_reference for c in conns],
+                        components[dst], [components[dst].variables[c.input].value_reference for c in conns],
+                    ))
+
+    def _check_connections(self) -> None:
+        driven = {}
+        for c in self.connections:
+            for comp, name, causality in ((c.source, c.output, "output"), (c.target, c.input, "input")):
+                if comp not in self.components:
+                    raise MasterError(f"connection {c}: unknown component {comp!r}")
+                var = self.components[comp].variables.get(name)
+                if var is None:
+                    raise MasterError(f"connection {c}: {comp} has no variable {name!r}")
+                if var.causality != causality:
+                    raise MasterError(f"connection {c}: {comp}.{name} is not an {causality} (it is {var.causality})")
+                if var.type != "Real":
+                    raise MasterError(f"connection {c}: only Real variables can be connected ({comp}.{name} is {var.type})")
+            key = (c.target, c.input)
+            if key in driven:
+                raise MasterError(f"{c.target}.{c.input} is driven twice: by {driven[key]} and by {c}")
+            driven[key] = c
+
+    def _check_order(self, order: list[str]) -> list[str]:
+        if sorted(order) != sorted(self.components):
+            raise MasterError(f"order {order} must name every component exactly once: {', '.join(self.components)}")
+        return list(order)
+
+    def derived_order(self) -> list[str]:
+        """A component whose connected output depends directly on its inputs steps
+        before the components it feeds; an algebraic loop is an error."""
+        graph = TopologicalSorter({name: set() for name in self.components})
+        for c in self.connections:
+            deps = self.components[c.source].feedthrough.get(c.output)
+            if deps is None or deps:  # unknown or non-empty: direct feedthrough
+                graph.add(c.target, c.source)
+        try:
+            return list(graph.static_order())
+        except CycleError as exc:
+            raise MasterError(f"algebraic loop through components {exc.args[1]}; give an explicit order") from None
+
+    def connected_inputs(self) -> set[tuple[str, str]]:
+        return {(c.target, c.input) for c in self.connections}
+
+    def _transfer(self, targets=None) -> None:
+        for src, src_vrs, dst, dst_vrs in self._links:
+            if targets is None or dst.name in targets:
+                dst.set_reals(dst_vrs, src.get_reals(src_vrs))
+
+    def initialize(self, start_time: float, stop_time: float, values: dict[str, dict[str, object]]) -> None:
+        """Set up, set parameters and start values, and leave initialisation mode.
+
+        Components whose outputs need no inputs leave initialisation first; the others
+        follow in stepping order with their inputs set from the outputs already known.
+        Finally every connected input is set from its source.
+        """
+        for name, comp in self.components.items():
+            comp.setup(start_time, stop_time)
+            comp.enter_initialization()
+            for var, value in values.get(name, {}).items():
+                comp.set_value(var, value)
+        for name in sorted(self.order, key=lambda n: not self._no_feedthrough(n)):
+            self._transfer({name})
+            self.components[name].exit_initialization()
+        self._transfer()
+
+    def _no_feedthrough(self, name: str) -> bool:
+        return all(deps == set() for deps in self.components[name].feedthrough.values())
+
+    def step(self, t: float, h: float) -> None:
+        """One communication step from t to t + h."""
+        if self.algorithm == "jacobi":
+            self._transfer()
+            for name in self.order:
+                self.components[name].do_step(t, h)
+        else:
+            for name in self.order:
+                self._transfer({name})
+                self.components[name].do_step(t, h)
+
+    def free(self) -> None:
+        for comp in self.components.values():
+            comp.free()

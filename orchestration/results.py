@@ -1,0 +1,145 @@
+"""Results: a structured array (fmpy's result format, columns ``component.variable``),
+its CSV (``fmpy.util.write_csv``), a JSON summary, and PNG figures. Every file is
+written to a temporary name and renamed into place, so a reader never sees half a file;
+a run that stopped early is written all the same, marked incomplete.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+from fmpy.util import write_csv
+
+from .metrics import settling_time
+
+COMPLETE, FAILED, DIVERGED = "complete", "failed", "diverged"
+
+
+@dataclass
+class RunResult:
+    """One run: its samples, its status, and what the summary needs to know.
+
+    Attributes:
+        name: the run's name (file stem)
+        scenario: the scenario's name
+        rows: structured array with a 'time' field and one field per recorded variable
+        status: "complete", "failed" or "diverged"
+        error: why it stopped early ("" when complete)
+        wall_time: seconds spent stepping
+        steps: communication steps taken
+        settings: step, algorithm, plant variant... (copied into the summary)
+        roles: role -> component name ("plant", "controller")
+    """
+
+    name: str
+    scenario: str
+    rows: np.ndarray
+    status: str = COMPLETE
+    error: str = ""
+    wall_time: float = 0.0
+    steps: int = 0
+    settings: dict[str, Any] = field(default_factory=dict)
+    roles: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def complete(self) -> bool:
+        return self.status == COMPLETE
+
+    def columns(self, prefix: str) -> list[str]:
+        """Fields whose name starts with ``prefix`` + '[' (an array), in index order."""
+        names = [n for n in self.rows.dtype.names if n.startswith(prefix + "[")]
+        return sorted(names, key=lambda n: int(n[len(prefix) + 1:-1]))
+
+    def matrix(self, prefix: str) -> np.ndarray:
+        """The array variable ``prefix`` as shape (rows, elements)."""
+        cols = self.columns(prefix)
+        return np.column_stack([self.rows[c] for c in cols]) if cols else np.empty((len(self.rows), 0))
+
+    def state_norm(self) -> np.ndarray | None:
+        """||eta|| of the plant role over time, if recorded."""
+        plant = self.roles.get("plant")
+        if plant is None or not self.columns(f"{plant}.eta"):
+            return None
+        return np.linalg.norm(self.matrix(f"{plant}.eta"), axis=1)
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if x is not None and math.isfinite(x) else None
+
+
+def summarize(result: RunResult) -> dict[str, Any]:
+    """The JSON summary: status, settling times (1 % and 0.1 % of ||eta(0)||), peak
+    |actuator|, final gains and d_hat, the stability condition, wall time, steps/s."""
+    rows = result.rows
+    summary: dict[str, Any] = {
+        "name": result.name,
+        "scenario": result.scenario,
+        "status": result.status,
+        "complete": result.complete,
+        "error": result.error or None,
+        **result.settings,
+        "time_reached": float(rows["time"][-1]) if len(rows) else None,
+        "steps": result.steps,
+        "wall_time_s": result.wall_time,
+        "steps_per_second": result.steps / result.wall_time if result.wall_time > 0 else None,
+    }
+    norm = result.state_norm()
+    if norm is not None and len(norm):
+        t = rows["time"]
+        # never settled within the run -> null (a run that stopped early has not settled)
+        summary["eta_norm_initial"] = float(norm[0])
+        summary["eta_norm_final"] = _finite_or_none(norm[-1])
+        summary["settling_time_1pct"] = _finite_or_none(settling_time(t, norm, 1e-2)) if result.complete else None
+        summary["settling_time_0.1pct"] = _finite_or_none(settling_time(t, norm, 1e-3)) if result.complete else None
+        summary["converged_0.1pct"] = bool(result.complete and norm[-1] < 1e-3 * norm[0])
+    controller = result.roles.get("controller")
+    if controller is not None and len(rows):
+        u = result.matrix(f"{controller}.actuator")
+        if u.size:
+            summary["peak_abs_actuator"] = _finite_or_none(float(np.max(np.abs(u))))
+        for name in ("k1", "k2", "cost"):
+            col = f"{controller}.{name}"
+            if col in rows.dtype.names:
+                summary[f"final_{name}"] = _finite_or_none(rows[col][-1])
+        d_hat = result.matrix(f"{controller}.d_hat")
+        if d_hat.size:
+            summary["final_d_hat"] = [_finite_or_none(v) for v in d_hat[-1]]
+        col = f"{controller}.stability_condition_met"
+        if col in rows.dtype.names:
+            summary["stability_condition_met"] = bool(rows[col][0])
+    return summary
+
+
+def _atomic(path: Path, write: Callable[[Path], None]) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def write_results(result: RunResult, out_dir: Path, plots: bool = True) -> list[Path]:
+    """Write <name>.csv, <name>.json and (optionally) the PNG figures; return the paths."""
+    from .plots import plot_run
+
+    out_dir = Path(out_dir)
+    summary = summarize(result)
+    files = [
+        _atomic(out_dir / f"{result.name}.csv", lambda p: write_csv(str(p), result.rows)),
+        _atomic(out_dir / f"{result.name}.json",
+                lambda p: p.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")),
+    ]
+    if plots and len(result.rows) > 1:
+        files += plot_run(result, out_dir, _atomic)
+    return files

@@ -1,0 +1,333 @@
+"""Scenario files (TOML) -> a validated :class:`Scenario`.
+
+A scenario names its components (a built-in model, built on demand, or any FMU file),
+the values they share (written once: N, K, S and any parameter both have), their own
+parameters, the connections, the experiment (times, step, algorithm), timed events and,
+optionally, several runs that differ in a few values (paper Case 3: s = 1.25 and 0.75).
+See ``orchestration/scenarios/*.toml`` and the README.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from dataclasses import dataclass, field, replace
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from .master import ALGORITHMS
+
+BUILD_KEYS = ("modes", "actuators", "sensors")
+BUILTIN_MODELS = ("RijkePlant", "LearningController")
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot run; the message names the offending entry."""
+
+
+@dataclass(frozen=True)
+class ComponentSpec:
+    """One FMU instance: ``model`` (built-in) or ``fmu`` (a file), its parameters, and the
+    inputs that may stay unconnected at their start values."""
+
+    name: str
+    model: str | None = None
+    fmu: Path | None = None
+    parameters: dict[str, Any] = field(default_factory=dict)
+    free_inputs: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Event:
+    """Set ``target`` (component.variable; arrays element-wise) to ``value`` at ``time``;
+    with ``until``, restore the value it had before at ``until`` (interval [time, until))."""
+
+    time: float
+    target: str
+    value: Any
+    until: float | None = None
+
+
+@dataclass(frozen=True)
+class Experiment:
+    start_time: float = 0.0
+    stop_time: float = 50.0
+    step: float = 0.01
+    output_interval: float | None = None  # default: every step
+    algorithm: str = "gauss-seidel"
+    order: tuple[str, ...] | None = None
+    max_state_norm: float = 1e6  # divergence guard on ||eta|| of the plant role
+
+    @property
+    def n_steps(self) -> int:
+        return int(round((self.stop_time - self.start_time) / self.step))
+
+    @property
+    def output_every(self) -> int:
+        """Output interval in communication steps."""
+        return int(round((self.output_interval or self.step) / self.step))
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a scenario: a name and values that differ from the scenario's."""
+
+    name: str
+    sets: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    experiment: Experiment
+    shared: dict[str, Any]
+    components: dict[str, ComponentSpec]
+    connections: tuple[dict[str, Any], ...]
+    events: tuple[Event, ...] = ()
+    roles: dict[str, str] = field(default_factory=dict)
+    runs: tuple[RunSpec, ...] = ()
+    outputs: tuple[str, ...] | None = None  # default: every output of every component
+    source: Path | None = None
+
+    @property
+    def build_options(self) -> dict[str, int]:
+        n = int(self.shared.get("modes", 2))
+        return {"modes": n, "actuators": int(self.shared.get("actuators", n)), "sensors": int(self.shared.get("sensors", 4))}
+
+    def shared_parameters(self) -> dict[str, Any]:
+        return {k: v for k, v in self.shared.items() if k not in BUILD_KEYS}
+
+    def with_overrides(
+        self,
+        step: float | None = None,
+        stop_time: float | None = None,
+        algorithm: str | None = None,
+        plant_variant: str | None = None,
+        sets: dict[str, Any] | None = None,
+    ) -> "Scenario":
+        """A copy with command-line overrides applied and validated.
+
+        ``sets`` maps 'component.variable' (or 'shared.name') to a value.
+        """
+        experiment = self.experiment
+        if step is not None:
+            output = experiment.output_interval
+            # an output interval equal to the old step follows the new step
+            if output is not None and math.isclose(output, experiment.step):
+                output = None
+            experiment = replace(experiment, step=float(step), output_interval=output)
+        if stop_time is not None:
+            experiment = replace(experiment, stop_time=float(stop_time))
+        if algorithm is not None:
+            experiment = replace(experiment, algorithm=algorithm)
+        scenario = replace(self, experiment=experiment)
+        all_sets = dict(sets or {})
+        if plant_variant is not None:
+            plant = self.roles.get("plant")
+            if plant is None:
+                raise ScenarioError(f"scenario {self.name} has no plant role; --plant-variant cannot apply")
+            all_sets[f"{plant}.heat_release"] = plant_variant
+        scenario = scenario.with_values(all_sets)
+        validate(scenario)
+        return scenario
+
+    def with_values(self, sets: dict[str, Any]) -> "Scenario":
+        """A copy with 'component.variable' or 'shared.name' values set."""
+        shared = dict(self.shared)
+        components = {k: replace(v, parameters=dict(v.parameters)) for k, v in self.components.items()}
+        for key, value in sets.items():
+            target, _, name = key.partition(".")
+            if not name:
+                raise ScenarioError(f"--set {key}: write component.variable=value (components: {', '.join(self.components)})")
+            if target == "shared":
+                shared[name] = value
+            elif target in components:
+                components[target].parameters[name] = value
+            else:
+                raise ScenarioError(f"--set {key}: unknown component {target!r} "
+                                    f"(components: {', '.join(self.components)}, or shared)")
+        return replace(self, shared=shared, components=components)
+
+    def run_specs(self) -> tuple[RunSpec, ...]:
+        return self.runs or (RunSpec(self.name),)
+
+
+def _positive_finite(name: str, value: Any) -> float:
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise ScenarioError(f"{name} must be a number, got {value!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise ScenarioError(f"{name} must be finite and > 0, got {value!r}")
+    return value
+
+
+def validate(s: Scenario) -> None:
+    """Raise ScenarioError for anything that cannot run (checked before any FMU loads)."""
+    e = s.experiment
+    if not (math.isfinite(e.start_time)):
+        raise ScenarioError(f"start_time must be finite, got {e.start_time!r}")
+    step = _positive_finite("step", e.step)
+    horizon = e.stop_time - e.start_time
+    if not (math.isfinite(e.stop_time) and horizon > 0):
+        raise ScenarioError(f"stop_time must be finite and after start_time = {e.start_time}, got {e.stop_time!r}")
+    if step > horizon:
+        raise ScenarioError(f"step = {step} is larger than the horizon stop_time - start_time = {horizon}")
+    if abs(horizon / step - round(horizon / step)) > 1e-6:
+        raise ScenarioError(f"step = {step} does not divide the horizon {horizon} into whole steps")
+    if e.output_interval is not None:
+        interval = _positive_finite("output_interval", e.output_interval)
+        ratio = interval / step
+        if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
+            raise ScenarioError(f"output_interval = {interval} must be a whole multiple of step = {step}")
+    if e.algorithm not in ALGORITHMS:
+        raise ScenarioError(f"algorithm must be one of {', '.join(ALGORITHMS)}; got {e.algorithm!r}")
+    _positive_finite("max_state_norm", e.max_state_norm)
+    if e.order is not None and sorted(e.order) != sorted(s.components):
+        raise ScenarioError(f"order {list(e.order)} must name every component once: {', '.join(s.components)}")
+    for key in BUILD_KEYS:
+        if key in s.shared and (not isinstance(s.shared[key], int) or s.shared[key] < 1):
+            raise ScenarioError(f"shared.{key} must be an integer >= 1, got {s.shared[key]!r}")
+    if not s.components:
+        raise ScenarioError("a scenario needs at least one component")
+    for c in s.components.values():
+        if (c.model is None) == (c.fmu is None):
+            raise ScenarioError(f"component {c.name}: give exactly one of model = ... or fmu = ...")
+        if c.model is not None and c.model not in BUILTIN_MODELS:
+            raise ScenarioError(f"component {c.name}: unknown model {c.model!r}; built-in: {', '.join(BUILTIN_MODELS)}")
+    for role, comp in s.roles.items():
+        if comp not in s.components:
+            raise ScenarioError(f"role {role} = {comp!r} is not a component")
+    for ev in s.events:
+        if ev.target.partition(".")[0] not in s.components:
+            raise ScenarioError(f"event at t = {ev.time}: unknown component in {ev.target!r}")
+        if ev.until is not None and not ev.until > ev.time:
+            raise ScenarioError(f"event {ev.target}: until = {ev.until} must be after time = {ev.time}")
+    for c in s.connections:
+        for end in ("from", "to"):
+            if end in c and c[end].partition(".")[0] not in s.components:
+                raise ScenarioError(f"connection {c}: unknown component in {c[end]!r}")
+        for comp in c.get("by_name", ()):
+            if comp not in s.components:
+                raise ScenarioError(f"connection by_name {c['by_name']}: unknown component {comp!r}")
+
+
+def _parse(data: dict[str, Any], source: Path | None) -> Scenario:
+    data = copy.deepcopy(data)
+    try:
+        name = data.pop("name")
+    except KeyError:
+        raise ScenarioError(f"{source}: a scenario needs a name") from None
+    experiment_data = data.pop("experiment", {})
+    if "order" in experiment_data:
+        experiment_data["order"] = tuple(experiment_data["order"])
+    try:
+        experiment = Experiment(**experiment_data)
+    except TypeError as exc:
+        raise ScenarioError(f"{source}: [experiment]: {exc}") from None
+    components = {}
+    for comp_name, spec in data.pop("components", {}).items():
+        spec = dict(spec)
+        fmu = spec.pop("fmu", None)
+        if fmu is not None:
+            fmu = Path(fmu)
+            if not fmu.is_absolute() and source is not None:
+                fmu = source.parent / fmu
+        try:
+            components[comp_name] = ComponentSpec(
+                comp_name, spec.pop("model", None), fmu, dict(spec.pop("parameters", {})),
+                tuple(spec.pop("free_inputs", ())),
+            )
+        except TypeError as exc:
+            raise ScenarioError(f"{source}: component {comp_name}: {exc}") from None
+        if spec:
+            raise ScenarioError(f"{source}: component {comp_name}: unknown keys {', '.join(spec)}")
+    events = tuple(
+        Event(float(ev["time"]), ev["set"], ev["value"], None if "until" not in ev else float(ev["until"]))
+        for ev in data.pop("events", [])
+    )
+    runs = tuple(RunSpec(r["name"], dict(r.get("set", {}))) for r in data.pop("runs", []))
+    outputs = data.pop("outputs", None)
+    scenario = Scenario(
+        name=name,
+        description=data.pop("description", ""),
+        experiment=experiment,
+        shared=dict(data.pop("shared", {})),
+        components=components,
+        connections=tuple(data.pop("connections", [])),
+        events=events,
+        roles=dict(data.pop("roles", {})),
+        runs=runs,
+        outputs=None if outputs is None else tuple(outputs),
+        source=source,
+    )
+    if data:
+        raise ScenarioError(f"{source}: unknown top-level keys {', '.join(data)}")
+    validate(scenario)
+    return scenario
+
+
+def scenario_dir() -> Path:
+    return Path(str(resources.files("orchestration") / "scenarios"))
+
+
+def available_scenarios() -> dict[str, Path]:
+    """Shipped scenarios by name."""
+    return {p.stem: p for p in sorted(scenario_dir().glob("*.toml"))}
+
+
+def _merge(base: dict, override: dict) -> dict:
+    """``override`` on top of ``base``: tables merge key by key, everything else replaces."""
+    merged = dict(base)
+    for key, value in override.items():
+        merged[key] = _merge(base[key], value) if isinstance(value, dict) and isinstance(base.get(key), dict) else value
+    return merged
+
+
+def _read(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """The TOML data of ``path`` with its ``extends = "other"`` chain merged in."""
+    if path in seen:
+        raise ScenarioError(f"{path}: 'extends' loops back to itself")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: {exc}") from None
+    base = data.pop("extends", None)
+    if base is None:
+        return data
+    base_path = _locate(base, path.parent)
+    base_data = _read(base_path, seen + (path,))
+    base_data.pop("runs", None)  # runs and events belong to the scenario that names them
+    base_data.pop("events", None)
+    return _merge(base_data, data)
+
+
+def _locate(name_or_path: str | Path, relative_to: Path | None = None) -> Path:
+    path = Path(name_or_path)
+    if relative_to is not None and not path.is_absolute():
+        candidate = relative_to / path
+        if candidate.suffix == ".toml" and candidate.exists():
+            return candidate
+    if path.suffix == ".toml" and path.exists():
+        return path
+    shipped = available_scenarios()
+    if str(name_or_path) not in shipped:
+        raise ScenarioError(f"unknown scenario {str(name_or_path)!r}; shipped: {', '.join(shipped)} "
+                            "(or give the path of a .toml file)")
+    return shipped[str(name_or_path)]
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """A shipped scenario by name (see ``rijke-cosim list``), or a TOML file by path."""
+    path = _locate(name_or_path)
+    return _parse(_read(path), path)
+
+
+def parse_value(text: str) -> Any:
+    """A --set value: TOML syntax (1.25, true, [0.2, 0.5], "expanded"), else a plain string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
