@@ -9,7 +9,6 @@ from __future__ import annotations
 import atexit
 import logging
 import shutil
-from ctypes import byref
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -116,12 +115,9 @@ class FMUComponent:
         callbacks.logger = fmi2CallbackLoggerTYPE(self._log_message)
         callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:  # fmpy's proxy formats the printf-style message before it reaches Python
-            from fmpy.logging import addLoggerProxy
-
-            addLoggerProxy(byref(callbacks))
-        except Exception:  # noqa: BLE001 - unformatted messages are still messages
-            pass
+        # Not fmpy's addLoggerProxy: it keeps one logger per process, so every FMU's
+        # messages would reach the last component created. The message arrives as the
+        # format string; pythonfmu FMUs pass their text there, unformatted and whole.
         return callbacks
 
     def _log_message(self, env, instance_name, status, category, message) -> None:

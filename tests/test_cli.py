@@ -1,0 +1,126 @@
+"""The command line: every error is one line and a non-zero exit; runs write their files."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+from orchestration.cli import main
+
+
+def cli(capsys, *args):
+    code = main(list(args))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def assert_one_line_error(err, needle):
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1, err
+    assert lines[0].startswith("rijke-cosim: ") and needle in lines[0], err
+    assert "Traceback" not in err
+
+
+def write_scenario(tmp_path, text, name="custom"):
+    path = tmp_path / f"{name}.toml"
+    path.write_text(f'name = "{name}"\n' + text)
+    return str(path)
+
+
+BASE = """
+[shared]
+modes = 2
+[components.plant]
+model = "RijkePlant"
+parameters = { heat_release = "expanded" }
+[components.controller]
+model = "LearningController"
+[roles]
+plant = "plant"
+controller = "controller"
+"""
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["run", "no_such_case"], "unknown scenario 'no_such_case'"),
+        (["run", "case1", "--step", "0"], "step must be finite and > 0"),
+        (["run", "case1", "--step", "-0.01"], "step must be finite and > 0"),
+        (["run", "case1", "--step", "nan"], "step must be finite and > 0"),
+        (["run", "case1", "--step", "80"], "larger than the horizon"),
+        (["run", "case1", "--step", "0.03"], "does not divide the horizon"),
+        (["run", "case1", "--set", "reactor.x_f=0.5"], "unknown component 'reactor'"),
+        (["run", "case1", "--set", "plant.no_such_parameter=1"], "plant has no variable 'no_such_parameter'"),
+        (["run", "case1", "--set", "plant.eta=1"], "plant.eta[1] is an output"),
+        (["run", "case1", "--set", "x_f"], "write component.variable=value"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(capsys, fmu_dir, args, needle):
+    code, _, err = cli(capsys, *args, "--fmu-dir", str(fmu_dir), "--out", str(fmu_dir / "unused"))
+    assert code == 2
+    assert_one_line_error(err, needle)
+
+
+def test_output_interval_must_be_a_multiple_of_the_step(capsys, tmp_path, fmu_dir):
+    path = write_scenario(tmp_path, "[experiment]\nstep = 0.01\noutput_interval = 0.015\n" + BASE)
+    code, _, err = cli(capsys, "run", path, "--fmu-dir", str(fmu_dir))
+    assert code == 2
+    assert_one_line_error(err, "must be a whole multiple of step")
+
+
+def test_bad_connection_and_unconnected_input(capsys, tmp_path, fmu_dir):
+    bad = write_scenario(tmp_path, BASE + '[[connections]]\nfrom = "plant.pressure"\nto = "controller.presure"\n', "bad")
+    code, _, err = cli(capsys, "run", bad, "--fmu-dir", str(fmu_dir))
+    assert code == 2
+    assert_one_line_error(err, "controller has no variable 'presure'")
+    loose = write_scenario(tmp_path, BASE + '[[connections]]\nby_name = ["plant", "controller"]\n', "loose")
+    code, _, err = cli(capsys, "run", loose, "--fmu-dir", str(fmu_dir))
+    assert code == 2
+    assert_one_line_error(err, "unconnected input plant.disturbance[1]")
+
+
+def test_fmu_that_does_not_load(capsys, tmp_path, fmu_dir):
+    (tmp_path / "Broken.fmu").write_bytes(b"PK not really")
+    path = write_scenario(tmp_path, '[components.x]\nfmu = "Broken.fmu"\n')
+    code, _, err = cli(capsys, "run", path, "--fmu-dir", str(fmu_dir))
+    assert code == 2
+    assert_one_line_error(err, "x: cannot read")
+
+
+def test_fmu_error_mid_run_exits_1_and_writes_partial_results(capsys, tmp_path, fmu_dir):
+    out = tmp_path / "out"
+    code, stdout, err = cli(capsys, "run", "case1", "--set", "controller.alpha1=1e308", "--stop-time", "5",
+                            "--fmu-dir", str(fmu_dir), "--out", str(out))
+    summary = json.loads((out / "case1.json").read_text())
+    assert code == 1 and summary["complete"] is False
+    assert summary["status"] in ("failed", "diverged") and summary["error"]
+    assert (out / "case1.csv").exists() and "case1: " in stdout
+
+
+def test_run_writes_csv_json_and_figures(capsys, tmp_path, fmu_dir):
+    out = tmp_path / "out"
+    code, stdout, _ = cli(capsys, "run", "case3", "--stop-time", "10", "--plant-variant", "kings_law",
+                          "--fmu-dir", str(fmu_dir), "--out", str(out))
+    assert code == 0, stdout
+    for run_name in ("case3_s1.25", "case3_s0.75"):
+        for suffix in (".csv", ".json", "_modes.png", "_actuators.png", "_gains.png", "_d_hat.png"):
+            assert (out / f"{run_name}{suffix}").stat().st_size > 0
+        summary = json.loads((out / f"{run_name}.json").read_text())
+        assert summary["plant_variant"] == "kings_law" and summary["complete"]
+    header = (out / "case3_s1.25.csv").read_text().splitlines()[0]
+    assert header.startswith('"time","plant.pressure[1]"') and '"controller.k1"' in header
+
+
+def test_list_names_every_shipped_scenario(capsys):
+    code, out, _ = cli(capsys, "list")
+    assert code == 0
+    for name in ("open_loop", "case1", "case2", "case3", "case4"):
+        assert name in out
+
+
+def test_console_script_error_has_no_traceback(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "orchestration.cli", "run", "nope"], capture_output=True, text=True)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert proc.stderr.strip() == "rijke-cosim: error: unknown scenario 'nope'; shipped: case1, case2, case3, case4, " \
+                                  "open_loop (or give the path of a .toml file)"

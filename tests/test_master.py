@@ -1,0 +1,102 @@
+"""The master with FMUs the project did not write: connections, algorithms, order, loops."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pythonfmu.builder import FmuBuilder
+
+from orchestration.components import ComponentError, FMUComponent
+from orchestration.master import Master, MasterError, connect, connect_by_name
+
+HERE = Path(__file__).parent / "third_party"
+
+
+@pytest.fixture(scope="session")
+def third_party(tmp_path_factory):
+    out = tmp_path_factory.mktemp("third_party")
+    return {name: FmuBuilder.build_FMU(HERE / f"{name}.py", dest=out) for name in ("Sine", "Integrator", "Gain")}
+
+
+def make(third_party, **names):
+    return {instance: FMUComponent(instance, third_party[model]) for instance, model in names.items()}
+
+
+def run_master(master, h, n_steps, watch):
+    master.initialize(0.0, n_steps * h, {})
+    out = []
+    for n in range(n_steps):
+        master.step(n * h, h)
+        out.append(master.components[watch[0]].get_value(watch[1]))
+    master.free()
+    return np.array(out)
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_source_into_integrator_matches_the_sampled_solution(third_party, algorithm):
+    comps = make(third_party, src="Sine", integ="Integrator")
+    master = Master(comps, connect("src.y", "integ.u", comps), algorithm)
+    assert master.order == ["src", "integ"]  # the source's output has (undeclared) feedthrough
+    h, n = 0.1, 50
+    x = run_master(master, h, n, ("integ", "x"))
+    t = h * np.arange(n + 1)
+    u = np.sin(t[1:])  # the sine's output after each step
+    if algorithm == "gauss-seidel":
+        expected = np.cumsum(h * u)  # u(t_{n+1}) is already there when the integrator steps
+    else:
+        expected = np.cumsum(h * np.r_[0.0, u[:-1]])  # one step late
+    np.testing.assert_allclose(x, expected, rtol=1e-12, atol=1e-15)
+
+
+def test_explicit_order_and_by_name_connections(third_party):
+    comps = make(third_party, gain="Gain", integ="Integrator")
+    # by name: Integrator.x has no Gain input of that name; Gain.y neither -> nothing shared
+    with pytest.raises(MasterError, match="share no variable name"):
+        connect_by_name("gain", "integ", comps)
+    conns = connect("integ.x", "gain.u", comps) + connect("gain.y", "integ.u", comps)
+    master = Master(comps, conns, order=["integ", "gain"])
+    assert master.order == ["integ", "gain"]
+    master.free()
+
+
+def test_algebraic_loop_is_refused(third_party):
+    comps = make(third_party, a="Gain", b="Gain")
+    conns = connect("a.y", "b.u", comps) + connect("b.y", "a.u", comps)
+    with pytest.raises(MasterError, match="algebraic loop"):
+        Master(comps, conns)
+    for c in comps.values():
+        c.free()
+
+
+def test_bad_connections_are_refused_with_names(third_party):
+    comps = make(third_party, src="Sine", integ="Integrator")
+    with pytest.raises(MasterError, match="no variable 'z'"):
+        connect("src.z", "integ.u", comps)
+    with pytest.raises(MasterError, match="unknown component"):
+        connect("nowhere.y", "integ.u", comps)
+    with pytest.raises(MasterError, match="not an input"):
+        Master(comps, connect("src.y", "integ.x", comps))
+    with pytest.raises(MasterError, match="driven twice"):
+        Master(comps, connect("src.y", "integ.u", comps) * 2)
+    with pytest.raises(MasterError, match="algorithm"):
+        Master(comps, [], algorithm="newton")
+    for c in comps.values():
+        c.free()
+
+
+def test_unloadable_fmu_is_a_clear_error(tmp_path):
+    bad = tmp_path / "Broken.fmu"
+    bad.write_bytes(b"not a zip file")
+    with pytest.raises(ComponentError, match="cannot read"):
+        FMUComponent("broken", bad)
+    with pytest.raises(ComponentError, match="does not exist"):
+        FMUComponent("missing", tmp_path / "Missing.fmu")
+
+
+def test_fmu_messages_reach_the_master(plant_fmu):
+    comp = FMUComponent("plant", plant_fmu)
+    comp.setup(0.0, 1.0)
+    comp.enter_initialization()
+    comp.set_value("x_f", 2.0)
+    with pytest.raises(ComponentError, match=r"plant: exitInitializationMode failed: .*x_f must lie"):
+        comp.exit_initialization()
+    comp.free()
