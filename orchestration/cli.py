@@ -123,6 +123,22 @@ def cmd_paper(args) -> int:
     return 0 if all(r.complete for r in results) else EXIT_FAILED
 
 
+def cmd_max_step(args) -> int:
+    from .scenario import load_scenario
+    from .studies import largest_converging_step
+
+    scenario = load_scenario(args.scenario).with_overrides(
+        algorithm=args.algorithm, plant_variant=args.plant_variant, sets=_parse_sets(args.set))
+    for limit in largest_converging_step(scenario, fmu_dir=args.fmu_dir):
+        if limit.largest_step is None:
+            print(f"{limit.run}: does not converge even at the scenario's step")
+        else:
+            print(f"{limit.run}: largest converging step {limit.largest_step:.6g} "
+                  f"(next tried that failed: {min((h for h, ok in limit.tried if not ok), default=float('nan')):.6g}; "
+                  f"{len(limit.tried)} runs)")
+    return 0
+
+
 def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="rijke-cosim",
@@ -149,6 +165,14 @@ def make_parser() -> argparse.ArgumentParser:
                    help="run the library code in one loop without FMI (the coupling-error reference)")
     r.add_argument("--fmu-dir", default=None, help="where the FMUs are built (default fmus/)")
     r.set_defaults(func=cmd_run)
+
+    m = sub.add_parser("max-step", help="find by bisection the largest communication step that still converges")
+    m.add_argument("scenario")
+    m.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"])
+    m.add_argument("--plant-variant", choices=["expanded", "linear_delay", "kings_law"])
+    m.add_argument("--set", action="append", default=[], metavar="COMPONENT.NAME=VALUE")
+    m.add_argument("--fmu-dir", default=None)
+    m.set_defaults(func=cmd_max_step)
 
     ls = sub.add_parser("list", help="list the shipped scenarios")
     ls.set_defaults(func=cmd_list)
