@@ -15,11 +15,12 @@ import numpy as np
 
 # pythonfmu's loader finds the model class by the literal text "class X(Fmi2Slave):".
 from fmi_adapter.slave import GuardedSlave as Fmi2Slave
-from fmi_adapter.slave import SlaveError, read_build_config
+from fmi_adapter.slave import SlaveError, build_sizes
 from controller.estimation import modal_estimator
 from controller.learning import CONTROLLER_VALUE_NAMES, LearningSettings, learning_controller_from_values
 from controller.learning import LearningController as SampledController
-from plant.parameters import CONSTANT_DESCRIPTIONS, duct_parameters
+from plant.fmu import register_duct_parameters
+from plant.parameters import duct_parameters
 
 FEEDBACK_MODES = ("sensors", "modal")
 BAD_INPUT_POLICIES = ("error", "hold")
@@ -37,9 +38,7 @@ class LearningController(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        config = read_build_config(self.resources)
-        n, k, s = int(config["modes"]), int(config["actuators"]), int(config["sensors"])
-        self.n_modes, self.n_actuators, self.n_sensors = n, k, s
+        n, k, s = self.n_modes, self.n_actuators, self.n_sensors = build_sizes(self.resources)
         defaults = duct_parameters(n, k, s, heat_release="expanded")
         settings = LearningSettings()
         self.controller: SampledController | None = None
@@ -47,21 +46,7 @@ class LearningController(Fmi2Slave):
         self.held_commands = 0
 
         # nominal model: the plant's parameters, same names
-        for name, text in CONSTANT_DESCRIPTIONS.items():
-            setattr(self, name, float(getattr(defaults.constants, name)))
-            self.add_scalar(name, "real", "parameter", f"Nominal model: {text}")
-        self.x_f = defaults.x_f
-        self.add_scalar("x_f", "real", "parameter", "Nominal model: heater position x_f in (0, 1) [-]")
-        self.tau = defaults.tau
-        self.add_scalar("tau", "real", "parameter", "Nominal model: heat-release time delay tau >= 0 [-]")
-        self.zeta = np.array(defaults.zeta)
-        self.add_array("zeta", n, "parameter", lambda j: f"Nominal model: damping coefficient of mode {j} [-]")
-        self.x_actuator = np.array(defaults.x_actuator)
-        self.add_array("x_actuator", k, "parameter", lambda i: f"Position of actuator {i} in (0, 1) [-]")
-        self.alpha_actuator = np.array(defaults.alpha_actuator)
-        self.add_array("alpha_actuator", k, "parameter", lambda i: f"Area ratio alpha of actuator {i} (> 0) [-]")
-        self.x_sensor = np.array(defaults.x_sensor)
-        self.add_array("x_sensor", s, "parameter", lambda i: f"Position of sensor {i} in (0, 1) [-]")
+        register_duct_parameters(self, defaults, note="Nominal model: ")
         self.mass_scale = 1.0
         self.add_scalar("mass_scale", "real", "parameter",
                         "Model uncertainty s: the nominal model uses M_hat = s M (> 0; paper Case 3: 0.75, 1.25) [-]")

@@ -55,6 +55,12 @@ def read_build_config(resources: str | None) -> dict:
         return json.load(f)
 
 
+def build_sizes(resources: str | None) -> tuple[int, int, int]:
+    """(N modes, K actuators, S sensors) this FMU was built for."""
+    config = read_build_config(resources)
+    return int(config["modes"]), int(config["actuators"]), int(config["sensors"])
+
+
 class GuardedSlave(Fmi2Slave):
     """Base class of the project's FMUs (see the module docstring)."""
 

@@ -12,9 +12,30 @@ import numpy as np
 
 # pythonfmu's loader finds the model class by the literal text "class X(Fmi2Slave):".
 from fmi_adapter.slave import GuardedSlave as Fmi2Slave
-from fmi_adapter.slave import SlaveError, read_build_config
+from fmi_adapter.slave import SlaveError, build_sizes
 from plant.dynamics import DEFAULT_MAX_STEP, SIMULATION_VALUE_NAMES, DuctSimulation, duct_simulation_from_values
-from plant.parameters import CONSTANT_DESCRIPTIONS, default_initial_eta, duct_parameters
+from plant.parameters import CONSTANT_DESCRIPTIONS, DuctParameters, default_initial_eta, duct_parameters
+
+def register_duct_parameters(slave: Fmi2Slave, defaults: DuctParameters, note: str = "") -> None:
+    """Register the duct's parameters (Table 2 constants, x_f, tau, zeta[j], x_actuator[k],
+    alpha_actuator[k], x_sensor[i]) on a slave, with the library's names and defaults.
+    ``note`` prefixes each description (the controller's "Nominal model: ")."""
+    n, k, s = defaults.n_modes, defaults.n_actuators, defaults.n_sensors
+    for name, text in CONSTANT_DESCRIPTIONS.items():
+        setattr(slave, name, float(getattr(defaults.constants, name)))
+        slave.add_scalar(name, "real", "parameter", note + text)
+    slave.x_f, slave.tau = defaults.x_f, defaults.tau
+    slave.add_scalar("x_f", "real", "parameter", f"{note}Heater position x_f in (0, 1) [-]")
+    slave.add_scalar("tau", "real", "parameter", f"{note}Heat-release time delay tau >= 0, in units of L0/c0 [-]")
+    slave.zeta = np.array(defaults.zeta)
+    slave.add_array("zeta", n, "parameter", lambda j: f"{note}Damping coefficient of mode {j} (>= 0) [-]")
+    slave.x_actuator = np.array(defaults.x_actuator)
+    slave.add_array("x_actuator", k, "parameter", lambda i: f"Position of actuator {i} in (0, 1) [-]")
+    slave.alpha_actuator = np.array(defaults.alpha_actuator)
+    slave.add_array("alpha_actuator", k, "parameter", lambda i: f"Area ratio alpha of actuator {i} (> 0) [-]")
+    slave.x_sensor = np.array(defaults.x_sensor)
+    slave.add_array("x_sensor", s, "parameter", lambda i: f"Position of sensor {i} in (0, 1) [-]")
+
 
 class RijkePlant(Fmi2Slave):
     """Rijke duct: N acoustic modes, a hot wire with King's-law heat release and delay,
@@ -28,31 +49,15 @@ class RijkePlant(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        config = read_build_config(self.resources)
-        n, k, s = int(config["modes"]), int(config["actuators"]), int(config["sensors"])
-        self.n_modes, self.n_actuators, self.n_sensors = n, k, s
+        n, k, s = self.n_modes, self.n_actuators, self.n_sensors = build_sizes(self.resources)
         defaults = duct_parameters(n, k, s)
         self.simulation: DuctSimulation | None = None
         self.start_time = 0.0
 
-        for name, text in CONSTANT_DESCRIPTIONS.items():
-            setattr(self, name, float(getattr(defaults.constants, name)))
-            self.add_scalar(name, "real", "parameter", text)
-        self.x_f = defaults.x_f
-        self.add_scalar("x_f", "real", "parameter", "Heater position x_f in (0, 1) [-]")
-        self.tau = defaults.tau
-        self.add_scalar("tau", "real", "parameter", "Heat-release time delay tau >= 0, in units of L0/c0 [-]")
+        register_duct_parameters(self, defaults)
         self.heat_release = "kings_law"
         self.add_scalar("heat_release", "string", "parameter",
                         "Heat-release model: expanded (paper eq. 11), linear_delay or kings_law")
-        self.zeta = np.array(defaults.zeta)
-        self.add_array("zeta", n, "parameter", lambda j: f"Damping coefficient of mode {j} (>= 0) [-]")
-        self.x_actuator = np.array(defaults.x_actuator)
-        self.add_array("x_actuator", k, "parameter", lambda i: f"Position of actuator {i} in (0, 1) [-]")
-        self.alpha_actuator = np.array(defaults.alpha_actuator)
-        self.add_array("alpha_actuator", k, "parameter", lambda i: f"Area ratio alpha of actuator {i} (> 0) [-]")
-        self.x_sensor = np.array(defaults.x_sensor)
-        self.add_array("x_sensor", s, "parameter", lambda i: f"Position of sensor {i} in (0, 1) [-]")
         self.eta_start = default_initial_eta(n)
         self.add_array("eta_start", n, "parameter", lambda j: f"Initial modal amplitude eta_{j}(0) [-]")
         self.eta_dot_start = np.zeros(n)
