@@ -115,7 +115,7 @@ class LearningController(Fmi2Slave):
         if self.stability_condition_met:
             self.log("stability condition (30) holds for the initial gains")
         else:
-            self.log("stability condition (30) does NOT hold for the initial gains; the run continues")
+            self.warn("stability condition (30) does NOT hold for the initial gains; the run continues")
         self.held_commands = 0
         z1, z2 = self._feedback()
         self.actuator = self.controller.preview(z1, z2) if np.all(np.isfinite(np.r_[z1, z2])) else np.zeros(self.n_actuators)

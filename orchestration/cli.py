@@ -184,8 +184,22 @@ def make_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _configure_logging() -> None:
+    """FMU warnings to stderr, one line each, prefixed like every other message."""
+    import logging
+
+    logger = logging.getLogger("rijke_cosim")
+    if not logger.handlers:
+        handler = logging.StreamHandler()
+        handler.setFormatter(logging.Formatter("rijke-cosim: %(levelname)s: %(message)s"))
+        logger.addHandler(handler)
+        logger.setLevel(logging.WARNING)
+        logger.propagate = False
+
+
 def main(argv: list[str] | None = None) -> int:
     args = make_parser().parse_args(argv)
+    _configure_logging()
     try:
         return args.func(args)
     except CommandError as exc:

@@ -123,7 +123,9 @@ class FMUComponent:
     def _log_message(self, env, instance_name, status, category, message) -> None:
         text = message.decode("utf-8", errors="replace") if isinstance(message, bytes) else str(message)
         self.messages.append((int(status), text))
-        level = logging.ERROR if status >= 3 else logging.WARNING if status >= 1 else logging.INFO
+        # An error's text travels in the ComponentError that follows the failed call,
+        # so it is logged at debug level only; warnings reach the user as they come.
+        level = logging.DEBUG if status >= 3 else logging.WARNING if status >= 1 else logging.INFO
         log.log(level, "[%s] %s", self.name, text)
 
     def last_error(self) -> str | None:
@@ -135,8 +137,8 @@ class FMUComponent:
         try:
             return function(*args)
         except FMICallException as exc:
-            reason = self.last_error()
-            raise ComponentError(f"{self.name}: {what} failed" + (f": {reason}" if reason else f" ({exc})")) from exc
+            reason = self.last_error()  # the FMU's own message says where and why
+            raise ComponentError(f"{self.name}: {reason}" if reason else f"{self.name}: {what} failed ({exc})") from exc
 
     # --- variables ---------------------------------------------------------------------
 

@@ -54,6 +54,7 @@ controller = "controller"
         (["run", "case1", "--set", "plant.no_such_parameter=1"], "plant has no variable 'no_such_parameter'"),
         (["run", "case1", "--set", "plant.eta=1"], "plant.eta[1] is an output"),
         (["run", "case1", "--set", "x_f"], "write component.variable=value"),
+        (["run", "case1", "--set", "plant.x_f=3"], "plant: exitInitializationMode: x_f must lie in the open interval"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(capsys, fmu_dir, args, needle):

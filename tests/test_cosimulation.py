@@ -101,7 +101,7 @@ def test_fmu_error_mid_run_keeps_partial_results_marked_incomplete(fmus, tmp_pat
     scenario = replace(load_scenario("case1"), events=(Event(2.0, "plant.disturbance", float("nan")),))
     result = run(scenario, out_dir=tmp_path, fmu_dir=fmus)[0]
     assert result.status == "failed"
-    assert "plant: doStep at t = 2 failed" in result.error and "disturbance[1]" in result.error
+    assert result.error.startswith("plant: doStep: input disturbance[1] = nan at t = 2 is not finite")
     assert result.rows["time"][-1] == pytest.approx(2.0)
     summary = json.loads((tmp_path / "case1.json").read_text())
     assert summary["complete"] is False and "disturbance[1]" in summary["error"]

@@ -97,6 +97,6 @@ def test_fmu_messages_reach_the_master(plant_fmu):
     comp.setup(0.0, 1.0)
     comp.enter_initialization()
     comp.set_value("x_f", 2.0)
-    with pytest.raises(ComponentError, match=r"plant: exitInitializationMode failed: .*x_f must lie"):
+    with pytest.raises(ComponentError, match=r"plant: exitInitializationMode: x_f must lie"):
         comp.exit_initialization()
     comp.free()
