@@ -103,6 +103,7 @@ class LearningController(Fmi2Slave):
         self.add_scalar("held_commands", "integer", "output",
                         "Steps whose feedback was non-finite and whose command was held (on_bad_input = 'hold')")
         self.declare_dependencies(actuator, pressure + velocity + eta + eta_dot)
+        self.apply_build_defaults()
 
     def initialize(self) -> None:
         for name, allowed in (("feedback", FEEDBACK_MODES), ("on_bad_input", BAD_INPUT_POLICIES)):
@@ -112,10 +113,11 @@ class LearningController(Fmi2Slave):
         self.controller = learning_controller_from_values(self.n_modes, self.n_actuators, self.n_sensors, values)
         self.estimator = modal_estimator(self.x_sensor, self.n_modes)
         self.stability_condition_met = self.controller.stability_condition_met
-        if self.stability_condition_met:
-            self.log("stability condition (30) holds for the initial gains")
-        else:
-            self.warn("stability condition (30) does NOT hold for the initial gains; the run continues")
+        if not self.in_initialization_mode:  # not for every preview a master asks for
+            if self.stability_condition_met:
+                self.log("stability condition (30) holds for the initial gains")
+            else:
+                self.warn("stability condition (30) does NOT hold for the initial gains; the run continues")
         self.held_commands = 0
         z1, z2 = self._feedback()
         self.actuator = self.controller.preview(z1, z2) if np.all(np.isfinite(np.r_[z1, z2])) else np.zeros(self.n_actuators)

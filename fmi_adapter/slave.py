@@ -61,6 +61,11 @@ def build_sizes(resources: str | None) -> tuple[int, int, int]:
     return int(config["modes"]), int(config["actuators"]), int(config["sensors"])
 
 
+def _element_order(name: str) -> int:
+    """Index of an array element name ``x[i]`` (0 for a scalar)."""
+    return int(name[name.index("[") + 1:-1]) if name.endswith("]") else 0
+
+
 class GuardedSlave(Fmi2Slave):
     """Base class of the project's FMUs (see the module docstring)."""
 
@@ -77,6 +82,7 @@ class GuardedSlave(Fmi2Slave):
             )
         )
         self._initialized = False
+        self._in_initialization = False
         self._output_dependencies: dict[str, list[str]] = {}
         self._real_inputs: list[tuple[str, Callable[[], float]]] = []
         self._real_outputs: list[tuple[str, Callable[[], float]]] = []
@@ -163,6 +169,23 @@ class GuardedSlave(Fmi2Slave):
         for out in outputs:
             self._output_dependencies[out] = list(inputs)
 
+    def apply_build_defaults(self) -> None:
+        """Give parameters the start values baked in at build time (``defaults`` of the
+        build configuration; arrays by element name ``x[i]`` or whole). Call at the end of
+        ``__init__``, after every variable is registered."""
+        by_name = {v.name: v for v in self.vars.values()}
+        for name, value in read_build_config(self.resources).get("defaults", {}).items():
+            names = [name] if name in by_name else [n for n in by_name if n.startswith(name + "[")]
+            if not names:
+                raise SlaveError(f"build default {name!r} is not a variable of this FMU")
+            values = value if isinstance(value, list) else [value] * len(names)
+            if len(values) != len(names):
+                raise SlaveError(f"build default {name!r} needs {len(names)} values, got {len(values)}")
+            for n, v in zip(sorted(names, key=_element_order), values):
+                if by_name[n].setter is None or by_name[n].causality != Fmi2Causality.parameter:
+                    raise SlaveError(f"build default {n!r} is not a parameter")
+                by_name[n].setter(v)
+
     def warn(self, message: str) -> None:
         """Log a warning through the FMI logger."""
         self.log(message, Fmi2Status.warning)
@@ -201,7 +224,43 @@ class GuardedSlave(Fmi2Slave):
         self.fmi_status = ERROR
         self.log(message, Fmi2Status.error)
 
+    def enter_initialization_mode(self):
+        self._in_initialization = True
+
+    @property
+    def in_initialization_mode(self) -> bool:
+        """True between enterInitializationMode and exitInitializationMode, where
+        :meth:`initialize` also runs to preview the outputs."""
+        return self._in_initialization
+
+    def _refresh_initial_outputs(self, vrs) -> None:
+        """In initialisation mode, outputs follow the parameters and inputs set so far
+        (FMI 2: a master may read them before exitInitializationMode). A failure here is
+        reported by exitInitializationMode."""
+        if any(self.vars[vr].causality in (Fmi2Causality.output, Fmi2Causality.calculatedParameter) for vr in vrs):
+            try:
+                with np.errstate(all="ignore"):
+                    self.initialize()
+            except Exception:  # noqa: BLE001 - reported at exitInitializationMode
+                pass
+
+    def get_real(self, vrs):
+        if self._in_initialization:
+            self._refresh_initial_outputs(vrs)
+        return super().get_real(vrs)
+
+    def get_integer(self, vrs):
+        if self._in_initialization:
+            self._refresh_initial_outputs(vrs)
+        return super().get_integer(vrs)
+
+    def get_boolean(self, vrs):
+        if self._in_initialization:
+            self._refresh_initial_outputs(vrs)
+        return super().get_boolean(vrs)
+
     def exit_initialization_mode(self):
+        self._in_initialization = False  # before initialize(): this run is the real one
         self.fmi_status = OK
         try:
             self.initialize()

@@ -60,14 +60,18 @@ RECIPES = {
 
 @dataclass(frozen=True)
 class BuildOptions:
-    """Build-time sizes: N modes, K actuators, S sensors."""
+    """Build-time sizes: N modes, K actuators, S sensors; and optionally start values
+    (``defaults``: (parameter, value) pairs) baked into the FMU, for hosts that do not set
+    parameters (an .ssp for fmpy's runner, which cannot set String parameters)."""
 
     modes: int = 2
     actuators: int = 2
     sensors: int = 4
+    defaults: tuple[tuple[str, object], ...] = ()
 
     def validate(self) -> None:
-        for name, value in asdict(self).items():
+        for name in ("modes", "actuators", "sensors"):
+            value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ValueError(f"--{name} must be an integer >= 1, got {value!r}")
         if self.sensors < self.modes:
@@ -134,8 +138,14 @@ def _stage(staging: Path, recipe: ModelRecipe, options: BuildOptions, digest: st
     script = staging / f"rijke_{recipe.short_name}_{digest}.py"
     script.write_text(rewrite_imports(script_src.read_text(), prefix, str(script_src)))
     config = staging / BUILD_CONFIG
-    config.write_text(json.dumps({**asdict(options), "source_hash": digest, "model": recipe.model_identifier}, indent=1))
+    config.write_text(json.dumps(_config(options, digest, recipe.model_identifier), indent=1))
     return script, [package_root, config]
+
+
+def _config(options: BuildOptions, digest: str, model: str) -> dict:
+    config = {**asdict(options), "source_hash": digest, "model": model}
+    config["defaults"] = {name: value for name, value in options.defaults}
+    return config
 
 
 def fmu_build_info(fmu: Path) -> dict | None:
@@ -150,7 +160,7 @@ def fmu_build_info(fmu: Path) -> dict | None:
 def is_current(fmu: Path, model: str, options: BuildOptions) -> bool:
     """True if ``fmu`` exists and was built from these sources with these options."""
     info = fmu_build_info(fmu)
-    expected = {**asdict(options), "source_hash": source_hash(), "model": model}
+    expected = _config(options, source_hash(), model)
     return info is not None and all(info.get(k) == v for k, v in expected.items())
 
 

@@ -139,6 +139,16 @@ def cmd_max_step(args) -> int:
     return 0
 
 
+def cmd_export_ssp(args) -> int:
+    from .scenario import load_scenario
+    from .ssp import export_ssp
+
+    scenario = load_scenario(args.scenario).with_overrides(
+        step=args.step, stop_time=args.stop_time, plant_variant=args.plant_variant, sets=_parse_sets(args.set))
+    print(f"wrote {export_ssp(scenario, Path(args.output))}")
+    return 0
+
+
 def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="rijke-cosim",
@@ -173,6 +183,15 @@ def make_parser() -> argparse.ArgumentParser:
     m.add_argument("--set", action="append", default=[], metavar="COMPONENT.NAME=VALUE")
     m.add_argument("--fmu-dir", default=None)
     m.set_defaults(func=cmd_max_step)
+
+    x = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 package (.ssp) with its FMUs")
+    x.add_argument("scenario")
+    x.add_argument("-o", "--output", required=True, help="the .ssp file to write")
+    x.add_argument("--step", type=float)
+    x.add_argument("--stop-time", type=float)
+    x.add_argument("--plant-variant", choices=["expanded", "linear_delay", "kings_law"])
+    x.add_argument("--set", action="append", default=[], metavar="COMPONENT.NAME=VALUE")
+    x.set_defaults(func=cmd_export_ssp)
 
     ls = sub.add_parser("list", help="list the shipped scenarios")
     ls.set_defaults(func=cmd_list)

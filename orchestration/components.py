@@ -214,6 +214,12 @@ class FMUComponent:
     def set_state(self, state) -> None:
         self._call("setFMUstate", self.fmu.setFMUstate, state)
 
+    def serialize_state(self, state) -> bytes:
+        return bytes(self._call("serializeFMUstate", self.fmu.serializeFMUstate, state))
+
+    def deserialize_state(self, data: bytes):
+        return self._call("deSerializeFMUstate", self.fmu.deSerializeFMUstate, data)
+
     def free(self) -> None:
         """Terminate (if possible) and free the instance; never raises."""
         try:

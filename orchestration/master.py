@@ -81,15 +81,19 @@ class Master:
         connections: scalar connections (see :func:`connect`, :func:`connect_by_name`).
         algorithm: "gauss-seidel" or "jacobi".
         order: the Gauss-Seidel stepping order (default: derived, see module docstring).
+        initial_exchange: set connected inputs from the initial outputs before the first
+            step (default). False leaves them at their start values until the first
+            exchange after a step, as fmpy's SSP runner does.
     """
 
     def __init__(self, components: dict[str, FMUComponent], connections: list[Connection],
-                 algorithm: str = "gauss-seidel", order: list[str] | None = None):
+                 algorithm: str = "gauss-seidel", order: list[str] | None = None, initial_exchange: bool = True):
         if algorithm not in ALGORITHMS:
             raise MasterError(f"algorithm must be one of {', '.join(ALGORITHMS)}; got {algorithm!r}")
         self.components = components
         self.connections = list(connections)
         self.algorithm = algorithm
+        self.initial_exchange = initial_exchange
         self._check_connections()
         self.order = self._check_order(order) if order is not None else self.derived_order()
         # value references grouped per (source, target) pair: one getReal/setReal each
@@ -152,7 +156,8 @@ class Master:
 
         Components whose outputs need no inputs leave initialisation first; the others
         follow in stepping order with their inputs set from the outputs already known.
-        Finally every connected input is set from its source.
+        Finally every connected input is set from its source (unless initial_exchange
+        is off, when inputs keep their start values).
         """
         for name, comp in self.components.items():
             comp.setup(start_time, stop_time)
@@ -160,9 +165,11 @@ class Master:
             for var, value in values.get(name, {}).items():
                 comp.set_value(var, value)
         for name in sorted(self.order, key=lambda n: not self._no_feedthrough(n)):
-            self._transfer({name})
+            if self.initial_exchange:
+                self._transfer({name})
             self.components[name].exit_initialization()
-        self._transfer()
+        if self.initial_exchange:
+            self._transfer()
 
     def _no_feedthrough(self, name: str) -> bool:
         return all(deps == set() for deps in self.components[name].feedthrough.values())
@@ -170,13 +177,22 @@ class Master:
     def step(self, t: float, h: float) -> None:
         """One communication step from t to t + h."""
         if self.algorithm == "jacobi":
-            self._transfer()
+            # every input already holds the outputs of t (exchanged after the last step)
             for name in self.order:
                 self.components[name].do_step(t, h)
+            self._transfer()
         else:
             for name in self.order:
                 self._transfer({name})
                 self.components[name].do_step(t, h)
+
+    def get_state(self) -> dict[str, object]:
+        """Every component's FMU state (for a rollback with :meth:`set_state`)."""
+        return {name: comp.get_state() for name, comp in self.components.items()}
+
+    def set_state(self, state: dict[str, object]) -> None:
+        for name, comp in self.components.items():
+            comp.set_state(state[name])
 
     def free(self) -> None:
         for comp in self.components.values():

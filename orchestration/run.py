@@ -153,7 +153,7 @@ def run_cosimulation(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: P
             components[name] = FMUComponent(name, path)
         values = component_values(scenario, components)
         master = Master(components, scenario_connections(scenario, components), e.algorithm,
-                        list(e.order) if e.order else None)
+                        list(e.order) if e.order else None, e.initial_exchange)
         actions = _event_actions(scenario, components)
         _check_inputs(scenario, components, master, values, actions)
         recorded = _recorded(scenario, components)

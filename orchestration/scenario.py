@@ -58,6 +58,7 @@ class Experiment:
     algorithm: str = "gauss-seidel"
     order: tuple[str, ...] | None = None
     max_state_norm: float = 1e6  # divergence guard on ||eta|| of the plant role
+    initial_exchange: bool = True  # False: inputs keep start values until the first step (fmpy's SSP runner)
 
     @property
     def n_steps(self) -> int:

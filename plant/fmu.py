@@ -93,6 +93,7 @@ class RijkePlant(Fmi2Slave):
                         "Acoustic energy in the duct, integral of (p^2 + v^2)/2 over x [-]")
         # Every output is a function of the state only: no direct feedthrough from
         # actuator or disturbance inputs (the default of declare_dependencies).
+        self.apply_build_defaults()
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self.start_time = float(start_time)

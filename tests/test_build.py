@@ -39,7 +39,8 @@ def test_plain_import_of_a_shipped_package_is_refused():
 
 def test_fmu_records_its_build_and_is_current(plant_fmu):
     info = fmu_build_info(plant_fmu)
-    assert info == {"modes": 2, "actuators": 2, "sensors": 4, "source_hash": source_hash(), "model": "RijkePlant"}
+    assert info == {"modes": 2, "actuators": 2, "sensors": 4, "defaults": {}, "source_hash": source_hash(),
+                    "model": "RijkePlant"}
     assert is_current(plant_fmu, "RijkePlant", BuildOptions())
     assert not is_current(plant_fmu, "RijkePlant", BuildOptions(modes=3, actuators=3))
     names = zipfile.ZipFile(plant_fmu).namelist()
