@@ -13,9 +13,7 @@ physical parameters and positions carry the plant's names, so one value can feed
 
 import numpy as np
 
-# pythonfmu's loader finds the model class by the literal text "class X(Fmi2Slave):".
-from fmi_adapter.slave import GuardedSlave as Fmi2Slave
-from fmi_adapter.slave import SlaveError, build_sizes
+from fmi_adapter.slave import GuardedSlave, SlaveError, build_sizes
 from controller.estimation import modal_estimator
 from controller.learning import CONTROLLER_VALUE_NAMES, LearningSettings, learning_controller_from_values
 from controller.learning import LearningController as SampledController
@@ -26,7 +24,7 @@ FEEDBACK_MODES = ("sensors", "modal")
 BAD_INPUT_POLICIES = ("error", "hold")
 
 
-class LearningController(Fmi2Slave):
+class LearningController(GuardedSlave):
     """Learning-enabled robust controller (Reyhanoglu & Jafari 2025): feedback
     linearisation with gains k1, k2 and disturbance estimate d_hat learnt online."""
 

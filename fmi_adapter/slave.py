@@ -19,6 +19,7 @@ from __future__ import annotations
 import io
 import json
 import math
+import sys
 import traceback
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -71,6 +72,11 @@ class GuardedSlave(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        # pythonfmu puts the resources folder at the front of sys.path once per instance;
+        # keep one entry, or sys.path (and every later import) grows with each instance.
+        if self.resources is not None:
+            while sys.path.count(self.resources) > 1:
+                sys.path.remove(self.resources)
         self.fmi_status = OK
         self.register_variable(
             Integer(

@@ -10,13 +10,11 @@ unique to their source, so FMUs built from different sources never collide.
 """
 import numpy as np
 
-# pythonfmu's loader finds the model class by the literal text "class X(Fmi2Slave):".
-from fmi_adapter.slave import GuardedSlave as Fmi2Slave
-from fmi_adapter.slave import SlaveError, build_sizes
+from fmi_adapter.slave import GuardedSlave, SlaveError, build_sizes
 from plant.dynamics import DEFAULT_MAX_STEP, SIMULATION_VALUE_NAMES, DuctSimulation, duct_simulation_from_values
 from plant.parameters import CONSTANT_DESCRIPTIONS, DuctParameters, default_initial_eta, duct_parameters
 
-def register_duct_parameters(slave: Fmi2Slave, defaults: DuctParameters, note: str = "") -> None:
+def register_duct_parameters(slave: GuardedSlave, defaults: DuctParameters, note: str = "") -> None:
     """Register the duct's parameters (Table 2 constants, x_f, tau, zeta[j], x_actuator[k],
     alpha_actuator[k], x_sensor[i]) on a slave, with the library's names and defaults.
     ``note`` prefixes each description (the controller's "Nominal model: ")."""
@@ -37,7 +35,7 @@ def register_duct_parameters(slave: Fmi2Slave, defaults: DuctParameters, note: s
     slave.add_array("x_sensor", s, "parameter", lambda i: f"Position of sensor {i} in (0, 1) [-]")
 
 
-class RijkePlant(Fmi2Slave):
+class RijkePlant(GuardedSlave):
     """Rijke duct: N acoustic modes, a hot wire with King's-law heat release and delay,
     K monopole actuators and S pressure/velocity sensors (nondimensional)."""
 

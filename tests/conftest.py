@@ -1,9 +1,33 @@
-"""Shared fixtures: FMUs are built once per test session into a temporary folder."""
+"""Shared fixtures: FMUs are built once per test session into a temporary folder, and
+every FMU built is checked by fmpy's validator and by fmutool (FMU Manipulation
+Toolbox), two checkers the project did not write."""
 from __future__ import annotations
 
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
 import pytest
+from fmpy.validation import validate_fmu
 
 from orchestration.build import BuildOptions, build_fmu
+
+
+def fmutool_problems(fmu: Path) -> list[str]:
+    """What ``fmutool -input FMU -check`` reports beyond its INFO lines."""
+    exe = Path(sys.executable).with_name("fmutool")
+    exe = exe if exe.exists() else shutil.which("fmutool")
+    if exe is None:
+        pytest.fail("fmutool (fmu-manipulation-toolbox) is not installed; it is a test dependency")
+    proc = subprocess.run([str(exe), "-input", str(fmu), "-check"], capture_output=True, text=True)
+    out = proc.stdout + proc.stderr
+    problems = [line for line in out.splitlines() if line.strip() and not line.startswith("INFO")]
+    if proc.returncode != 0:
+        problems.append(f"exit code {proc.returncode}")
+    if "No semantic error" not in out or "seems to be compliant" not in out:
+        problems.append("no compliance verdict in the output")
+    return problems
 
 
 @pytest.fixture(scope="session")
@@ -20,7 +44,10 @@ def build(fmu_dir):
         options = BuildOptions(modes, actuators or modes, sensors)
         key = (model, options)
         if key not in cache:
-            cache[key] = build_fmu(model, options, fmu_dir / f"{model}_N{modes}_K{options.actuators}_S{sensors}.fmu")
+            path = build_fmu(model, options, fmu_dir / f"{model}_N{modes}_K{options.actuators}_S{sensors}.fmu")
+            assert validate_fmu(str(path)) == [], f"fmpy.validation: {path.name}"
+            assert fmutool_problems(path) == [], f"fmutool: {path.name}"
+            cache[key] = path
         return cache[key]
 
     return _build
