@@ -215,7 +215,8 @@ def validate(s: Scenario) -> None:
                 raise ScenarioError(f"connection by_name {c['by_name']}: unknown component {comp!r}")
 
 
-def _parse(data: dict[str, Any], source: Path | None) -> Scenario:
+def parse_scenario(data: dict[str, Any], source: Path | None = None) -> Scenario:
+    """A validated Scenario from TOML-like data (what a scenario file holds)."""
     data = copy.deepcopy(data)
     try:
         name = data.pop("name")
@@ -323,7 +324,7 @@ def _locate(name_or_path: str | Path, relative_to: Path | None = None) -> Path:
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """A shipped scenario by name (see ``rijke-cosim list``), or a TOML file by path."""
     path = _locate(name_or_path)
-    return _parse(_read(path), path)
+    return parse_scenario(_read(path), path)
 
 
 def parse_value(text: str) -> Any:

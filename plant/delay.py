@@ -77,6 +77,14 @@ class DelayHistory:
             + (x3 - x2) * h * self._dv[i + 1]
         )
 
+    def checkpoint(self) -> tuple:
+        """A cheap marker to undo the appends and discards that follow (no copies: the
+        arrays are only written past the end, and replaced, not changed, when they grow)."""
+        return (self._t, self._v, self._dv, self._first, self._end)
+
+    def rollback(self, mark: tuple) -> None:
+        self._t, self._v, self._dv, self._first, self._end = mark
+
     def to_arrays(self) -> dict[str, np.ndarray]:
         """A copy of the live samples (for FMU state), with the start time."""
         sl = slice(self._first, self._end)

@@ -2,13 +2,21 @@
 
     eta'' = -Z eta' - Omega^2 eta - 2 (gamma - 1) M^-1 phi_f Q(t) + M^-1 B u + d
 
-with Q(t) from :func:`plant.heat_release.heat_release`. Integration is classical RK4
-with equal sub-steps no longer than ``max_step`` inside each step the caller asks for
-(the FMU's communication step); u and d are held over that step. For the delayed
-variants the step is also no longer than tau, so every delayed value needed comes from
-the history already computed, and the steps land on t0 + tau and t0 + 2 tau, where the
-solution's derivatives jump (the usual breakpoints of a delay equation), keeping RK4's
-fourth order.
+with Q(t) from :func:`plant.heat_release.heat_release`; u and d are held over each step
+the caller asks for (the FMU's communication step).
+
+Integration is exponential: the linear part is propagated exactly with matrix
+exponentials (computed once per step size). The "expanded" variant is linear, so each
+step is exact. For the delayed variants the heat release Q(t) = Q(v_f(t - tau)) is a
+known function over a step no longer than tau, taken from the history of v_f; it is
+interpolated by the cubic through four equally spaced values in the step and integrated
+exactly against the exponential, which is fourth-order accurate. Values, not slopes:
+King's law's dQ/dv is unbounded where the wire's velocity reverses (1/3 + v_f = 0), and
+a step whose delayed window holds such a reversal is halved (up to three times), since
+no polynomial follows that kink. The steps are equal
+sub-steps no longer than ``max_step`` (and tau), and land on t0 + tau and t0 + 2 tau,
+where the solution's derivatives jump (the usual breakpoints of a delay equation).
+King's law without delay (tau = 0) is integrated by classical RK4 instead.
 """
 from __future__ import annotations
 
@@ -17,14 +25,21 @@ from dataclasses import dataclass
 from typing import Any, Mapping
 
 import numpy as np
+from scipy.linalg import expm
 
 from .delay import DelayHistory
-from .heat_release import heat_release, uses_true_delay
+from .heat_release import expanded_coefficients, heat_release, uses_true_delay
 from .modes import acoustic_energy, mode_numbers, modal_matrices
 from .parameters import DUCT_VALUE_NAMES, DuctParameters, default_initial_eta, duct_parameters_from_values, validate
 from .sensors import sensor_matrices, sensor_noise
 
-DEFAULT_MAX_STEP = 0.005
+# Q at x = s/dt = 0, 1/3, 2/3, 1 -> coefficients of 1, x, x^2, x^3 of the cubic through them
+_NODES = np.array([0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0])
+_VALUES_TO_POWERS = np.linalg.inv(np.vander(_NODES, 4, increasing=True))
+_MAX_CACHED_STEPS = 16
+_MAX_KINK_HALVINGS = 3  # a step whose delayed window holds King's law's kink is halved, up to 3 times
+
+DEFAULT_MAX_STEP = 0.01
 
 
 @dataclass(frozen=True)
@@ -39,6 +54,10 @@ class PlantModel:
         psi_f: cos(j pi x_f), shape (N,); v_f = psi_f . eta
         input_matrix: g = M^-1 B, shape (N, K)
         velocity_matrix, pressure_matrix: sensor matrices, shape (S, N)
+        linear_matrix: A of z' = A z + ... for z = (eta, eta_dot), shape (2N, 2N): the
+            whole model for "expanded" and for "linear_delay" with tau = 0, else the
+            acoustics alone (the heat release enters as a forcing)
+        heat_release_in_matrix: whether linear_matrix already contains the heat release
     """
 
     params: DuctParameters
@@ -49,6 +68,8 @@ class PlantModel:
     input_matrix: np.ndarray
     velocity_matrix: np.ndarray
     pressure_matrix: np.ndarray
+    linear_matrix: np.ndarray
+    heat_release_in_matrix: bool
 
 
 def plant_model(p: DuctParameters) -> PlantModel:
@@ -57,15 +78,26 @@ def plant_model(p: DuctParameters) -> PlantModel:
     mats = modal_matrices(p)
     w = mode_numbers(p.n_modes)
     velocity, pressure = sensor_matrices(p.x_sensor, p.n_modes)
+    n = p.n_modes
+    zeta = np.asarray(p.zeta, dtype=float)
+    heat_forcing = -2.0 * (p.constants.gamma - 1.0) * w * mats.phi_f
+    a = np.block([[np.zeros((n, n)), np.eye(n)], [-np.diag(w**2), -np.diag(zeta)]])
+    linear = p.heat_release == "expanded" or (p.heat_release == "linear_delay" and p.tau == 0.0)
+    if linear:  # Q = c_v v_f + c_vdot v_f' (for linear_delay with tau = 0: c_vdot = 0)
+        c_v, c_vdot = expanded_coefficients(p.kings_constant, p.tau if p.heat_release == "expanded" else 0.0)
+        a[n:, :n] += np.outer(heat_forcing, c_v * mats.psi_f)
+        a[n:, n:] += np.outer(heat_forcing, c_vdot * mats.psi_f)
     return PlantModel(
         params=p,
-        zeta=np.asarray(p.zeta, dtype=float),
+        zeta=zeta,
         omega_sq=w**2,
-        heat_forcing=-2.0 * (p.constants.gamma - 1.0) * w * mats.phi_f,
+        heat_forcing=heat_forcing,
         psi_f=mats.psi_f,
         input_matrix=mats.input_matrix,
         velocity_matrix=velocity,
         pressure_matrix=pressure,
+        linear_matrix=a,
+        heat_release_in_matrix=linear,
     )
 
 
@@ -95,7 +127,8 @@ class DuctSimulation:
         params: the duct; validated here.
         eta_start, eta_dot_start: initial modal state, shape (N,) each.
         start_time: t0.
-        max_step: the longest internal RK4 step (> 0).
+        max_step: the longest internal step (> 0); the "expanded" variant is exact at
+            any step and takes one internal step per call.
         noise_std, noise_seed: Gaussian noise on every sensor reading (std >= 0; 0 = off);
             the noise of a reading is a function of (seed, number of steps taken).
     """
@@ -119,15 +152,28 @@ class DuctSimulation:
         self.model = plant_model(params)
         n = params.n_modes
         self.max_step = float(max_step)
-        if params.tau > 0 and uses_true_delay(params.heat_release):
+        delayed = uses_true_delay(params.heat_release)
+        if params.tau > 0 and delayed:
             self.max_step = min(self.max_step, params.tau)
         self.time = float(start_time)
-        self.eta = self._initial("eta_start", eta_start, n)
-        self.eta_dot = self._initial("eta_dot_start", eta_dot_start, n)
         self.start_time = self.time
+        self.z = np.concatenate([self._initial("eta_start", eta_start, n), self._initial("eta_dot_start", eta_dot_start, n)])
+        # the delayed heat release, when it is a forcing over the step (not in the matrix)
+        self._forcing = delayed and params.tau > 0
+        self._rk4_only = params.heat_release == "kings_law" and params.tau == 0.0
         self.history: DelayHistory | None = None
-        if uses_true_delay(params.heat_release):
+        if self._forcing:
             self.history = DelayHistory(self.time, *self._heater_velocity())
+        self._pending: float | None = None  # delayed v_f at the next step's start
+        self._discretisations: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        # the augmented matrix of the exact discretisation (see _discretisation)
+        z_dim = 2 * n
+        m = np.zeros((z_dim + n + 4, z_dim + n + 4))
+        m[:z_dim, :z_dim] = self.model.linear_matrix
+        m[n:z_dim, z_dim:z_dim + n] = np.eye(n)  # the held input c = g u + d
+        m[n:z_dim, z_dim + n] = self.model.heat_forcing  # Q as a cubic in x = s/dt
+        self._augmented = m
+        self._chain = (np.arange(z_dim + n, z_dim + n + 3), np.arange(z_dim + n + 1, z_dim + n + 4))
 
     @staticmethod
     def _initial(name: str, value, n: int) -> np.ndarray:
@@ -142,6 +188,16 @@ class DuctSimulation:
     def params(self) -> DuctParameters:
         return self.model.params
 
+    @property
+    def eta(self) -> np.ndarray:
+        """Modal amplitudes, shape (N,) (a view of the state; do not modify)."""
+        return self.z[: self.params.n_modes]
+
+    @property
+    def eta_dot(self) -> np.ndarray:
+        """Modal rates, shape (N,) (a view of the state; do not modify)."""
+        return self.z[self.params.n_modes:]
+
     def _heater_velocity(self) -> tuple[float, float]:
         return float(self.model.psi_f @ self.eta), float(self.model.psi_f @ self.eta_dot)
 
@@ -151,56 +207,97 @@ class DuctSimulation:
         tau = self.params.tau
         return [b for b in (self.start_time + tau, self.start_time + 2 * tau) if self.time < b < t_end]
 
+    def _discretisation(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(Phi, Gamma, W) for a step dt: z(t + dt) = Phi z + Gamma c + W q, with c the held
+        input and q the heat release at s = t + dt (0, 1/3, 2/3, 1).
+
+        One matrix exponential of the augmented system [z; c; Q-chain] (Van Loan). The
+        chain's states are x^j / j! in the step's own time x = s/dt (which keeps every
+        entry of order one, however small dt), so its columns are the integrals of the
+        exponential against x^j / j!; they are then mapped to the four values."""
+        cached = self._discretisations.get(dt)
+        if cached is None:
+            z_dim, n = self.z.size, self.params.n_modes
+            m = self._augmented * dt
+            m[self._chain] = 1.0  # d(x^j/j!)/d(s/dt) = x^(j-1)/(j-1)!
+            e = expm(m)
+            phi, gamma = e[:z_dim, :z_dim], e[:z_dim, z_dim:z_dim + n]
+            powers = e[:z_dim, z_dim + n:] * np.array([1.0, 1.0, 2.0, 6.0])  # j! (x^j/j!) = x^j
+            cached = (phi, gamma, powers @ _VALUES_TO_POWERS)
+            if len(self._discretisations) >= _MAX_CACHED_STEPS:
+                self._discretisations.pop(next(iter(self._discretisations)))
+            self._discretisations[dt] = cached
+        return cached
+
     def step(self, h: float, actuator, disturbance=None) -> None:
         """Advance by h with actuator signals u (shape (K,)) and modal disturbance
         accelerations d (shape (N,)) held constant."""
         if not (math.isfinite(h) and h > 0):
             raise ValueError(f"step size must be finite and > 0, got {h!r}")
+        p = self.params
         u = np.asarray(actuator, dtype=float).reshape(-1)
-        d = np.zeros(self.params.n_modes) if disturbance is None else np.asarray(disturbance, dtype=float).reshape(-1)
-        if u.shape != (self.params.n_actuators,):
-            raise ValueError(f"actuator must have K = {self.params.n_actuators} entries, got {u.size}")
-        if d.shape != (self.params.n_modes,):
-            raise ValueError(f"disturbance must have N = {self.params.n_modes} entries, got {d.size}")
-        actuation = self.model.input_matrix @ u + d
+        d = np.zeros(p.n_modes) if disturbance is None else np.asarray(disturbance, dtype=float).reshape(-1)
+        if u.shape != (p.n_actuators,):
+            raise ValueError(f"actuator must have K = {p.n_actuators} entries, got {u.size}")
+        if d.shape != (p.n_modes,):
+            raise ValueError(f"disturbance must have N = {p.n_modes} entries, got {d.size}")
+        held = self.model.input_matrix @ u + d
         t_end = self.time + h
+        if not (self._forcing or self._rk4_only):  # linear: exact in one step
+            phi, gamma, _ = self._discretisation(h)
+            self.z = phi @ self.z + gamma @ held
+            self.time = t_end
+            self.steps += 1
+            return
         edges = [self.time, *self._breakpoints(t_end), t_end]
         for a, b in zip(edges[:-1], edges[1:]):
             n_sub = max(1, math.ceil((b - a) / self.max_step - 1e-9))
             dt = (b - a) / n_sub
             for i in range(n_sub):
                 t_next = b if i == n_sub - 1 else a + (i + 1) * dt
-                self._rk4(t_next - self.time, actuation)
+                if self._rk4_only:
+                    self._rk4(t_next - self.time, held)
+                else:
+                    self._exponential_step(t_next, held)
                 self.time = t_next
-                if self.history is not None:
-                    self.history.append(self.time, *self._heater_velocity())
-                    self.history.discard_before(self.time - self.params.tau)
         self.steps += 1
 
-    def _delayed(self, t: float) -> float:
-        if self.history is None:
-            return 0.0  # "expanded" does not use the delayed value
-        return self.history.value(t - self.params.tau)
+    def _exponential_step(self, t_next: float, held: np.ndarray, depth: int = 0) -> None:
+        p = self.params
+        tau, dt = p.tau, t_next - self.time
+        s0 = self.time - tau
+        v = np.empty(4)  # v_f at the delayed nodes
+        v[0] = self.history.value(s0) if self._pending is None else self._pending
+        v[1], v[2] = self.history.value(s0 + _NODES[1] * dt), self.history.value(s0 + _NODES[2] * dt)
+        v[3] = self.history.value(t_next - tau)
+        if p.heat_release == "kings_law" and depth < _MAX_KINK_HALVINGS:
+            x = v + 1.0 / 3.0
+            if x.min() < 0.0 < x.max():  # the wire's velocity reverses: Q has a kink here
+                middle = self.time + 0.5 * dt
+                self._exponential_step(middle, held, depth + 1)
+                self.time = middle
+                self._exponential_step(t_next, held, depth + 1)
+                return
+        q = [heat_release(p.heat_release, p.kings_constant, tau, 0.0, 0.0, vk) for vk in v]
+        phi, gamma, w = self._discretisation(dt)
+        self.z = phi @ self.z + gamma @ held + w @ q
+        self._pending = float(v[3])  # where the next step starts
+        self.history.append(t_next, *self._heater_velocity())
+        self.history.discard_before(t_next - tau)
 
-    def _rk4(self, dt: float, actuation: np.ndarray) -> None:
-        m, t = self.model, self.time
-        eta, eta_dot = self.eta, self.eta_dot
-        no_delay = self.history is not None and self.params.tau == 0.0
+    def _rk4(self, dt: float, held: np.ndarray) -> None:
+        """Classical RK4 on the full right-hand side (King's law without delay)."""
+        m, n = self.model, self.params.n_modes
 
-        def acc(e, ed, ts):
-            # tau = 0: the "delayed" value is the current one
-            vd = float(m.psi_f @ e) if no_delay else self._delayed(ts)
-            return modal_acceleration(m, e, ed, vd, actuation)
+        def f(z):
+            return np.concatenate([z[n:], modal_acceleration(m, z[:n], z[n:], float(m.psi_f @ z[:n]), held)])
 
-        k1x, k1v = eta_dot, acc(eta, eta_dot, t)
-        e2, v2 = eta + 0.5 * dt * k1x, eta_dot + 0.5 * dt * k1v
-        k2x, k2v = v2, acc(e2, v2, t + 0.5 * dt)
-        e3, v3 = eta + 0.5 * dt * k2x, eta_dot + 0.5 * dt * k2v
-        k3x, k3v = v3, acc(e3, v3, t + 0.5 * dt)
-        e4, v4 = eta + dt * k3x, eta_dot + dt * k3v
-        k4x, k4v = v4, acc(e4, v4, t + dt)
-        self.eta = eta + dt / 6.0 * (k1x + 2 * k2x + 2 * k3x + k4x)
-        self.eta_dot = eta_dot + dt / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        z = self.z
+        k1 = f(z)
+        k2 = f(z + 0.5 * dt * k1)
+        k3 = f(z + 0.5 * dt * k2)
+        k4 = f(z + dt * k3)
+        self.z = z + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
 
     # --- outputs -----------------------------------------------------------------------
 
@@ -220,12 +317,23 @@ class DuctSimulation:
     def acoustic_energy(self) -> float:
         return acoustic_energy(self.eta, self.eta_dot)
 
-    # --- state (for FMI get/set state) ---------------------------------------------------
+    # --- state (for FMI get/set state and refused steps) ---------------------------------
+
+    def checkpoint(self) -> tuple:
+        """A cheap marker of the current state for :meth:`rollback` (no copies)."""
+        return (self.time, self.steps, self.z, self._pending,
+                None if self.history is None else self.history.checkpoint())
+
+    def rollback(self, mark: tuple) -> None:
+        """Return to the state of :meth:`checkpoint` (after steps that must not count)."""
+        self.time, self.steps, self.z, self._pending, history = mark
+        if history is not None:
+            self.history.rollback(history)
 
     def get_state(self) -> dict[str, np.ndarray]:
         """Everything that determines the future: a dict of numpy arrays (copies)."""
-        state = {"time": np.array(self.time), "steps": np.array(self.steps),
-                 "eta": self.eta.copy(), "eta_dot": self.eta_dot.copy()}
+        state = {"time": np.array(self.time), "steps": np.array(self.steps), "z": self.z.copy(),
+                 "pending": np.array([] if self._pending is None else [self._pending], dtype=float)}
         if self.history is not None:
             state.update({f"history_{k}": v for k, v in self.history.to_arrays().items()})
         return state
@@ -234,8 +342,9 @@ class DuctSimulation:
         """Restore a state from :meth:`get_state`, bit for bit."""
         self.time = float(state["time"])
         self.steps = int(state["steps"])
-        self.eta = np.array(state["eta"], dtype=float)
-        self.eta_dot = np.array(state["eta_dot"], dtype=float)
+        self.z = np.array(state["z"], dtype=float)
+        pending = np.asarray(state["pending"], dtype=float)
+        self._pending = float(pending[0]) if pending.size else None
         if self.history is not None:
             self.history = DelayHistory.from_arrays(
                 {k: state[f"history_{k}"] for k in ("t", "v", "dv", "start_time")}

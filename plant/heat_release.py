@@ -41,3 +41,9 @@ def heat_release(
 def uses_true_delay(variant: str) -> bool:
     """True for the variants that need the history of v_f (delay differential equations)."""
     return variant in ("linear_delay", "kings_law")
+
+
+def expanded_coefficients(kings_constant: float, tau: float) -> tuple[float, float]:
+    """(c_v, c_vdot) of the expanded law Q = c_v v_f + c_vdot dv_f/dt (paper eq. 11)."""
+    slope = math.sqrt(3.0) * kings_constant / 2.0
+    return slope, -tau * slope

@@ -21,29 +21,80 @@ def observed_orders(errors):
     return np.log2(e[:-1] / e[1:])
 
 
-def test_expanded_converges_at_fourth_order_to_the_exact_solution():
+def test_expanded_is_integrated_exactly():
+    """The expanded plant is linear: its steps are exact matrix exponentials, whatever
+    the step (checked against expm of the spec's state matrix M^-1 form)."""
     p = duct_parameters(2, heat_release="expanded")
     exact = expm(modal_matrices(p).state_matrix() * 2.0) @ np.r_[ETA0, ETA_DOT0]
-    errors = [np.linalg.norm(final_state("expanded", dt) - exact) for dt in STEPS]
-    assert observed_orders(errors) == pytest.approx([4.0] * 3, abs=0.15)
+    for dt in STEPS:
+        assert np.linalg.norm(final_state("expanded", dt) - exact) < 1e-12 * np.linalg.norm(exact)
+
+
+def test_held_input_is_integrated_exactly():
+    """With u held, z(h) = e^{Ah} z0 + A^-1 (e^{Ah} - I) [0; g u]: the same as the
+    closed form built here from the modal matrices."""
+    p = duct_parameters(2, heat_release="expanded")
+    a = modal_matrices(p).state_matrix()
+    g = modal_matrices(p).input_matrix
+    u, h = np.array([3.0, -2.0]), 0.37
+    sim = DuctSimulation(p, ETA0, ETA_DOT0)
+    sim.step(h, u)
+    b = np.r_[np.zeros(2), g @ u]
+    expected = expm(a * h) @ np.r_[ETA0, ETA_DOT0] + np.linalg.solve(a, (expm(a * h) - np.eye(4)) @ b)
+    np.testing.assert_allclose(np.r_[sim.eta, sim.eta_dot], expected, rtol=1e-12)
+
+
+def test_kings_law_linearises_to_the_linear_delay_plant():
+    """At small amplitude King's law is its linearisation: the difference shrinks as the
+    square of the amplitude."""
+    def final(variant, scale):
+        sim = DuctSimulation(duct_parameters(2, heat_release=variant), scale * ETA0, scale * ETA_DOT0)
+        for _ in range(100):
+            sim.step(0.02, np.zeros(2))
+        return np.r_[sim.eta, sim.eta_dot] / scale
+
+    gaps = [np.linalg.norm(final("kings_law", s) - final("linear_delay", s)) for s in (1e-2, 5e-3)]
+    assert gaps[0] / gaps[1] == pytest.approx(2.0, rel=0.05)  # first order in the amplitude, relative
+    assert gaps[0] < 1e-2
+
+
+def fitted_order(steps, errors) -> float:
+    """Slope of log(error) against log(step), least squares over the whole series."""
+    return float(np.polyfit(np.log(steps), np.log(errors), 1)[0])
 
 
 @pytest.mark.parametrize("variant", ["linear_delay", "kings_law"])
-def test_delayed_variants_converge_at_fourth_order(variant):
-    # Self-convergence over a refinement series (no closed form for a delay equation).
-    # The amplitude keeps |v_f| < 1/3, where King's law is smooth; with eta_dot(0) != 0
-    # the solution's derivative jumps at t = tau, which the integrator must step onto.
-    states = [final_state(variant, dt) for dt in STEPS + [STEPS[-1] / 2]]
+@pytest.mark.parametrize("tau", [None, 0.12])
+def test_delayed_variants_converge_at_fourth_order(variant, tau):
+    """Self-convergence over a refinement series (no closed form for a delay equation).
+    The amplitude keeps |v_f| < 1/3, where King's law is smooth; with eta_dot(0) != 0 the
+    solution's derivative jumps at t = tau, which the integrator must step onto. With the
+    spec's tau = 0.11467, not a multiple of the steps, the delayed window's position
+    between history samples changes with the step and so does the error constant: the
+    order is read from the slope over the series (with tau = 0.12 every ratio is 16)."""
+    steps = [0.04, 0.02, 0.01, 0.005, 0.0025, 0.00125]
+    overrides = {} if tau is None else {"tau": tau}
+
+    def final(dt):
+        sim = DuctSimulation(duct_parameters(2, heat_release=variant, **overrides), ETA0, ETA_DOT0, max_step=dt)
+        for _ in range(50):
+            sim.step(0.04, np.zeros(2))
+        return np.r_[sim.eta, sim.eta_dot]
+
+    states = [final(dt) for dt in steps]
     errors = [np.linalg.norm(a - b) for a, b in zip(states[:-1], states[1:])]
-    assert observed_orders(errors) == pytest.approx([4.0] * 3, abs=0.15)
+    assert fitted_order(steps[:-1], errors) == pytest.approx(4.0, abs=0.2)
+    if tau is not None:
+        assert observed_orders(errors) == pytest.approx([4.0] * 4, abs=0.15)
 
 
-def test_internal_step_is_independent_of_communication_step():
+@pytest.mark.parametrize("variant", ["expanded", "kings_law"])
+def test_internal_step_is_independent_of_communication_step(variant):
     # The same max internal step through communication steps of 0.01 and 0.04 lands
     # on the same result to the integrator's accuracy.
-    a = final_state("kings_law", 0.0025, h=0.01)
-    b = final_state("kings_law", 0.0025, h=0.04)
-    assert np.linalg.norm(a - b) < 1e-7
+    a = final_state(variant, 0.0025, h=0.01)
+    b = final_state(variant, 0.0025, h=0.04)
+    assert np.linalg.norm(a - b) < 1e-8
 
 
 def test_hermite_history_is_fourth_order_and_constant_before_start():

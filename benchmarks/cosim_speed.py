@@ -1,0 +1,95 @@
+"""Co-simulation speed, side by side in one run (issue: faster-than-real-time co-simulation).
+
+    python benchmarks/cosim_speed.py [--stop-time 100] [--repeats 3]
+
+Measures, at a communication step h = 0.01 and recording every step:
+  1. the FMI floor: two trivial pythonfmu FMUs with the plant's and the controller's ports
+     (benchmarks/floor/), stepped by this project's master;
+  2. the co-simulation of case1 (N = 2) on the expanded and the kings_law plants;
+  3. the monolithic run of the same library code without FMI;
+  4. the co-simulation's cost per macro step as N grows (N = K, S = N + 2).
+It reports microseconds per macro step, the real-time factor (wall time / physical time;
+one time unit is L0/c0 = 2.907 ms) and the ratios to the floor and to the monolithic run.
+Medians of --repeats runs; compare rows of one run, not runs on different days.
+"""
+from __future__ import annotations
+
+import argparse
+import platform
+import statistics
+import sys
+import tempfile
+from pathlib import Path
+
+from pythonfmu.builder import FmuBuilder
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from orchestration.run import run_cosimulation  # noqa: E402
+from orchestration.monolithic import run_monolithic  # noqa: E402
+from orchestration.scenario import load_scenario, parse_scenario  # noqa: E402
+
+TIME_UNIT_S = 1.0 / 344.0  # L0 / c0 with Table 2's values
+H = 0.01
+
+
+def floor_scenario(fmu_dir: Path, stop_time: float):
+    here = Path(__file__).resolve().parent / "floor"
+    plant = FmuBuilder.build_FMU(here / "FloorPlant.py", dest=fmu_dir)
+    controller = FmuBuilder.build_FMU(here / "FloorController.py", dest=fmu_dir)
+    return parse_scenario({
+        "name": "fmi_floor",
+        "experiment": {"stop_time": stop_time, "step": H, "order": ["controller", "plant"]},
+        "components": {
+            "plant": {"fmu": str(plant), "free_inputs": ["disturbance"]},
+            "controller": {"fmu": str(controller)},
+        },
+        "connections": [{"by_name": ["plant", "controller"]}],
+        "roles": {"plant": "plant", "controller": "controller"},
+    })
+
+
+def us_per_step(results) -> float:
+    return statistics.median(r.wall_time / r.steps * 1e6 for r in results)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--stop-time", type=float, default=100.0)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--modes", type=int, nargs="+", default=[2, 5, 10, 20])
+    args = parser.parse_args()
+    realtime_us = H * TIME_UNIT_S * 1e6
+    print(f"# {platform.machine()}, {platform.python_implementation()} {platform.python_version()}, "
+          f"h = {H}, {args.stop_time:g} time units, median of {args.repeats}; real time = {realtime_us:.1f} us/step")
+
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        floor = floor_scenario(tmp, args.stop_time)
+        rows = {"FMI floor (trivial FMUs)": [run_cosimulation(floor, fmu_dir=tmp) for _ in range(args.repeats)]}
+        for variant in ("expanded", "kings_law"):
+            case1 = load_scenario("case1").with_overrides(stop_time=args.stop_time, plant_variant=variant)
+            rows[f"co-simulation case1 {variant}"] = [run_cosimulation(case1, fmu_dir=tmp) for _ in range(args.repeats)]
+            rows[f"monolithic case1 {variant}"] = [run_monolithic(case1) for _ in range(args.repeats)]
+        floor_us = us_per_step(rows["FMI floor (trivial FMUs)"])
+        print(f"{'run':<34} {'us/step':>9} {'real-time factor':>17} {'/ floor':>8} {'/ monolithic':>13}")
+        for name, results in rows.items():
+            us = us_per_step(results)
+            mono = ""
+            if name.startswith("co-simulation"):
+                mono_us = us_per_step(rows[name.replace("co-simulation", "monolithic")])
+                mono = f"{us / mono_us:13.1f}"
+            print(f"{name:<34} {us:9.1f} {us / realtime_us:17.2f} {us / floor_us:8.2f} {mono}")
+
+        print(f"\n{'N':>3} {'S':>3} {'us/step':>9} {'/ N=2':>7}")
+        base = None
+        for n in args.modes:
+            scenario = load_scenario("case1").with_overrides(
+                stop_time=min(args.stop_time, 20.0),
+                sets={"shared.modes": n, "shared.actuators": n, "shared.sensors": n + 2})
+            us = us_per_step([run_cosimulation(scenario, fmu_dir=tmp) for _ in range(args.repeats)])
+            base = base or us
+            print(f"{n:>3} {n + 2:>3} {us:9.1f} {us / base:7.2f}")
+
+
+if __name__ == "__main__":
+    main()
