@@ -157,6 +157,14 @@ class LearningController(GuardedSlave):
         self.k1, self.k2, self.d_hat = learning.k1, learning.k2, learning.d_hat.copy()
         self.cost = self.controller.last_cost
 
+    def checkpoint(self):
+        return self.controller.checkpoint(), self.actuator, self.held_commands
+
+    def rollback(self, mark) -> None:
+        controller_mark, self.actuator, self.held_commands = mark
+        self.controller.rollback(controller_mark)
+        self._update_outputs()
+
     def internal_state(self) -> dict:
         if self.controller is None:
             return {}

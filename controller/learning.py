@@ -209,6 +209,13 @@ class LearningController:
         self.samples += 1
         return self.command
 
+    def checkpoint(self) -> tuple:
+        """A cheap marker for :meth:`rollback`: sample() replaces, never mutates, its state."""
+        return (self.learning, self.samples, self.last_time, self.last_z2, self.last_cost, self.command)
+
+    def rollback(self, mark: tuple) -> None:
+        self.learning, self.samples, self.last_time, self.last_z2, self.last_cost, self.command = mark
+
     def get_state(self) -> dict[str, np.ndarray]:
         """Everything that determines the future, as numpy arrays (copies)."""
         return {

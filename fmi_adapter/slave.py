@@ -90,8 +90,14 @@ class GuardedSlave(Fmi2Slave):
         self._initialized = False
         self._in_initialization = False
         self._output_dependencies: dict[str, list[str]] = {}
+        # Real inputs and outputs to check for finite values: scalars by getter, arrays whole
         self._real_inputs: list[tuple[str, Callable[[], float]]] = []
         self._real_outputs: list[tuple[str, Callable[[], float]]] = []
+        self._array_inputs: list[tuple[str, str]] = []  # (port name, attribute)
+        self._array_outputs: list[tuple[str, str]] = []
+        self._elements: dict[int, tuple[str, int]] = {}  # value reference -> (attribute, index)
+        self._writable: set[int] = set()  # the elements of input and parameter arrays
+        self._plans: dict[tuple, tuple] = {}  # get/set plans per requested value references
 
     # --- declaring variables ---------------------------------------------------------------
 
@@ -128,6 +134,8 @@ class GuardedSlave(Fmi2Slave):
             setter=setter,
         )
         self.register_variable(var, nested=False)
+
+    def _track_finite(self, name: str, kind: str, causality: str, getter) -> None:
         if kind == "real" and causality == "input":
             self._real_inputs.append((name, getter))
         if kind == "real" and causality == "output":
@@ -136,7 +144,9 @@ class GuardedSlave(Fmi2Slave):
     def add_scalar(self, name: str, kind: str, causality: str, description: str, **options) -> None:
         """Register the attribute ``self.<name>`` as a scalar variable."""
         setter = None if causality in ("output", "calculatedParameter") else (lambda v: setattr(self, name, v))
-        self.add_variable(name, kind, causality, description, lambda: getattr(self, name), setter, **options)
+        getter = lambda: getattr(self, name)  # noqa: E731
+        self.add_variable(name, kind, causality, description, getter, setter, **options)
+        self._track_finite(name, kind, causality, getter)
 
     def add_array(
         self,
@@ -166,7 +176,14 @@ class GuardedSlave(Fmi2Slave):
             writable = causality not in ("output", "calculatedParameter")
             self.add_variable(var_name, "real", causality, description(i + 1), getter,
                               setter if writable else None, **options)
+            self._elements[len(self.vars) - 1] = (attribute, i)
+            if writable:
+                self._writable.add(len(self.vars) - 1)
             names.append(var_name)
+        if causality == "input":
+            self._array_inputs.append((name, attribute))
+        elif causality == "output":
+            self._array_outputs.append((name, attribute))
         return names
 
     def declare_dependencies(self, outputs: Sequence[str], inputs: Sequence[str]) -> None:
@@ -215,10 +232,27 @@ class GuardedSlave(Fmi2Slave):
 
     def check_inputs(self, current_time: float) -> None:
         """Refuse a step whose real inputs are not finite; a model may override."""
-        for name, getter in self._real_inputs:
+        self._check_finite(self._real_inputs, self._array_inputs, "input",
+                           f"at t = {current_time:g} is not finite; step refused")
+
+    def _check_finite(self, scalars, arrays, kind: str, suffix: str) -> None:
+        for name, attribute in arrays:
+            values = getattr(self, attribute)
+            if not np.isfinite(values).all():
+                i = int(np.argmin(np.isfinite(values)))
+                raise SlaveError(f"{kind} {name}[{i + 1}] = {float(values[i])!r} {suffix}")
+        for name, getter in scalars:
             value = getter()
             if not math.isfinite(value):
-                raise SlaveError(f"input {name} = {value!r} at t = {current_time:g} is not finite; step refused")
+                raise SlaveError(f"{kind} {name} = {value!r} {suffix}")
+
+    def checkpoint(self) -> Any:
+        """A marker of the model's state for :meth:`rollback` (default: a full copy; a
+        model may return something cheaper)."""
+        return self.internal_state()
+
+    def rollback(self, mark: Any) -> None:
+        self.restore_internal_state(mark)
 
     # --- FMI calls, guarded ----------------------------------------------------------------
 
@@ -250,10 +284,43 @@ class GuardedSlave(Fmi2Slave):
             except Exception:  # noqa: BLE001 - reported at exitInitializationMode
                 pass
 
+    def _plan(self, vrs) -> tuple | None:
+        """For a request made only of array elements: [(attribute, indices, positions)],
+        cached per request (a master asks for the same value references every step)."""
+        key = tuple(vrs)
+        plan = self._plans.get(key)
+        if plan is None:
+            if not all(vr in self._elements for vr in key):
+                return None
+            groups: dict[str, tuple[list[int], list[int]]] = {}
+            for position, vr in enumerate(key):
+                attribute, index = self._elements[vr]
+                groups.setdefault(attribute, ([], []))
+                groups[attribute][0].append(index)
+                groups[attribute][1].append(position)
+            plan = tuple((a, np.array(i), np.array(p)) for a, (i, p) in groups.items())
+            if len(self._plans) < 256:
+                self._plans[key] = plan
+        return plan
+
     def get_real(self, vrs):
         if self._in_initialization:
             self._refresh_initial_outputs(vrs)
-        return super().get_real(vrs)
+        plan = self._plan(vrs)
+        if plan is None:
+            return super().get_real(vrs)
+        out = np.empty(len(vrs))
+        for attribute, indices, positions in plan:
+            out[positions] = getattr(self, attribute)[indices]
+        return out.tolist()
+
+    def set_real(self, vrs, values):
+        plan = self._plan(vrs) if self._writable.issuperset(vrs) else None
+        if plan is None:
+            return super().set_real(vrs, values)
+        values = np.asarray(values, dtype=float)
+        for attribute, indices, positions in plan:
+            getattr(self, attribute)[indices] = values[positions]
 
     def get_integer(self, vrs):
         if self._in_initialization:
@@ -281,25 +348,23 @@ class GuardedSlave(Fmi2Slave):
         if not self._initialized:
             self._fail("doStep", SlaveError("the FMU was not initialised successfully; no step is possible"))
             return False
-        snapshot = None
+        mark = None
         try:
             self.check_inputs(current_time)
-            snapshot = self.internal_state()
+            mark = self.checkpoint()
             with np.errstate(all="ignore"):  # overflow is reported by _check_outputs instead
                 self.advance(current_time, step_size)
             self._check_outputs(f"t = {current_time + step_size:g}")
             return True
         except Exception as exc:  # noqa: BLE001 - nothing may escape a slave
-            if snapshot is not None:
-                self.restore_internal_state(snapshot)  # a refused step changes nothing
+            if mark is not None:
+                self.rollback(mark)  # a refused step changes nothing
             self._fail("doStep", exc)
             return False
 
     def _check_outputs(self, when: str) -> None:
-        for name, getter in self._real_outputs:
-            value = getter()
-            if not math.isfinite(value):
-                raise SlaveError(f"output {name} became {value!r} at {when} (the model diverged); step refused")
+        self._check_finite(self._real_outputs, self._array_outputs, "output",
+                           f"at {when}: the model diverged; step refused")
 
     # --- FMU state -------------------------------------------------------------------------
 

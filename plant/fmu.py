@@ -117,6 +117,13 @@ class RijkePlant(GuardedSlave):
         self.eta, self.eta_dot = sim.eta.copy(), sim.eta_dot.copy()
         self.acoustic_energy = sim.acoustic_energy()
 
+    def checkpoint(self):
+        return self.simulation.checkpoint()
+
+    def rollback(self, mark) -> None:
+        self.simulation.rollback(mark)
+        self._update_outputs()
+
     def internal_state(self) -> dict:
         return {} if self.simulation is None else self.simulation.get_state()
 

@@ -169,7 +169,7 @@ def test_diverging_state_gives_fmi2error_never_nan(plant_fmu):
     fmu.set({"actuator[1]": 1e308})
     with pytest.raises(FMICallException, match=r"status 3 \(error\)"):
         fmu.fmu.doStep(0.0, 0.01)
-    assert any("became" in m for m in fmu.errors())
+    assert any("diverged" in m and "= inf" in m for m in fmu.errors())
     assert np.isfinite(fmu.real("eta[1]", "eta[2]", "acoustic_energy")).all()
     fmu.free()
 
