@@ -144,7 +144,8 @@ class LearningController(GuardedSlave):
 
     def advance(self, current_time: float, step_size: float) -> None:
         z1, z2 = self._feedback()
-        if np.all(np.isfinite(z1)) and np.all(np.isfinite(z2)):
+        # with on_bad_input = "error", check_inputs has already refused non-finite feedback
+        if self.on_bad_input == "error" or (np.isfinite(z1).all() and np.isfinite(z2).all()):
             self.actuator = self.controller.sample(current_time, z1, z2).copy()
         else:  # on_bad_input == "hold"; check_inputs refused the step otherwise
             self.held_commands += 1

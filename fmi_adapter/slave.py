@@ -236,11 +236,14 @@ class GuardedSlave(Fmi2Slave):
                            f"at t = {current_time:g} is not finite; step refused")
 
     def _check_finite(self, scalars, arrays, kind: str, suffix: str) -> None:
-        for name, attribute in arrays:
-            values = getattr(self, attribute)
-            if not np.isfinite(values).all():
-                i = int(np.argmin(np.isfinite(values)))
-                raise SlaveError(f"{kind} {name}[{i + 1}] = {float(values[i])!r} {suffix}")
+        # one test over everything first; the loops below only name the culprit
+        values = [getattr(self, attribute) for _, attribute in arrays] + [[g() for _, g in scalars]]
+        if np.isfinite(np.concatenate(values)).all():
+            return
+        for (name, _), array in zip(arrays, values):
+            if not np.isfinite(array).all():
+                i = int(np.argmin(np.isfinite(array)))
+                raise SlaveError(f"{kind} {name}[{i + 1}] = {float(array[i])!r} {suffix}")
         for name, getter in scalars:
             value = getter()
             if not math.isfinite(value):
@@ -285,20 +288,26 @@ class GuardedSlave(Fmi2Slave):
                 pass
 
     def _plan(self, vrs) -> tuple | None:
-        """For a request made only of array elements: [(attribute, indices, positions)],
-        cached per request (a master asks for the same value references every step)."""
+        """How to serve a request for Real value references: array elements grouped by
+        array, [(attribute, indices, positions)], and scalars, [(position, getter)].
+        Cached per request (a master asks for the same value references every step);
+        None if a reference is not a Real variable (pythonfmu then reports it)."""
         key = tuple(vrs)
         plan = self._plans.get(key)
         if plan is None:
-            if not all(vr in self._elements for vr in key):
-                return None
             groups: dict[str, tuple[list[int], list[int]]] = {}
+            scalars = []
             for position, vr in enumerate(key):
-                attribute, index = self._elements[vr]
-                groups.setdefault(attribute, ([], []))
-                groups[attribute][0].append(index)
-                groups[attribute][1].append(position)
-            plan = tuple((a, np.array(i), np.array(p)) for a, (i, p) in groups.items())
+                if vr in self._elements:
+                    attribute, index = self._elements[vr]
+                    groups.setdefault(attribute, ([], []))
+                    groups[attribute][0].append(index)
+                    groups[attribute][1].append(position)
+                elif vr in self.vars and isinstance(self.vars[vr], Real):
+                    scalars.append((position, self.vars[vr].getter))
+                else:
+                    return None
+            plan = (tuple((a, np.array(i), np.array(p)) for a, (i, p) in groups.items()), tuple(scalars))
             if len(self._plans) < 256:
                 self._plans[key] = plan
         return plan
@@ -309,9 +318,12 @@ class GuardedSlave(Fmi2Slave):
         plan = self._plan(vrs)
         if plan is None:
             return super().get_real(vrs)
+        arrays, scalars = plan
         out = np.empty(len(vrs))
-        for attribute, indices, positions in plan:
+        for attribute, indices, positions in arrays:
             out[positions] = getattr(self, attribute)[indices]
+        for position, getter in scalars:
+            out[position] = getter()
         return out.tolist()
 
     def set_real(self, vrs, values):
@@ -319,7 +331,7 @@ class GuardedSlave(Fmi2Slave):
         if plan is None:
             return super().set_real(vrs, values)
         values = np.asarray(values, dtype=float)
-        for attribute, indices, positions in plan:
+        for attribute, indices, positions in plan[0]:
             getattr(self, attribute)[indices] = values[positions]
 
     def get_integer(self, vrs):

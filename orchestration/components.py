@@ -9,6 +9,8 @@ from __future__ import annotations
 import atexit
 import logging
 import shutil
+
+import numpy as np
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,6 +22,9 @@ from fmpy.fmi2 import (
     fmi2CallbackFreeMemoryTYPE,
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
+    fmi2Real,
+    fmi2True,
+    fmi2ValueReference,
 )
 from fmpy import calloc, free
 
@@ -63,6 +68,39 @@ class Variable:
     start: object
 
 
+class RealChannel:
+    """Preallocated value references and values for reading or writing the same Real
+    variables every step, without fmpy's per-call conversions (the hot loop's path).
+
+    Attributes:
+        values: the ctypes array the FMU reads from / writes to
+        array: a numpy view of ``values``
+    """
+
+    def __init__(self, component: "FMUComponent", names: list[str]):
+        self.component = component
+        self.names = list(names)
+        self.size = len(names)
+        self.references = (fmi2ValueReference * self.size)(*(component.variable(n).value_reference for n in names))
+        self.values = (fmi2Real * self.size)()
+        self.array = np.frombuffer(self.values, dtype=np.float64)
+
+    def read(self) -> np.ndarray:
+        """Get the variables from the FMU into ``values``; returns the numpy view."""
+        c = self.component
+        status = c._raw_get_real(c.fmu.component, self.references, self.size, self.values)
+        if status > 1:
+            c._raise("getReal", status)
+        return self.array
+
+    def write(self, values) -> None:
+        """Set the variables from a ctypes array of the same size (e.g. another channel's)."""
+        c = self.component
+        status = c._raw_set_real(c.fmu.component, self.references, self.size, values)
+        if status > 1:
+            c._raise("setReal", status)
+
+
 class FMUComponent:
     """An instantiated co-simulation FMU, addressed by variable name.
 
@@ -98,6 +136,10 @@ class FMUComponent:
             self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
         except Exception as exc:
             raise ComponentError(f"{name}: cannot instantiate {self.path.name}: {self.last_error() or exc}") from exc
+        # the raw functions (argument types set by fmpy) for the hot loop
+        self._raw_get_real = getattr(self.fmu.dll, "fmi2GetReal")
+        self._raw_set_real = getattr(self.fmu.dll, "fmi2SetReal")
+        self._raw_do_step = getattr(self.fmu.dll, "fmi2DoStep")
 
     @staticmethod
     def _feedthrough(md) -> dict[str, set[str] | None]:
@@ -132,6 +174,15 @@ class FMUComponent:
         """The newest message the FMU logged with status error or fatal."""
         errors = [m for s, m in self.messages if s >= 3]
         return errors[-1] if errors else None
+
+    def _raise(self, what: str, status: int):
+        label = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)
+        reason = self.last_error()  # the FMU's own message says where and why
+        raise ComponentError(f"{self.name}: {reason}" if reason else f"{self.name}: {what} failed with status {label}")
+
+    def channel(self, names: list[str]) -> RealChannel:
+        """A :class:`RealChannel` for these Real variables."""
+        return RealChannel(self, names)
 
     def _call(self, what: str, function, *args):
         try:
@@ -188,12 +239,6 @@ class FMUComponent:
         get = {"Real": self.fmu.getReal, "Integer": self.fmu.getInteger, "Boolean": self.fmu.getBoolean}[kind]
         return self._call(f"get{kind}", get, value_references)
 
-    def get_reals(self, value_references: list[int]) -> list[float]:
-        return self._call("getReal", self.fmu.getReal, value_references)
-
-    def set_reals(self, value_references: list[int], values) -> None:
-        self._call("setReal", self.fmu.setReal, value_references, list(values))
-
     # --- life cycle --------------------------------------------------------------------
 
     def setup(self, start_time: float, stop_time: float) -> None:
@@ -206,7 +251,9 @@ class FMUComponent:
         self._call("exitInitializationMode", self.fmu.exitInitializationMode)
 
     def do_step(self, t: float, h: float) -> None:
-        self._call(f"doStep at t = {t:g}", self.fmu.doStep, t, h)
+        status = self._raw_do_step(self.fmu.component, t, h, fmi2True)
+        if status > 1:
+            self._raise(f"doStep at t = {t:g}", status)
 
     def get_state(self):
         return self._call("getFMUstate", self.fmu.getFMUstate)

@@ -96,16 +96,15 @@ class Master:
         self.initial_exchange = initial_exchange
         self._check_connections()
         self.order = self._check_order(order) if order is not None else self.derived_order()
-        # value references grouped per (source, target) pair: one getReal/setReal each
+        # connections grouped per (source, target) pair: one getReal and one setReal each,
+        # through preallocated buffers (the target is set from the source's buffer)
         self._links = []
         for src in components:
             for dst in components:
                 conns = [c for c in self.connections if c.source == src and c.target == dst]
                 if conns:
-                    self._links.append((
-                        components[src], [components[src].variables[c.output].value_reference for c in conns],
-                        components[dst], [components[dst].variables[c.input].value_reference for c in conns],
-                    ))
+                    self._links.append((dst, components[src].channel([c.output for c in conns]),
+                                        components[dst].channel([c.input for c in conns])))
 
     def _check_connections(self) -> None:
         driven = {}
@@ -147,9 +146,10 @@ class Master:
         return {(c.target, c.input) for c in self.connections}
 
     def _transfer(self, targets=None) -> None:
-        for src, src_vrs, dst, dst_vrs in self._links:
-            if targets is None or dst.name in targets:
-                dst.set_reals(dst_vrs, src.get_reals(src_vrs))
+        for target, source, destination in self._links:
+            if targets is None or target in targets:
+                source.read()
+                destination.write(source.values)
 
     def initialize(self, start_time: float, stop_time: float, values: dict[str, dict[str, object]]) -> None:
         """Set up, set parameters and start values, and leave initialisation mode.

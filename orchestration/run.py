@@ -181,22 +181,28 @@ def run_cosimulation(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: P
         "shared": scenario.shared,
     }
 
-    # one FMI get call per component and type for a whole row
-    getters = []
+    # one FMI call per component and type for a whole row; Reals through channels
+    columns = {q: i for i, (q, _, _) in enumerate(recorded)}
+    real_channels, other_getters = [], []
     for comp in components.values():
-        for kind in ("Real", "Integer", "Boolean"):
-            cols = [(i + 1, comp.variables[v].value_reference) for i, (_, c, v) in enumerate(recorded)
+        reals = [(q, v) for q, c, v in recorded if c is comp and comp.variables[v].type == "Real"]
+        if reals:
+            real_channels.append((comp.channel([v for _, v in reals]), np.array([columns[q] for q, _ in reals])))
+        for kind in ("Integer", "Boolean"):
+            cols = [(columns[q], comp.variables[v].value_reference) for q, c, v in recorded
                     if c is comp and comp.variables[v].type == kind]
             if cols:
-                getters.append((comp, kind, [i for i, _ in cols], [vr for _, vr in cols]))
+                other_getters.append((comp, kind, [i for i, _ in cols], [vr for _, vr in cols]))
+    times = np.zeros(len(rows))
+    data = np.zeros((len(rows), len(recorded)))
 
     def record(t: float) -> None:
         nonlocal n_rows
-        row = [t] * (len(recorded) + 1)
-        for comp, kind, indices, vrs in getters:
-            for i, value in zip(indices, comp.get_many(kind, vrs)):
-                row[i] = value
-        rows[n_rows] = tuple(row)
+        times[n_rows] = t
+        for channel, cols in real_channels:
+            data[n_rows, cols] = channel.read()
+        for comp, kind, cols, vrs in other_getters:
+            data[n_rows, cols] = comp.get_many(kind, vrs)
         n_rows += 1
 
     wall_start = time.perf_counter()
@@ -219,18 +225,22 @@ def run_cosimulation(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: P
             if (n + 1) % e.output_every == 0:
                 record(e.start_time + (n + 1) * e.step)
                 if eta_cols:
-                    norm = float(np.linalg.norm([rows[n_rows - 1][i + 1] for i in eta_cols]))
+                    norm = float(np.linalg.norm(data[n_rows - 1, eta_cols]))
                     if not norm <= e.max_state_norm:
                         status = DIVERGED
                         error = (f"diverged: ||{plant}.eta|| = {norm:.3g} exceeds max_state_norm = "
-                                 f"{e.max_state_norm:g} at t = {rows['time'][n_rows - 1]:g}")
+                                 f"{e.max_state_norm:g} at t = {times[n_rows - 1]:g}")
                         break
     except ComponentError as exc:
         status, error = FAILED, str(exc)
     finally:
         wall = time.perf_counter() - wall_start
         master.free()
-    return RunResult(spec.name, scenario.name, rows[:n_rows], status, error, wall, steps, settings, dict(scenario.roles))
+    rows = rows[:n_rows]
+    rows["time"] = times[:n_rows]
+    for q, i in columns.items():
+        rows[q] = data[:n_rows, i]
+    return RunResult(spec.name, scenario.name, rows, status, error, wall, steps, settings, dict(scenario.roles))
 
 
 def run(scenario: Scenario, out_dir: Path | None = None, mode: str = "cosimulation", fmu_dir: Path | None = None,

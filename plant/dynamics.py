@@ -311,6 +311,8 @@ class DuctSimulation:
 
     def measure(self) -> tuple[np.ndarray, np.ndarray]:
         """(pressure, velocity) at the sensors with the configured noise, each shape (S,)."""
+        if self.noise_std == 0.0:
+            return self.pressures(), self.velocities()
         noise_p, noise_v = sensor_noise(self.noise_seed, self.steps, self.params.n_sensors, self.noise_std)
         return self.pressures() + noise_p, self.velocities() + noise_v
 

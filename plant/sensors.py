@@ -18,7 +18,6 @@ def sensor_noise(seed: int, sample: int, n_sensors: int, std: float) -> tuple[np
     the same readings, and there is no generator state to save.
     """
     if std == 0.0:
-        zero = np.zeros(n_sensors)
-        return zero, zero.copy()
+        return np.zeros(n_sensors), np.zeros(n_sensors)
     draw = np.random.default_rng([int(seed), int(sample)]).standard_normal(2 * n_sensors) * std
     return draw[:n_sensors], draw[n_sensors:]
