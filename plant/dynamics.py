@@ -29,7 +29,7 @@ from scipy.linalg import expm
 
 from .delay import DelayHistory
 from .heat_release import expanded_coefficients, heat_release, uses_true_delay
-from .modes import acoustic_energy, mode_numbers, modal_matrices
+from .modes import mode_numbers, modal_matrices
 from .parameters import DUCT_VALUE_NAMES, DuctParameters, default_initial_eta, duct_parameters_from_values, validate
 from .sensors import sensor_matrices, sensor_noise
 
@@ -58,6 +58,8 @@ class PlantModel:
             whole model for "expanded" and for "linear_delay" with tau = 0, else the
             acoustics alone (the heat release enters as a forcing)
         heat_release_in_matrix: whether linear_matrix already contains the heat release
+        output_matrix: (p, v) at the sensors = output_matrix @ z, shape (2S, 2N)
+        energy_weights: acoustic energy = z . (energy_weights * z), shape (2N,)
     """
 
     params: DuctParameters
@@ -70,6 +72,8 @@ class PlantModel:
     pressure_matrix: np.ndarray
     linear_matrix: np.ndarray
     heat_release_in_matrix: bool
+    output_matrix: np.ndarray
+    energy_weights: np.ndarray
 
 
 def plant_model(p: DuctParameters) -> PlantModel:
@@ -98,6 +102,8 @@ def plant_model(p: DuctParameters) -> PlantModel:
         pressure_matrix=pressure,
         linear_matrix=a,
         heat_release_in_matrix=linear,
+        output_matrix=np.block([[np.zeros_like(pressure), pressure], [velocity, np.zeros_like(velocity)]]),
+        energy_weights=0.25 * np.concatenate([np.ones(n), 1.0 / w**2]),  # spec §1: E = 1/4 sum(eta^2 + eta'^2/(j pi)^2)
     )
 
 
@@ -303,21 +309,24 @@ class DuctSimulation:
 
     def velocities(self) -> np.ndarray:
         """v at the sensors, noise-free, shape (S,)."""
-        return self.model.velocity_matrix @ self.eta
+        return (self.model.output_matrix @ self.z)[self.params.n_sensors:]
 
     def pressures(self) -> np.ndarray:
         """p at the sensors, noise-free, shape (S,)."""
-        return self.model.pressure_matrix @ self.eta_dot
+        return (self.model.output_matrix @ self.z)[: self.params.n_sensors]
 
     def measure(self) -> tuple[np.ndarray, np.ndarray]:
         """(pressure, velocity) at the sensors with the configured noise, each shape (S,)."""
-        if self.noise_std == 0.0:
-            return self.pressures(), self.velocities()
-        noise_p, noise_v = sensor_noise(self.noise_seed, self.steps, self.params.n_sensors, self.noise_std)
-        return self.pressures() + noise_p, self.velocities() + noise_v
+        s = self.params.n_sensors
+        readings = self.model.output_matrix @ self.z
+        if self.noise_std != 0.0:
+            noise_p, noise_v = sensor_noise(self.noise_seed, self.steps, s, self.noise_std)
+            readings += np.concatenate([noise_p, noise_v])
+        return readings[:s], readings[s:]
 
     def acoustic_energy(self) -> float:
-        return acoustic_energy(self.eta, self.eta_dot)
+        """E = 1/4 sum_j (eta_j^2 + eta_dot_j^2 / (j pi)^2) (see plant.modes.acoustic_energy)."""
+        return float(self.z @ (self.model.energy_weights * self.z))
 
     # --- state (for FMI get/set state and refused steps) ---------------------------------
 

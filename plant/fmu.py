@@ -114,7 +114,7 @@ class RijkePlant(GuardedSlave):
     def _update_outputs(self) -> None:
         sim = self.simulation
         self.pressure, self.velocity = sim.measure()
-        self.eta, self.eta_dot = sim.eta.copy(), sim.eta_dot.copy()
+        self.eta, self.eta_dot = sim.eta, sim.eta_dot  # views: the plant replaces its state, never changes it
         self.acoustic_energy = sim.acoustic_energy()
 
     def checkpoint(self):
