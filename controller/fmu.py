@@ -11,6 +11,8 @@ N, K and S are fixed at build time (``resources/rijke_build.json``); the nominal
 physical parameters and positions carry the plant's names, so one value can feed both.
 """
 
+import math
+
 import numpy as np
 
 from fmi_adapter.slave import GuardedSlave, SlaveError, build_sizes
@@ -136,7 +138,10 @@ class LearningController(GuardedSlave):
         reading holds the command instead (see advance)."""
         if self.on_bad_input == "hold":
             return
-        for name, values in self._used_inputs():
+        used = self._used_inputs()
+        if math.isfinite(sum(sum(values.tolist()) for _, values in used)):
+            return
+        for name, values in used:
             bad = np.nonzero(~np.isfinite(values))[0]
             if bad.size:
                 raise SlaveError(f"input {name}[{bad[0] + 1}] = {values[bad[0]]!r} at t = {current_time:g} "

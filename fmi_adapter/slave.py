@@ -236,11 +236,15 @@ class GuardedSlave(Fmi2Slave):
                            f"at t = {current_time:g} is not finite; step refused")
 
     def _check_finite(self, scalars, arrays, kind: str, suffix: str) -> None:
-        # one test over everything first; the loops below only name the culprit
-        values = [getattr(self, attribute) for _, attribute in arrays] + [[g() for _, g in scalars]]
-        if np.isfinite(np.concatenate(values)).all():
+        # One sum over everything first (a few values: Python floats beat numpy here); a
+        # non-finite sum, or an overflow of the sum, sends us to the loops that name it.
+        values = [g() for _, g in scalars]
+        for _, attribute in arrays:
+            values += getattr(self, attribute).tolist()
+        if math.isfinite(sum(values)):
             return
-        for (name, _), array in zip(arrays, values):
+        for name, attribute in arrays:
+            array = getattr(self, attribute)
             if not np.isfinite(array).all():
                 i = int(np.argmin(np.isfinite(array)))
                 raise SlaveError(f"{kind} {name}[{i + 1}] = {float(array[i])!r} {suffix}")

@@ -22,6 +22,7 @@ from fmpy.fmi2 import (
     fmi2CallbackFreeMemoryTYPE,
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
+    fmi2Integer,
     fmi2Real,
     fmi2True,
     fmi2ValueReference,
@@ -68,35 +69,40 @@ class Variable:
     start: object
 
 
-class RealChannel:
-    """Preallocated value references and values for reading or writing the same Real
-    variables every step, without fmpy's per-call conversions (the hot loop's path).
+class Channel:
+    """Preallocated value references and values for reading (or, for Reals, writing) the
+    same variables every step, without fmpy's per-call conversions (the hot loop's path).
 
     Attributes:
+        kind: Real, Integer or Boolean (one kind per channel)
         values: the ctypes array the FMU reads from / writes to
         array: a numpy view of ``values``
     """
 
-    def __init__(self, component: "FMUComponent", names: list[str]):
+    def __init__(self, component: "FMUComponent", names: list[str], kind: str = "Real"):
         self.component = component
         self.names = list(names)
+        self.kind = kind
         self.size = len(names)
         self.references = (fmi2ValueReference * self.size)(*(component.variable(n).value_reference for n in names))
-        self.values = (fmi2Real * self.size)()
-        self.array = np.frombuffer(self.values, dtype=np.float64)
+        c_type = fmi2Real if kind == "Real" else fmi2Integer  # fmi2Boolean is an int too
+        self.values = (c_type * self.size)()
+        self.array = np.frombuffer(self.values, dtype=np.float64 if kind == "Real" else np.intc)
+        self._get = getattr(component.fmu.dll, f"fmi2Get{kind}")
+        self._set = getattr(component.fmu.dll, "fmi2SetReal") if kind == "Real" else None
 
     def read(self) -> np.ndarray:
         """Get the variables from the FMU into ``values``; returns the numpy view."""
         c = self.component
-        status = c._raw_get_real(c.fmu.component, self.references, self.size, self.values)
+        status = self._get(c.fmu.component, self.references, self.size, self.values)
         if status > 1:
-            c._raise("getReal", status)
+            c._raise(f"get{self.kind}", status)
         return self.array
 
     def write(self, values) -> None:
-        """Set the variables from a ctypes array of the same size (e.g. another channel's)."""
+        """Set Real variables from a ctypes array of the same size (e.g. another channel's)."""
         c = self.component
-        status = c._raw_set_real(c.fmu.component, self.references, self.size, values)
+        status = self._set(c.fmu.component, self.references, self.size, values)
         if status > 1:
             c._raise("setReal", status)
 
@@ -136,9 +142,7 @@ class FMUComponent:
             self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
         except Exception as exc:
             raise ComponentError(f"{name}: cannot instantiate {self.path.name}: {self.last_error() or exc}") from exc
-        # the raw functions (argument types set by fmpy) for the hot loop
-        self._raw_get_real = getattr(self.fmu.dll, "fmi2GetReal")
-        self._raw_set_real = getattr(self.fmu.dll, "fmi2SetReal")
+        # the raw function (argument types set by fmpy) for the hot loop; see Channel
         self._raw_do_step = getattr(self.fmu.dll, "fmi2DoStep")
 
     @staticmethod
@@ -180,9 +184,9 @@ class FMUComponent:
         reason = self.last_error()  # the FMU's own message says where and why
         raise ComponentError(f"{self.name}: {reason}" if reason else f"{self.name}: {what} failed with status {label}")
 
-    def channel(self, names: list[str]) -> RealChannel:
-        """A :class:`RealChannel` for these Real variables."""
-        return RealChannel(self, names)
+    def channel(self, names: list[str], kind: str = "Real") -> Channel:
+        """A :class:`Channel` for these variables, all of type ``kind``."""
+        return Channel(self, names, kind)
 
     def _call(self, what: str, function, *args):
         try:

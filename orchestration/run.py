@@ -181,28 +181,22 @@ def run_cosimulation(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: P
         "shared": scenario.shared,
     }
 
-    # one FMI call per component and type for a whole row; Reals through channels
+    # one FMI call per component and type for a whole row, through channels
     columns = {q: i for i, (q, _, _) in enumerate(recorded)}
-    real_channels, other_getters = [], []
+    channels = []
     for comp in components.values():
-        reals = [(q, v) for q, c, v in recorded if c is comp and comp.variables[v].type == "Real"]
-        if reals:
-            real_channels.append((comp.channel([v for _, v in reals]), np.array([columns[q] for q, _ in reals])))
-        for kind in ("Integer", "Boolean"):
-            cols = [(columns[q], comp.variables[v].value_reference) for q, c, v in recorded
-                    if c is comp and comp.variables[v].type == kind]
-            if cols:
-                other_getters.append((comp, kind, [i for i, _ in cols], [vr for _, vr in cols]))
+        for kind in RECORDED_TYPES:
+            mine = [(q, v) for q, c, v in recorded if c is comp and comp.variables[v].type == kind]
+            if mine:
+                channels.append((comp.channel([v for _, v in mine], kind), np.array([columns[q] for q, _ in mine])))
     times = np.zeros(len(rows))
     data = np.zeros((len(rows), len(recorded)))
 
     def record(t: float) -> None:
         nonlocal n_rows
         times[n_rows] = t
-        for channel, cols in real_channels:
+        for channel, cols in channels:
             data[n_rows, cols] = channel.read()
-        for comp, kind, cols, vrs in other_getters:
-            data[n_rows, cols] = comp.get_many(kind, vrs)
         n_rows += 1
 
     wall_start = time.perf_counter()
