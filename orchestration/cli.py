@@ -104,11 +104,17 @@ def cmd_run(args) -> int:
 
 def cmd_list(args) -> int:
     from .scenario import available_scenarios, load_scenario
+    from .sweep import available_studies, load_study
 
+    print("scenarios (rijke-cosim run NAME):")
     for name in available_scenarios():
         s = load_scenario(name)
         runs = f" (runs: {', '.join(r.name for r in s.runs)})" if s.runs else ""
-        print(f"{name:<12} {s.description}{runs}")
+        print(f"  {name:<24} {s.description}{runs}")
+    print("studies (rijke-cosim sweep NAME):")
+    for name in available_studies():
+        study = load_study(name)
+        print(f"  {name:<24} {len(study.runs)} runs of {study.scenario}: {study.description}")
     return 0
 
 
@@ -146,6 +152,23 @@ def cmd_export_ssp(args) -> int:
     scenario = load_scenario(args.scenario).with_overrides(
         step=args.step, stop_time=args.stop_time, plant_variant=args.plant_variant, sets=_parse_sets(args.set))
     print(f"wrote {export_ssp(scenario, Path(args.output))}")
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    from .sweep import load_study, plot_study, read_table, run_study
+
+    study = load_study(args.study)
+    out_dir = Path(args.out) if args.out else Path("results") / study.name
+    table = run_study(study, out_dir, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                      fmu_dir=args.fmu_dir, progress=sys.stderr.isatty())
+    rows = read_table(table)
+    converged = sum(1 for r in rows if r.get("converged_0.1pct") is True)
+    failed = sum(1 for r in rows if r.get("status") not in ("complete",))
+    print(f"{study.name}: {len(rows)} runs, {converged} converged to 0.1 %, {failed} failed or diverged")
+    print(f"  table: {table}")
+    for f in plot_study(study, table):
+        print(f"  figure: {f}")
     return 0
 
 
@@ -192,6 +215,15 @@ def make_parser() -> argparse.ArgumentParser:
     x.add_argument("--plant-variant", choices=["expanded", "linear_delay", "kings_law"])
     x.add_argument("--set", action="append", default=[], metavar="COMPONENT.NAME=VALUE")
     x.set_defaults(func=cmd_export_ssp)
+
+    w = sub.add_parser("sweep", help="run a parameter study (grid or Monte Carlo) on Dask")
+    w.add_argument("study", help="a shipped study (see 'list') or a .toml file")
+    w.add_argument("--workers", type=_positive_int, default=2, help="local worker processes (default 2)")
+    w.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://127.0.0.1:8786")
+    w.add_argument("--out", help="output folder (default results/<study>)")
+    w.add_argument("--resume", action="store_true", help="skip the runs already in the table")
+    w.add_argument("--fmu-dir", default=None, help="where the FMUs are built (default fmus/)")
+    w.set_defaults(func=cmd_sweep)
 
     ls = sub.add_parser("list", help="list the shipped scenarios")
     ls.set_defaults(func=cmd_list)

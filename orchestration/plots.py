@@ -82,3 +82,53 @@ def plot_comparison(results: Sequence, path: Path, atomic: Callable | None = Non
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(loc="best", fontsize="small")
     return _save(fig, path, atomic)
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, float) and np.isfinite(x)
+
+
+def plot_study_map(rows: list[dict], x: str, y: str, value: str, path: Path, facet: str | None = None,
+                   atomic: Callable | None = None) -> Path:
+    """A stability map: one marker per run at (x, y), coloured by ``value`` (e.g. the
+    settling time), crossed where the run did not converge; one panel per ``facet``."""
+    groups = sorted({r.get(facet) for r in rows}, key=str) if facet else [None]
+    fig, axes = plt.subplots(1, len(groups), figsize=(5.5 * len(groups), 4.5), constrained_layout=True,
+                             squeeze=False)
+    finite = [r[value] for r in rows if _is_number(r.get(value))]
+    vmin, vmax = (min(finite), max(finite)) if finite else (0.0, 1.0)
+    scatter = None
+    for ax, group in zip(axes[0], groups):
+        mine = [r for r in rows if facet is None or r.get(facet) == group]
+        good = [r for r in mine if _is_number(r.get(value))]
+        bad = [r for r in mine if not _is_number(r.get(value))]
+        if good:
+            scatter = ax.scatter([r[x] for r in good], [r[y] for r in good], c=[r[value] for r in good],
+                                 cmap="viridis", vmin=vmin, vmax=vmax, s=60)
+        if bad:
+            ax.scatter([r[x] for r in bad], [r[y] for r in bad], marker="x", color="red", s=50,
+                       label="not converged / failed")
+            ax.legend(loc="best", fontsize="small")
+        ax.set_xlabel(x)
+        ax.set_ylabel(y)
+        if all(isinstance(r.get(x), float) and r[x] > 0 for r in mine) and len({r[x] for r in mine}) > 3:
+            ax.set_xscale("log")
+        ax.set_title(f"{facet} = {group}" if facet else value)
+        ax.grid(True, alpha=0.3)
+    if scatter is not None:
+        fig.colorbar(scatter, ax=axes[0].tolist(), label=value)
+    return _save(fig, path, atomic)
+
+
+def plot_study_histogram(rows: list[dict], value: str, path: Path, atomic: Callable | None = None) -> Path:
+    """The distribution of ``value`` over the runs (e.g. Monte Carlo settling times)."""
+    values = [r[value] for r in rows if _is_number(r.get(value))]
+    failed = len(rows) - len(values)
+    fig, ax = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
+    if values:
+        ax.hist(values, bins=min(30, max(5, len(values) // 5)), color="tab:blue", alpha=0.8)
+    ax.set_xlabel(value)
+    ax.set_ylabel("runs")
+    ax.set_title(f"{len(values)} runs" + (f"; {failed} did not converge or failed" if failed else ""))
+    ax.grid(True, alpha=0.3)
+    return _save(fig, path, atomic)

@@ -1,0 +1,292 @@
+"""Parameter sweeps and Monte Carlo studies on Dask (``dask.distributed``).
+
+A study (TOML, see ``orchestration/sweeps/``) names a base scenario and either a grid
+or a seeded Monte Carlo sample over any of:
+
+- ``step``, ``stop_time``, ``algorithm``, ``plant_variant``: the run overrides;
+- ``disturbance``: the value of every timed event of the scenario (Case 2's pulse);
+- ``component.variable`` and ``shared.name``: any parameter or start value.
+
+Each run is one task; a process-based local cluster is the default (pythonfmu holds the
+GIL, so threads would not run in parallel), an existing cluster is used with
+``scheduler``. Every finished run is appended to ``<out>/<study>.csv`` at once, so an
+interrupted sweep keeps what it finished and ``resume`` skips those runs. A run that
+fails or diverges is a row with its status and error, never the end of the sweep.
+"""
+from __future__ import annotations
+
+import csv
+import itertools
+import math
+import os
+import tomllib
+from dataclasses import dataclass, field, replace
+from importlib import resources
+from pathlib import Path
+from typing import Any, Iterable
+
+import numpy as np
+
+from .scenario import Scenario, ScenarioError, load_scenario
+
+RUN_KEYS = ("step", "stop_time", "algorithm", "plant_variant")
+METRICS = (
+    "status", "error", "time_reached", "converged_0.1pct", "settling_time_1pct", "settling_time_0.1pct",
+    "peak_abs_actuator", "final_k1", "final_k2", "eta_norm_final", "stability_condition_met", "wall_time_s",
+)
+
+
+class StudyError(ValueError):
+    """A study that cannot run; the message names the entry."""
+
+
+@dataclass(frozen=True)
+class Study:
+    """A base scenario and the runs to make of it: (run id, {key: value}) pairs."""
+
+    name: str
+    description: str
+    scenario: str
+    runs: tuple[tuple[str, dict[str, Any]], ...]
+    keys: tuple[str, ...]
+    overrides: dict[str, Any] = field(default_factory=dict)  # applied to every run
+    plots: tuple[dict[str, Any], ...] = ()
+    source: Path | None = None
+
+
+def _check_key(key: str, where: str) -> None:
+    if key in RUN_KEYS or key == "disturbance":
+        return
+    component, _, variable = key.partition(".")
+    if not component or not variable:
+        raise StudyError(f"{where}: {key!r} is not {', '.join(RUN_KEYS)}, disturbance, component.variable "
+                         "or shared.name")
+
+
+def _grid(spec: dict[str, list]) -> list[dict[str, Any]]:
+    keys = list(spec)
+    for key in keys:
+        _check_key(key, "grid")
+        if not isinstance(spec[key], list) or not spec[key]:
+            raise StudyError(f"grid: {key} needs a non-empty list of values")
+    return [dict(zip(keys, values)) for values in itertools.product(*(spec[k] for k in keys))]
+
+
+def _draw(key: str, law: dict[str, Any], rng: np.random.Generator) -> Any:
+    if not isinstance(law, dict) or len(law) != 1:
+        raise StudyError(f"monte_carlo: {key} needs one of uniform = [lo, hi], normal = [mean, std], choice = [...]")
+    kind, args = next(iter(law.items()))
+    if kind == "uniform":
+        lo, hi = args
+        return float(rng.uniform(lo, hi))
+    if kind == "normal":
+        mean, std = args
+        return float(rng.normal(mean, std))
+    if kind == "choice":
+        return args[int(rng.integers(len(args)))]
+    raise StudyError(f"monte_carlo: {key}: unknown distribution {kind!r} (uniform, normal, choice)")
+
+
+def _monte_carlo(spec: dict[str, Any]) -> list[dict[str, Any]]:
+    try:
+        samples, seed, laws = int(spec["samples"]), int(spec["seed"]), dict(spec["parameters"])
+    except KeyError as exc:
+        raise StudyError(f"monte_carlo needs samples, seed and [monte_carlo.parameters]; missing {exc}") from None
+    if samples < 1:
+        raise StudyError(f"monte_carlo: samples must be >= 1, got {samples}")
+    for key in laws:
+        _check_key(key, "monte_carlo")
+    rng = np.random.default_rng(seed)  # one stream, drawn in file order: reproducible
+    return [{key: _draw(key, law, rng) for key, law in laws.items()} for _ in range(samples)]
+
+
+def parse_study(data: dict[str, Any], source: Path | None = None) -> Study:
+    data = dict(data)
+    try:
+        name, scenario = data.pop("name"), data.pop("scenario")
+    except KeyError as exc:
+        raise StudyError(f"{source}: a study needs name and scenario; missing {exc}") from None
+    grid, mc = data.pop("grid", None), data.pop("monte_carlo", None)
+    if (grid is None) == (mc is None):
+        raise StudyError(f"{source}: give exactly one of [grid] or [monte_carlo]")
+    points = _grid(grid) if grid is not None else _monte_carlo(mc)
+    prefix = "grid" if grid is not None else "mc"
+    overrides = dict(data.pop("set", {}))
+    for key in overrides:
+        _check_key(key, "set")
+    study = Study(
+        name=name, description=data.pop("description", ""), scenario=scenario,
+        runs=tuple((f"{prefix}-{i:05d}", p) for i, p in enumerate(points)),
+        keys=tuple(points[0]) if points else (), overrides=overrides,
+        plots=tuple(data.pop("plots", [])), source=source,
+    )
+    if data:
+        raise StudyError(f"{source}: unknown keys {', '.join(data)}")
+    return study
+
+
+def study_dir() -> Path:
+    return Path(str(resources.files("orchestration") / "sweeps"))
+
+
+def available_studies() -> dict[str, Path]:
+    return {p.stem: p for p in sorted(study_dir().glob("*.toml"))}
+
+
+def load_study(name_or_path: str | Path) -> Study:
+    """A shipped study by name, or a TOML file by path."""
+    path = Path(name_or_path)
+    if not (path.suffix == ".toml" and path.exists()):
+        shipped = available_studies()
+        if str(name_or_path) not in shipped:
+            raise StudyError(f"unknown study {str(name_or_path)!r}; shipped: {', '.join(shipped)} (or a .toml path)")
+        path = shipped[str(name_or_path)]
+    try:
+        return parse_study(tomllib.loads(path.read_text()), path)
+    except tomllib.TOMLDecodeError as exc:
+        raise StudyError(f"{path}: {exc}") from None
+
+
+def apply(scenario: Scenario, values: dict[str, Any]) -> Scenario:
+    """The scenario with one run's values (see the module docstring for the keys)."""
+    run_args = {k: values[k] for k in RUN_KEYS if k in values}
+    sets = {k: v for k, v in values.items() if k not in RUN_KEYS and k != "disturbance"}
+    if "disturbance" in values:
+        if not scenario.events:
+            raise ScenarioError(f"scenario {scenario.name} has no events for 'disturbance' to scale")
+        scenario = replace(scenario, events=tuple(replace(ev, value=values["disturbance"]) for ev in scenario.events))
+    return scenario.with_overrides(sets=sets, **run_args)
+
+
+def run_one(scenario: Scenario, run_id: str, values: dict[str, Any], fmu_dir: str | None) -> dict[str, Any]:
+    """One run of a study (a Dask task): its row, whatever happens."""
+    from .results import summarize
+    from .run import run
+
+    row: dict[str, Any] = {"run_id": run_id, **values}
+    try:
+        [result] = run(apply(scenario, values), fmu_dir=fmu_dir)[:1]
+        summary = summarize(result)
+        row.update({k: summary.get(k) for k in METRICS})
+    except Exception as exc:  # noqa: BLE001 - a failed run is a row, not the end of the sweep
+        row.update({k: None for k in METRICS})
+        row.update(status="error", error=f"{type(exc).__name__}: {exc}")
+    return row
+
+
+def _finished(table: Path) -> set[str]:
+    if not table.exists():
+        return set()
+    with open(table, newline="") as f:
+        return {row["run_id"] for row in csv.DictReader(f)}
+
+
+def _prepare(study: Study, fmu_dir: Path) -> Scenario:
+    """The base scenario with the study's fixed values; FMUs built for every size used."""
+    from .run import fmu_paths
+
+    base = load_scenario(study.scenario)
+    if len(base.run_specs()) > 1:
+        base = replace(base.with_values(base.run_specs()[0].sets), runs=())
+    base = apply(base, study.overrides) if study.overrides else base
+    sizes = {(r.get("shared.modes"), r.get("shared.actuators"), r.get("shared.sensors")) for _, r in study.runs}
+    for size in sizes:  # build once, here, not in every worker at once
+        sets = {k: v for k, v in zip(("shared.modes", "shared.actuators", "shared.sensors"), size) if v is not None}
+        fmu_paths(base.with_values(sets), fmu_dir)
+    return base
+
+
+def run_study(
+    study: Study,
+    out_dir: Path,
+    workers: int = 2,
+    scheduler: str | None = None,
+    resume: bool = False,
+    fmu_dir: Path | None = None,
+    progress: bool = False,
+) -> Path:
+    """Run every run of ``study`` on Dask; return the table's path (``<out>/<name>.csv``)."""
+    from dask.distributed import Client, LocalCluster, as_completed
+    from tqdm import tqdm
+
+    from .build import default_fmu_dir
+
+    if workers < 1:
+        raise StudyError(f"--workers must be >= 1, got {workers}")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    table = out_dir / f"{study.name}.csv"
+    done = _finished(table) if resume else set()
+    if not resume and table.exists():
+        table.unlink()
+    fmu_dir = Path(fmu_dir or default_fmu_dir()).resolve()
+    base = _prepare(study, fmu_dir)
+    todo = [(run_id, values) for run_id, values in study.runs if run_id not in done]
+    columns = ["run_id", *study.keys, *METRICS]
+
+    if scheduler:
+        client = Client(scheduler)
+        cluster = None
+    else:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=40)
+        client = Client(cluster)
+    try:
+        with open(table, "a", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
+            if f.tell() == 0:
+                writer.writeheader()
+            futures = [client.submit(run_one, base, run_id, values, str(fmu_dir), key=f"{study.name}-{run_id}",
+                                     pure=False) for run_id, values in todo]
+            bar = tqdm(total=len(study.runs), initial=len(study.runs) - len(todo), desc=study.name, unit="run",
+                       disable=not progress)
+            for future in as_completed(futures):
+                writer.writerow(future.result())
+                f.flush()
+                os.fsync(f.fileno())  # a finished run survives an interrupted sweep
+                bar.update()
+            bar.close()
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return table
+
+
+def read_table(table: Path) -> list[dict[str, Any]]:
+    """The study table with numbers as numbers and empty cells as None."""
+    def value(text: str):
+        if text == "":
+            return None
+        if text in ("True", "False"):
+            return text == "True"
+        try:
+            return float(text)
+        except ValueError:
+            return text
+
+    with open(table, newline="") as f:
+        return [{k: value(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def iter_numbers(rows: Iterable[dict[str, Any]], key: str) -> list[float]:
+    return [float(r[key]) for r in rows if isinstance(r.get(key), float) and math.isfinite(r[key])]
+
+
+def plot_study(study: Study, table: Path) -> list[Path]:
+    """The figures the study asks for ([[plots]]), next to its table."""
+    from .plots import plot_study_histogram, plot_study_map
+    from .results import _atomic
+
+    rows = read_table(table)
+    files = []
+    for i, plot in enumerate(study.plots):
+        kind = plot.get("kind")
+        path = table.with_name(f"{study.name}_{kind}{i + 1}.png")
+        if kind == "map":
+            files.append(plot_study_map(rows, plot["x"], plot["y"], plot["value"], path, plot.get("facet"), _atomic))
+        elif kind == "histogram":
+            files.append(plot_study_histogram(rows, plot["value"], path, _atomic))
+        else:
+            raise StudyError(f"plots: unknown kind {kind!r} (map, histogram)")
+    return files

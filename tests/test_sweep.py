@@ -1,0 +1,140 @@
+"""Studies on Dask: grids, Monte Carlo, resume, failed runs as rows, a real scheduler."""
+import csv
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from orchestration.results import summarize
+from orchestration.run import run
+from orchestration.scenario import load_scenario
+from orchestration.sweep import apply, load_study, parse_study, read_table, run_study
+
+SMALL = {
+    "name": "small",
+    "scenario": "case1",
+    "set": {"stop_time": 10.0},
+    "grid": {"step": [0.01, 0.05], "controller.mass_scale": [1.0, 1.25]},
+}
+
+
+def rows_by_id(table: Path) -> dict[str, dict]:
+    return {r["run_id"]: r for r in read_table(table)}
+
+
+def test_grid_on_a_local_cluster_matches_single_runs(tmp_path, fmu_dir):
+    study = parse_study(SMALL)
+    table = run_study(study, tmp_path, workers=2, fmu_dir=fmu_dir)
+    rows = rows_by_id(table)
+    assert sorted(rows) == ["grid-00000", "grid-00001", "grid-00002", "grid-00003"]
+    assert {(r["step"], r["controller.mass_scale"]) for r in rows.values()} == {
+        (0.01, 1.0), (0.01, 1.25), (0.05, 1.0), (0.05, 1.25)}
+    # each row is what a single run of the same scenario gives
+    base = apply(load_scenario("case1"), {"stop_time": 10.0})
+    for run_id, values in study.runs:
+        direct = summarize(run(apply(base, values), fmu_dir=fmu_dir)[0])
+        for key in ("settling_time_0.1pct", "final_k1", "peak_abs_actuator"):
+            assert rows[run_id][key] == pytest.approx(direct[key]) if direct[key] is not None else rows[run_id][key] is None
+
+
+def test_resume_skips_finished_runs(tmp_path, fmu_dir):
+    study = parse_study(SMALL)
+    table = run_study(study, tmp_path, workers=1, fmu_dir=fmu_dir)
+    lines = table.read_text().splitlines()
+    # drop one finished run, as if the sweep had been interrupted before it
+    table.write_text("\n".join(lines[:-1]) + "\n")
+    missing = lines[-1].split(",")[0]
+    stamp = {r["run_id"]: r["wall_time_s"] for r in read_table(table)}
+    run_study(study, tmp_path, workers=1, resume=True, fmu_dir=fmu_dir)
+    after = rows_by_id(table)
+    assert len(after) == 4 and missing in after
+    assert all(after[k]["wall_time_s"] == v for k, v in stamp.items())  # the others were not re-run
+
+
+def test_a_failing_run_is_a_row_not_a_crash(tmp_path, fmu_dir):
+    study = parse_study({**SMALL, "grid": {"plant.x_f": [0.7, 1.5]}})
+    rows = rows_by_id(run_study(study, tmp_path, workers=1, fmu_dir=fmu_dir))
+    assert rows["grid-00000"]["status"] == "complete"
+    assert rows["grid-00001"]["status"] == "error" and "x_f must lie" in rows["grid-00001"]["error"]
+
+
+def test_monte_carlo_is_seeded_and_within_ranges():
+    spec = {"name": "mc", "scenario": "case2", "monte_carlo": {
+        "samples": 50, "seed": 7,
+        "parameters": {"controller.mass_scale": {"uniform": [0.75, 1.25]}, "disturbance": {"uniform": [0, 15]},
+                       "plant_variant": {"choice": ["expanded", "kings_law"]}}}}
+    a, b = parse_study(spec), parse_study(spec)
+    assert a.runs == b.runs
+    other = parse_study({**spec, "monte_carlo": {**spec["monte_carlo"], "seed": 8}})
+    assert other.runs != a.runs
+    values = [v for _, v in a.runs]
+    assert all(0.75 <= v["controller.mass_scale"] <= 1.25 and 0 <= v["disturbance"] <= 15 for v in values)
+    assert {v["plant_variant"] for v in values} == {"expanded", "kings_law"}
+    scenario = apply(load_scenario("case2"), values[0])
+    assert scenario.events[0].value == values[0]["disturbance"]
+
+
+def test_shipped_studies():
+    grid = load_study("max_step_map")
+    assert len(grid.runs) == 2 * 5 * 11 and set(grid.keys) == {"plant_variant", "controller.mass_scale", "step"}
+    mc = load_study("monte_carlo_uncertainty")
+    assert len(mc.runs) == 200 and "disturbance" in mc.keys
+    for _, values in grid.runs:  # every step divides the horizon
+        apply(load_scenario("case3"), values)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def dask_cluster(tmp_path):
+    """A real `dask scheduler` and one `dask worker` process on loopback."""
+    dask = Path(sys.executable).with_name("dask")
+    dask = str(dask) if dask.exists() else shutil.which("dask")
+    port = free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    common = dict(stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp_path)
+    scheduler = subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", str(port),
+                                  "--no-dashboard"], **common)
+    worker = subprocess.Popen([dask, "worker", address, "--nworkers", "1", "--nthreads", "1",
+                               "--no-dashboard", "--local-directory", str(tmp_path)], **common)
+    try:
+        from dask.distributed import Client
+
+        deadline = time.time() + 60
+        while True:
+            try:
+                with Client(address, timeout=5) as client:
+                    if client.scheduler_info()["workers"]:
+                        break
+            except OSError:
+                pass
+            if time.time() > deadline:
+                pytest.fail("the dask scheduler and worker did not come up within 60 s")
+            time.sleep(0.5)
+        yield address
+    finally:
+        for proc in (worker, scheduler):
+            proc.terminate()
+        for proc in (worker, scheduler):
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+
+
+def test_sweep_on_an_existing_dask_cluster(tmp_path, fmu_dir, dask_cluster):
+    study = parse_study({**SMALL, "grid": {"controller.mass_scale": [1.0, 1.25]}})
+    table = run_study(study, tmp_path / "out", scheduler=dask_cluster, fmu_dir=fmu_dir)
+    rows = rows_by_id(table)
+    assert sorted(rows) == ["grid-00000", "grid-00001"]
+    assert all(r["status"] == "complete" for r in rows.values())
+    with open(table, newline="") as f:
+        assert next(csv.reader(f))[:3] == ["run_id", "controller.mass_scale", "status"]
