@@ -16,8 +16,8 @@ def converged(result, fraction: float = 1e-3) -> bool:
 
 @dataclass(frozen=True)
 class StepLimit:
-    """The largest communication step (horizon / n, n whole) at which a run converged,
-    with every step tried: (step, converged)."""
+    """The largest communication step (horizon / n, n whole) below which every step
+    tried converged, with every step tried: (step, converged)."""
 
     run: str
     largest_step: float | None
@@ -25,10 +25,17 @@ class StepLimit:
 
 
 def largest_converging_step(scenario: Scenario, fmu_dir: Path | None = None, min_steps: int = 20,
-                            mode: str = "cosimulation") -> list[StepLimit]:
-    """For every run of ``scenario``: bisection on the number of steps n (h = horizon / n,
-    so every step divides the horizon) between ``min_steps`` and the scenario's own n,
-    which must converge. Assumes that convergence is monotone in h near the limit."""
+                            mode: str = "cosimulation", growth: float = 1.25) -> list[StepLimit]:
+    """For every run of ``scenario``: the largest communication step h = horizon / n
+    (n whole, so that every step divides the horizon) below which every step tried
+    converges.
+
+    Convergence need not be monotone in h (a sampled loop can diverge at one step and
+    converge again at a larger one), so a plain bisection could jump past a failure. The
+    steps are first scanned upwards from the scenario's own (which must converge), each
+    ``growth`` times the last, down to ``min_steps`` steps; the first failure and the
+    success before it are then bisected to one step count.
+    """
     limits = []
     horizon = scenario.experiment.stop_time - scenario.experiment.start_time
     for spec in scenario.run_specs():
@@ -41,13 +48,21 @@ def largest_converging_step(scenario: Scenario, fmu_dir: Path | None = None, min
             tried.append((h, converged(result)))
             return tried[-1][1]
 
-        hi = scenario.experiment.n_steps
+        hi = scenario.experiment.n_steps  # converging step count
         if not ok(hi):
             limits.append(StepLimit(spec.name, None, tuple(tried)))
             continue
-        lo = min_steps
-        if ok(lo):
-            limits.append(StepLimit(spec.name, horizon / lo, tuple(tried)))
+        lo = None  # the first failing step count of the scan
+        n = hi
+        while n > min_steps:
+            n = max(min_steps, int(n / growth))
+            if ok(n):
+                hi = n
+            else:
+                lo = n
+                break
+        if lo is None:  # converged at every step scanned, up to horizon / min_steps
+            limits.append(StepLimit(spec.name, horizon / hi, tuple(tried)))
             continue
         while hi - lo > 1:
             mid = (lo + hi) // 2

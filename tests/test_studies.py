@@ -9,7 +9,8 @@ def test_bisection_brackets_the_step_limit():
     assert limit.largest_step is not None and limit.largest_step > 0.01
     passed = [h for h, ok in limit.tried if ok]
     failed = [h for h, ok in limit.tried if not ok]
-    assert max(passed) == limit.largest_step
+    assert limit.largest_step in passed
+    assert all(ok for h, ok in limit.tried if h <= limit.largest_step)  # everything below converged
     assert failed and min(failed) > limit.largest_step
     # the bracket is one step count wide: h = 20/n and 20/(n - 1)
     n = round(20.0 / limit.largest_step)
