@@ -77,24 +77,6 @@ class DelayHistory:
             + (x3 - x2) * h * self._dv[i + 1]
         )
 
-    def values(self, s: np.ndarray) -> np.ndarray:
-        """:meth:`value` at several times at once (all inside the history or before it)."""
-        s = np.asarray(s, dtype=float)
-        t = self._t
-        first, end = self._first, self._end
-        if s.max() > t[end - 1]:
-            raise ValueError(f"history does not reach time {s.max()!r} yet (newest {t[end - 1]!r})")
-        if s.min() < t[first] and t[first] != self.start_time:
-            raise ValueError(f"history no longer holds time {s.min()!r} (oldest {t[first]!r})")
-        if end - first == 1:
-            return np.full(s.shape, self._v[first])
-        i = first + np.clip(np.searchsorted(t[first:end], s, side="right") - 1, 0, end - first - 2)
-        h = t[i + 1] - t[i]
-        x = np.clip((s - t[i]) / h, 0.0, 1.0)  # before the start: x = 0, the constant history
-        x2, x3 = x * x, x * x * x
-        return ((2 * x3 - 3 * x2 + 1) * self._v[i] + (x3 - 2 * x2 + x) * h * self._dv[i]
-                + (-2 * x3 + 3 * x2) * self._v[i + 1] + (x3 - x2) * h * self._dv[i + 1])
-
     def checkpoint(self) -> tuple:
         """A cheap marker to undo the appends and discards that follow (no copies: the
         arrays are only written past the end, and replaced, not changed, when they grow)."""

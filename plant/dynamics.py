@@ -271,12 +271,12 @@ class DuctSimulation:
     def _exponential_step(self, t_next: float, held: np.ndarray, depth: int = 0) -> None:
         p = self.params
         tau, dt = p.tau, t_next - self.time
-        s = self.time - tau + _NODES * dt  # the four delayed nodes
-        s[3] = t_next - tau  # exactly where the next step starts
-        if self._pending is None:
-            v = self.history.values(s)
-        else:
-            v = np.concatenate([[self._pending], self.history.values(s[1:])])
+        # v_f at the four delayed nodes (scalar look-ups: faster than numpy for four);
+        # the last is exactly where the next step starts
+        s0 = self.time - tau
+        value = self.history.value
+        v = np.array([value(s0) if self._pending is None else self._pending,
+                      value(s0 + _NODES[1] * dt), value(s0 + _NODES[2] * dt), value(t_next - tau)])
         if p.heat_release == "kings_law" and depth < _MAX_KINK_HALVINGS:
             x = v + 1.0 / 3.0
             if x.min() < 0.0 < x.max():  # the wire's velocity reverses: Q has a kink here
@@ -285,7 +285,7 @@ class DuctSimulation:
                 self.time = middle
                 self._exponential_step(t_next, held, depth + 1)
                 return
-        q = heat_release(p.heat_release, p.kings_constant, tau, 0.0, 0.0, v)
+        q = [heat_release(p.heat_release, p.kings_constant, tau, 0.0, 0.0, vk) for vk in v.tolist()]
         phi, gamma, w = self._discretisation(dt)
         self.z = phi @ self.z + gamma @ held + w @ q
         self._pending = float(v[3])  # where the next step starts

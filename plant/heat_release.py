@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 SQRT_THIRD = math.sqrt(1.0 / 3.0)
 
 
@@ -28,10 +26,10 @@ def heat_release(
         kings_constant: K of spec §2.
         tau: the time delay (used by "expanded" only; the others get v_f(t - tau)).
         v_f, v_f_dot: velocity at the heater and its time derivative at t.
-        v_f_delayed: v_f(t - tau); for the delayed variants also an array of such values.
+        v_f_delayed: v_f(t - tau).
     """
-    if variant == "kings_law":  # numpy functions: v_f may be an array of delayed values
-        return kings_constant * (np.sqrt(np.abs(SQRT_THIRD**2 + v_f_delayed)) - SQRT_THIRD)
+    if variant == "kings_law":
+        return kings_constant * (math.sqrt(abs(SQRT_THIRD**2 + v_f_delayed)) - SQRT_THIRD)
     slope = math.sqrt(3.0) * kings_constant / 2.0  # dQ/dv_f at v_f = 0
     if variant == "linear_delay":
         return slope * v_f_delayed
