@@ -7,6 +7,7 @@ exchange (the plant uses the command of the previous communication point).
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from typing import Callable
 
@@ -106,8 +107,6 @@ def run_monolithic(scenario, spec=None):
     """One run of a plant + controller scenario with the library code, no FMI. The
     result has the co-simulation's columns and timing (a controller output at t_n is
     the one its FMU shows after the step that ends at t_n)."""
-    import time as _time
-
     from controller.learning import CONTROLLER_VALUE_NAMES, learning_controller_from_values
     from plant.dynamics import SIMULATION_VALUE_NAMES, duct_simulation_from_values
 
@@ -143,11 +142,11 @@ def run_monolithic(scenario, spec=None):
                 d = d + value
         return d
 
-    wall = _time.perf_counter()
+    wall = time.perf_counter()
     with np.errstate(all="ignore"):
         loop = closed_loop(plant, ctl, e.step, e.stop_time, disturbance, feedback,
                            delay_steps=1 if e.algorithm == "jacobi" else 0)
-    wall = _time.perf_counter() - wall
+    wall = time.perf_counter() - wall
     p_name, c_name = scenario.roles["plant"], scenario.roles["controller"]
     columns = {"time": loop.time}
     for j in range(n):

@@ -5,7 +5,7 @@ import json
 from pathlib import Path
 
 from .plots import plot_comparison
-from .results import _atomic, summarize
+from .results import atomic_write, summarize
 from .run import run
 from .scenario import load_scenario
 
@@ -27,8 +27,8 @@ def run_paper(out_dir: Path, fmu_dir: Path | None = None, progress: bool = False
             write_results(result, out_dir)
             results.append(result)
     closed = [r for r in results if "controller" in r.roles]
-    files = [plot_comparison(closed, out_dir / "comparison.png", _atomic)]
+    files = [plot_comparison(closed, out_dir / "comparison.png", atomic_write)]
     summaries = [summarize(r) for r in results]
-    files.append(_atomic(out_dir / "paper_summary.json",
+    files.append(atomic_write(out_dir / "paper_summary.json",
                          lambda p: p.write_text(json.dumps(summaries, indent=2, allow_nan=False) + "\n")))
     return results, files

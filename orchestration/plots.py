@@ -51,18 +51,18 @@ def plot_run(result, out_dir: Path, atomic: Callable | None = None) -> list[Path
         files.append(_save(fig, out_dir / f"{result.name}_modes.png", atomic))
     controller = result.roles.get("controller")
     if controller is not None:
-        fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
-        _lines(ax, t, {c.split(".", 1)[1]: rows[c] for c in result.columns(f"{controller}.actuator")},
-               "actuator command u_k [-]", f"{title}: actuator commands")
-        files.append(_save(fig, out_dir / f"{result.name}_actuators.png", atomic))
-        fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
-        _lines(ax, t, {k: rows[f"{controller}.{k}"] for k in ("k1", "k2") if f"{controller}.{k}" in rows.dtype.names},
-               "gain [-]", f"{title}: learnt gains")
-        files.append(_save(fig, out_dir / f"{result.name}_gains.png", atomic))
-        fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
-        _lines(ax, t, {c.split(".", 1)[1]: rows[c] for c in result.columns(f"{controller}.d_hat")},
-               "disturbance estimate [-]", f"{title}: disturbance estimates")
-        files.append(_save(fig, out_dir / f"{result.name}_d_hat.png", atomic))
+        panels = (
+            ("actuators", {c.split(".", 1)[1]: rows[c] for c in result.columns(f"{controller}.actuator")},
+             "actuator command u_k [-]", "actuator commands"),
+            ("gains", {k: rows[f"{controller}.{k}"] for k in ("k1", "k2") if f"{controller}.{k}" in rows.dtype.names},
+             "gain [-]", "learnt gains"),
+            ("d_hat", {c.split(".", 1)[1]: rows[c] for c in result.columns(f"{controller}.d_hat")},
+             "disturbance estimate [-]", "disturbance estimates"),
+        )
+        for suffix, columns, ylabel, what in panels:
+            fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
+            _lines(ax, t, columns, ylabel, f"{title}: {what}")
+            files.append(_save(fig, out_dir / f"{result.name}_{suffix}.png", atomic))
     return files
 
 

@@ -116,7 +116,8 @@ def summarize(result: RunResult) -> dict[str, Any]:
     return summary
 
 
-def _atomic(path: Path, write: Callable[[Path], None]) -> Path:
+def atomic_write(path: Path, write: Callable[[Path], None]) -> Path:
+    """Call ``write`` on a temporary file beside ``path``, then rename it into place."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     os.close(fd)
@@ -136,10 +137,10 @@ def write_results(result: RunResult, out_dir: Path, plots: bool = True) -> list[
     out_dir = Path(out_dir)
     summary = summarize(result)
     files = [
-        _atomic(out_dir / f"{result.name}.csv", lambda p: write_csv(str(p), result.rows)),
-        _atomic(out_dir / f"{result.name}.json",
+        atomic_write(out_dir / f"{result.name}.csv", lambda p: write_csv(str(p), result.rows)),
+        atomic_write(out_dir / f"{result.name}.json",
                 lambda p: p.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")),
     ]
     if plots and len(result.rows) > 1:
-        files += plot_run(result, out_dir, _atomic)
+        files += plot_run(result, out_dir, atomic_write)
     return files

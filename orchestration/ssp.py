@@ -91,7 +91,6 @@ def export_ssp(scenario: Scenario, path: Path) -> Path:
         raise ScenarioError(f"scenario {scenario.name} has timed events, which SSP 1.0 cannot express")
     spec = scenario.run_specs()[0]
     scenario = scenario.with_values(spec.sets)
-    e = scenario.experiment
     path = Path(path)
     with tempfile.TemporaryDirectory(prefix="rijke_ssp_") as tmp:
         fmus, views, values = {}, {}, {}

@@ -276,7 +276,7 @@ def iter_numbers(rows: Iterable[dict[str, Any]], key: str) -> list[float]:
 def plot_study(study: Study, table: Path) -> list[Path]:
     """The figures the study asks for ([[plots]]), next to its table."""
     from .plots import plot_study_histogram, plot_study_map
-    from .results import _atomic
+    from .results import atomic_write
 
     rows = read_table(table)
     files = []
@@ -284,9 +284,9 @@ def plot_study(study: Study, table: Path) -> list[Path]:
         kind = plot.get("kind")
         path = table.with_name(f"{study.name}_{kind}{i + 1}.png")
         if kind == "map":
-            files.append(plot_study_map(rows, plot["x"], plot["y"], plot["value"], path, plot.get("facet"), _atomic))
+            files.append(plot_study_map(rows, plot["x"], plot["y"], plot["value"], path, plot.get("facet"), atomic_write))
         elif kind == "histogram":
-            files.append(plot_study_histogram(rows, plot["value"], path, _atomic))
+            files.append(plot_study_histogram(rows, plot["value"], path, atomic_write))
         else:
             raise StudyError(f"plots: unknown kind {kind!r} (map, histogram)")
     return files

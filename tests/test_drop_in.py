@@ -18,7 +18,6 @@ from orchestration.scenario import load_scenario
 from orchestration.ssp import export_ssp
 
 libcosim = pytest.importorskip("libcosimpy.CosimExecution")
-from libcosimpy.CosimEnums import CosimVariableType  # noqa: E402
 from libcosimpy.CosimLogging import CosimLogLevel, log_output_level  # noqa: E402
 from libcosimpy.CosimObserver import CosimObserver  # noqa: E402
 from libcosimpy.CosimSlave import CosimLocalSlave  # noqa: E402

@@ -44,16 +44,16 @@ def native_environment() -> dict[str, str]:
     }
 
 
-def run_native(host, fmu):
+def run_native(host, fmu, unzip_dir):
     md = read_model_description(str(fmu))
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    args = [str(host), extract(str(fmu)), md.coSimulation.modelIdentifier, md.guid, str(STEPS), str(H),
+    args = [str(host), extract(str(fmu), str(unzip_dir)), md.coSimulation.modelIdentifier, md.guid, str(STEPS), str(H),
             f"s:{vr['heat_release']}=expanded", f"o:{vr['eta[1]']}", f"o:{vr['eta[2]']}", f"o:{vr['pressure[1]']}"]
     return subprocess.run(args, env=native_environment(), capture_output=True, text=True, timeout=120)
 
 
-def test_native_host_reproduces_the_library(host, plant_fmu):
-    proc = run_native(host, plant_fmu)
+def test_native_host_reproduces_the_library(host, plant_fmu, tmp_path):
+    proc = run_native(host, plant_fmu, tmp_path)
     rows = np.array([[float(x) for x in line.split(",")] for line in proc.stdout.splitlines()])
     assert rows.shape == (STEPS + 1, 4), proc.stderr
 
@@ -69,6 +69,6 @@ def test_native_host_reproduces_the_library(host, plant_fmu):
     "known: after the host has finished, the process aborts in the exit handler of the libgfortran "
     "bundled with numpy's wheel ('free(): corrupted unsorted chunks' in _gfortrani_close_units); "
     "reproduced with a plain pythonfmu FMU calling numpy.linalg.pinv, so not in this project's code"))
-def test_native_host_exits_cleanly(host, plant_fmu):
-    proc = run_native(host, plant_fmu)
+def test_native_host_exits_cleanly(host, plant_fmu, tmp_path):
+    proc = run_native(host, plant_fmu, tmp_path)
     assert proc.returncode == 0, proc.stderr[-500:]
