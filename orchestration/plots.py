@@ -111,8 +111,9 @@ def plot_study_map(rows: list[dict], x: str, y: str, value: str, path: Path, fac
             ax.legend(loc="best", fontsize="small")
         ax.set_xlabel(x)
         ax.set_ylabel(y)
-        if all(isinstance(r.get(x), float) and r[x] > 0 for r in mine) and len({r[x] for r in mine}) > 3:
-            ax.set_xscale("log")
+        xs = [r[x] for r in mine if isinstance(r.get(x), float)]
+        if xs and len(xs) == len(mine) and min(xs) > 0 and max(xs) / min(xs) > 10:
+            ax.set_xscale("log")  # e.g. communication steps over decades
         ax.set_title(f"{facet} = {group}" if facet else value)
         ax.grid(True, alpha=0.3)
     if scatter is not None:
