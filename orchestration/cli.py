@@ -259,8 +259,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, OSError) as exc:
         print(f"rijke-cosim: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("rijke-cosim: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        detail = f" ({exc}); partial results were written" if str(exc) else ""
+        print(f"rijke-cosim: interrupted{detail}", file=sys.stderr)
         return 130
     except Exception as exc:  # noqa: BLE001 - one line, never a traceback
         from fmi_adapter.shim import ShimBuildError

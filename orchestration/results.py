@@ -18,7 +18,7 @@ from fmpy.util import write_csv
 
 from .metrics import settling_time
 
-COMPLETE, FAILED, DIVERGED = "complete", "failed", "diverged"
+COMPLETE, FAILED, DIVERGED, INTERRUPTED = "complete", "failed", "diverged", "interrupted"
 
 
 @dataclass
@@ -29,7 +29,7 @@ class RunResult:
         name: the run's name (file stem)
         scenario: the scenario's name
         rows: structured array with a 'time' field and one field per recorded variable
-        status: "complete", "failed" or "diverged"
+        status: "complete", "failed", "diverged" or "interrupted"
         error: why it stopped early ("" when complete)
         wall_time: seconds spent stepping
         steps: communication steps taken

@@ -17,7 +17,7 @@ from tqdm import tqdm
 from .build import BuildOptions, default_fmu_dir, ensure_fmu
 from .components import ComponentError, FMUComponent
 from .master import Connection, Master, MasterError, connect, connect_by_name
-from .results import COMPLETE, DIVERGED, FAILED, RunResult, write_results
+from .results import COMPLETE, DIVERGED, FAILED, INTERRUPTED, RunResult, write_results
 from .scenario import RunSpec, Scenario, ScenarioError
 
 RECORDED_TYPES = {"Real": np.float64, "Integer": np.int32, "Boolean": np.bool_}
@@ -176,7 +176,8 @@ def run_cosimulation(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: P
     settings = {
         "step": e.step, "stop_time": e.stop_time, "algorithm": e.algorithm, "order": master.order,
         "mode": "cosimulation",
-        "plant_variant": scenario.components[plant].parameters.get("heat_release") if plant else None,
+        "plant_variant": (components[plant].get_value("heat_release")
+                          if plant and "heat_release" in components[plant].variables else None),
         "parameters": {n: dict(s.parameters) for n, s in scenario.components.items()},
         "shared": scenario.shared,
     }
@@ -227,6 +228,8 @@ def run_cosimulation(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: P
                         break
     except ComponentError as exc:
         status, error = FAILED, str(exc)
+    except KeyboardInterrupt:  # keep what was computed; run() stops after writing it
+        status, error = INTERRUPTED, f"interrupted by the user at t = {times[max(n_rows - 1, 0)]:g}"
     finally:
         wall = time.perf_counter() - wall_start
         master.free()
@@ -255,4 +258,6 @@ def run(scenario: Scenario, out_dir: Path | None = None, mode: str = "cosimulati
         if out_dir is not None:
             write_results(result, Path(out_dir), plots)
         results.append(result)
+        if result.status == INTERRUPTED:
+            raise KeyboardInterrupt(result.error)
     return results
