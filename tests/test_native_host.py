@@ -66,7 +66,7 @@ def test_native_host_reproduces_the_library(host, plant_fmu, tmp_path):
 
 
 @pytest.mark.xfail(strict=False, reason=(
-    "known: after the host has finished, the process aborts in the exit handler of the libgfortran "
+    "known: after the host has finished, the process can abort in the exit handler of the libgfortran "
     "bundled with numpy's wheel ('free(): corrupted unsorted chunks' in _gfortrani_close_units); "
     "reproduced with a plain pythonfmu FMU calling numpy.linalg.pinv, so not in this project's code"))
 def test_native_host_exits_cleanly(host, plant_fmu, tmp_path):
