@@ -185,3 +185,18 @@ def test_stability_condition_is_reported(controller_fmu):
     assert any("does NOT hold" in m for _, m in fmu.messages)
     fmu.fmu.doStep(0.0, 0.01)  # it does not stop the run
     fmu.free()
+
+
+def test_modal_feedback_uses_the_eta_inputs(controller_fmu):
+    rng = np.random.default_rng(9)
+    fmu = LoadedFMU(controller_fmu)
+    fmu.initialize({"feedback": "modal"})
+    params = duct_parameters(2, heat_release="expanded")
+    ctl = LearningController(nominal_model(params))
+    for n in range(50):
+        z1, z2 = rng.standard_normal(2), rng.standard_normal(2)
+        fmu.set({"eta[1]": z1[0], "eta[2]": z1[1], "eta_dot[1]": z2[0], "eta_dot[2]": z2[1],
+                 "pressure[1]": float("nan")})  # unused in modal feedback, so not checked
+        fmu.fmu.doStep(n * 0.01, 0.01)
+        np.testing.assert_array_equal(fmu.real("actuator[1]", "actuator[2]"), ctl.sample(n * 0.01, z1, z2))
+    fmu.free()

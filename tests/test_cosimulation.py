@@ -106,3 +106,20 @@ def test_fmu_error_mid_run_keeps_partial_results_marked_incomplete(fmus, tmp_pat
     summary = json.loads((tmp_path / "case1.json").read_text())
     assert summary["complete"] is False and "disturbance[1]" in summary["error"]
     assert summary["settling_time_0.1pct"] is None
+
+
+def test_output_selection_records_only_what_is_asked(fmus):
+    scenario = replace(load_scenario("case1").with_overrides(stop_time=1.0),
+                       outputs=("plant.eta", "controller.k1"))
+    result = run(scenario, fmu_dir=fmus)[0]
+    assert result.rows.dtype.names == ("time", "plant.eta[1]", "plant.eta[2]", "controller.k1")
+    assert len(result.rows) == 101
+
+
+def test_output_interval_thins_the_rows(fmus):
+    scenario = replace(load_scenario("case1"), experiment=replace(
+        load_scenario("case1").experiment, stop_time=2.0, output_interval=0.1))
+    result = run(scenario, fmu_dir=fmus)[0]
+    np.testing.assert_allclose(result.rows["time"], np.arange(21) * 0.1)
+    dense = run(load_scenario("case1").with_overrides(stop_time=2.0), fmu_dir=fmus)[0]
+    np.testing.assert_array_equal(result.rows["plant.eta[1]"], dense.rows["plant.eta[1]"][::10])

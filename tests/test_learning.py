@@ -128,3 +128,20 @@ def test_more_actuators_than_modes_use_the_pseudo_inverse():
     result = run_case(2, "expanded", k=3)
     assert settling_time(result.time, result.eta_norm, 1e-3) < 50
     assert result.actuator.shape[1] == 3
+
+
+def test_saturation_bounds_every_command():
+    params = duct_parameters(2, heat_release="expanded")
+    plant = DuctSimulation(params, default_initial_eta(2))
+    ctl = LearningController(nominal_model(params), LearningSettings(u_max=50.0))
+    result = closed_loop(plant, ctl, 0.01, 20.0)
+    assert np.abs(result.actuator).max() == pytest.approx(50.0)  # it binds
+    unsaturated = run_case(2, "expanded")
+    assert np.abs(unsaturated.actuator).max() > 100.0
+
+
+def test_modal_feedback_equals_sensor_feedback_without_noise():
+    params = duct_parameters(2, heat_release="kings_law")
+    runs = [closed_loop(DuctSimulation(params, default_initial_eta(2)), LearningController(nominal_model(params)),
+                        0.01, 10.0, feedback=f) for f in ("sensors", "modal")]
+    np.testing.assert_allclose(runs[0].eta, runs[1].eta, rtol=0, atol=1e-9)

@@ -1,0 +1,31 @@
+"""Sensor noise: seeded, reproducible per sample, of the requested size, off by default."""
+import numpy as np
+import pytest
+
+from plant import DuctSimulation, default_initial_eta, duct_parameters, sensor_noise
+
+
+def test_noise_is_a_pure_function_of_seed_and_sample():
+    a = sensor_noise(3, 17, 4, 0.1)
+    assert all(np.array_equal(x, y) for x, y in zip(a, sensor_noise(3, 17, 4, 0.1)))
+    assert not np.array_equal(a[0], sensor_noise(3, 18, 4, 0.1)[0])
+    assert not np.array_equal(a[0], sensor_noise(4, 17, 4, 0.1)[0])
+
+
+def test_noise_has_the_requested_spread_and_no_bias():
+    draws = np.concatenate([np.concatenate(sensor_noise(1, n, 4, 0.05)) for n in range(4000)])
+    assert draws.std() == pytest.approx(0.05, rel=0.03)
+    assert abs(draws.mean()) < 4 * 0.05 / np.sqrt(draws.size)
+
+
+def test_readings_are_noise_free_by_default_and_noisy_on_request():
+    p = duct_parameters(2)
+    clean = DuctSimulation(p, default_initial_eta(2))
+    noisy = DuctSimulation(p, default_initial_eta(2), noise_std=0.01, noise_seed=5)
+    for sim in (clean, noisy):
+        sim.step(0.01, np.zeros(2))
+    pressure, velocity = clean.measure()
+    np.testing.assert_array_equal(pressure, clean.pressures())
+    noisy_p, noisy_v = noisy.measure()
+    np.testing.assert_allclose(np.r_[noisy_p - pressure, noisy_v - velocity],
+                               np.concatenate(sensor_noise(5, 1, 4, 0.01)), rtol=0, atol=1e-15)
