@@ -1,7 +1,7 @@
 """History buffer for the delayed heater velocity v_f(t - tau).
 
 Stores (t, v_f, dv_f/dt) at every accepted integrator step and interpolates between
-them with cubic Hermite polynomials, which are fourth-order accurate like RK4. For
+them with cubic Hermite polynomials, which are fourth-order accurate like the integrator. For
 times before the start the history is constant (spec §2: eta(s) = eta(0) for s < 0).
 """
 from __future__ import annotations

@@ -67,7 +67,8 @@ class RijkePlant(GuardedSlave):
         self.add_scalar("noise_seed", "integer", "parameter", "Seed of the sensor noise")
         self.max_internal_step = DEFAULT_MAX_STEP
         self.add_scalar("max_internal_step", "real", "parameter",
-                        "Longest internal RK4 step (> 0); each communication step is split into equal sub-steps [-]")
+                        "Longest internal integration step (> 0); each communication step is split into equal "
+                        "sub-steps (the expanded variant is exact and takes one) [-]")
         self.kings_constant = defaults.kings_constant
         self.add_scalar("kings_constant", "real", "calculatedParameter",
                         "King's constant K, computed from the physical parameters [-]")
