@@ -233,9 +233,11 @@ class GuardedSlave(Fmi2Slave):
     def check_inputs(self, current_time: float) -> None:
         """Refuse a step whose real inputs are not finite; a model may override."""
         self._check_finite(self._real_inputs, self._array_inputs, "input",
-                           f"at t = {current_time:g} is not finite; step refused")
+                           lambda: f"at t = {current_time:g} is not finite; step refused")
 
-    def _check_finite(self, scalars, arrays, kind: str, suffix: str) -> None:
+    def _check_finite(self, scalars, arrays, kind: str, suffix: Callable[[], str]) -> None:
+        """Raise SlaveError naming the first non-finite value; ``suffix()`` ends the
+        message (a callable: the text is built only for a failure, not every step)."""
         # One sum over everything first (a few values: Python floats beat numpy here); a
         # non-finite sum, or an overflow of the sum, sends us to the loops that name it.
         values = [g() for _, g in scalars]
@@ -247,11 +249,11 @@ class GuardedSlave(Fmi2Slave):
             array = getattr(self, attribute)
             if not np.isfinite(array).all():
                 i = int(np.argmin(np.isfinite(array)))
-                raise SlaveError(f"{kind} {name}[{i + 1}] = {float(array[i])!r} {suffix}")
+                raise SlaveError(f"{kind} {name}[{i + 1}] = {float(array[i])!r} {suffix()}")
         for name, getter in scalars:
             value = getter()
             if not math.isfinite(value):
-                raise SlaveError(f"{kind} {name} = {value!r} {suffix}")
+                raise SlaveError(f"{kind} {name} = {value!r} {suffix()}")
 
     def checkpoint(self) -> Any:
         """A marker of the model's state for :meth:`rollback` (default: a full copy; a
@@ -292,26 +294,27 @@ class GuardedSlave(Fmi2Slave):
                 pass
 
     def _plan(self, vrs) -> tuple | None:
-        """How to serve a request for Real value references: array elements grouped by
-        array, [(attribute, indices, positions)], and scalars, [(position, getter)].
-        Cached per request (a master asks for the same value references every step);
-        None if a reference is not a Real variable (pythonfmu then reports it)."""
+        """How to serve a request for Real value references: runs of consecutive
+        elements of one array, (attribute, start, stop, None), and scalars,
+        (None, 0, 0, getter), in the order asked. Cached per request (a master asks for
+        the same value references every step); None if a reference is not a Real
+        variable (pythonfmu then reports it)."""
         key = tuple(vrs)
         plan = self._plans.get(key)
         if plan is None:
-            groups: dict[str, tuple[list[int], list[int]]] = {}
-            scalars = []
-            for position, vr in enumerate(key):
+            runs: list[tuple] = []
+            for vr in key:
                 if vr in self._elements:
                     attribute, index = self._elements[vr]
-                    groups.setdefault(attribute, ([], []))
-                    groups[attribute][0].append(index)
-                    groups[attribute][1].append(position)
+                    if runs and runs[-1][0] == attribute and runs[-1][2] == index:
+                        runs[-1] = (attribute, runs[-1][1], index + 1, None)
+                    else:
+                        runs.append((attribute, index, index + 1, None))
                 elif vr in self.vars and isinstance(self.vars[vr], Real):
-                    scalars.append((position, self.vars[vr].getter))
+                    runs.append((None, 0, 0, self.vars[vr].getter))
                 else:
                     return None
-            plan = (tuple((a, np.array(i), np.array(p)) for a, (i, p) in groups.items()), tuple(scalars))
+            plan = tuple(runs)
             if len(self._plans) < 256:
                 self._plans[key] = plan
         return plan
@@ -322,21 +325,24 @@ class GuardedSlave(Fmi2Slave):
         plan = self._plan(vrs)
         if plan is None:
             return super().get_real(vrs)
-        arrays, scalars = plan
-        out = np.empty(len(vrs))
-        for attribute, indices, positions in arrays:
-            out[positions] = getattr(self, attribute)[indices]
-        for position, getter in scalars:
-            out[position] = getter()
-        return out.tolist()
+        # slices of whole runs and plain lists: far cheaper than numpy fancy indexing
+        # for the few values of a step
+        out: list[float] = []
+        for attribute, start, stop, getter in plan:
+            if getter is None:
+                out += getattr(self, attribute)[start:stop].tolist()
+            else:
+                out.append(float(getter()))
+        return out
 
     def set_real(self, vrs, values):
         plan = self._plan(vrs) if self._writable.issuperset(vrs) else None
         if plan is None:
             return super().set_real(vrs, values)
-        values = np.asarray(values, dtype=float)
-        for attribute, indices, positions in plan[0]:
-            getattr(self, attribute)[indices] = values[positions]
+        position = 0
+        for attribute, start, stop, _ in plan:  # only array elements here (see _writable)
+            getattr(self, attribute)[start:stop] = values[position:position + stop - start]
+            position += stop - start
 
     def get_integer(self, vrs):
         if self._in_initialization:
@@ -353,7 +359,7 @@ class GuardedSlave(Fmi2Slave):
         self.fmi_status = OK
         try:
             self.initialize()
-            self._check_outputs("initialization")
+            self._check_outputs(lambda: "initialization")
             self._initialized = True
         except Exception as exc:  # noqa: BLE001 - nothing may escape a slave
             self._initialized = False
@@ -370,7 +376,7 @@ class GuardedSlave(Fmi2Slave):
             mark = self.checkpoint()
             with np.errstate(all="ignore"):  # overflow is reported by _check_outputs instead
                 self.advance(current_time, step_size)
-            self._check_outputs(f"t = {current_time + step_size:g}")
+            self._check_outputs(lambda: f"t = {current_time + step_size:g}")
             return True
         except Exception as exc:  # noqa: BLE001 - nothing may escape a slave
             if mark is not None:
@@ -378,9 +384,9 @@ class GuardedSlave(Fmi2Slave):
             self._fail("doStep", exc)
             return False
 
-    def _check_outputs(self, when: str) -> None:
+    def _check_outputs(self, when: Callable[[], str]) -> None:
         self._check_finite(self._real_outputs, self._array_outputs, "output",
-                           f"at {when}: the model diverged; step refused")
+                           lambda: f"at {when()}: the model diverged; step refused")
 
     # --- FMU state -------------------------------------------------------------------------
 
