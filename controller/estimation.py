@@ -23,7 +23,7 @@ class ModalEstimator:
 
     def estimate(self, pressure: np.ndarray, velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(eta, eta_dot), each shape (N,), from readings of shape (S,)."""
-        return self.velocity_pinv @ velocity, self.pressure_pinv @ pressure
+        return self.velocity_pinv.dot(velocity), self.pressure_pinv.dot(pressure)
 
 
 def modal_estimator(x_sensor, n_modes: int) -> ModalEstimator:

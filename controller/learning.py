@@ -14,6 +14,9 @@ Sampled with period h: at sample n >= 1, z2' is estimated by the backward differ
 the reconstructed eta_dot, the learning state is advanced by explicit Euler over h, and
 then u_n is computed with the updated values and held on [t_n, t_n + h). Sample 0 only
 computes u_0.
+
+The per-step products use ndarray.dot rather than @: on arrays of a few elements it
+costs half as much, and a co-simulation calls them every communication step.
 """
 from __future__ import annotations
 
@@ -37,6 +40,8 @@ class NominalModel:
         input_matrix: g_hat = M_hat^-1 B_hat, shape (N, K)
         input_inverse: g_hat^-1 (K = N) or its Moore-Penrose pseudo-inverse (K > N), shape (K, N)
         mass_scale: s of M_hat = s M
+        linearising_gain: g_hat^-1 [M_hat^-1 G_hat, M_hat^-1 C_hat], shape (K, 2N): the
+            command -g_hat^-1 f_hat(z) as one product with z = (z1, z2), precomputed
     """
 
     stiffness: np.ndarray
@@ -44,10 +49,11 @@ class NominalModel:
     input_matrix: np.ndarray
     input_inverse: np.ndarray
     mass_scale: float
+    linearising_gain: np.ndarray
 
     def drift(self, z1: np.ndarray, z2: np.ndarray) -> np.ndarray:
         """f_hat(z) = -(M_hat^-1 G_hat z1 + M_hat^-1 C_hat z2), shape (N,)."""
-        return -(self.stiffness @ z1 + self.damping @ z2)
+        return -(self.stiffness.dot(z1) + self.damping.dot(z2))
 
 
 def nominal_model(params: DuctParameters, mass_scale: float = 1.0) -> NominalModel:
@@ -69,7 +75,7 @@ def nominal_model(params: DuctParameters, mass_scale: float = 1.0) -> NominalMod
             "(an actuator on a node of some mode, or two actuators coupled alike to all modes)"
         )
     inverse = np.linalg.inv(g) if k == n else np.linalg.pinv(g)
-    return NominalModel(stiffness, damping, g, inverse, float(mass_scale))
+    return NominalModel(stiffness, damping, g, inverse, float(mass_scale), inverse @ np.hstack([stiffness, damping]))
 
 
 @dataclass(frozen=True)
@@ -131,12 +137,12 @@ def target_error(z1: np.ndarray, z2: np.ndarray, z2_dot: np.ndarray, settings: L
 
 def cost(c: np.ndarray) -> float:
     """C = c^T c / 2."""
-    return 0.5 * float(c @ c)
+    return 0.5 * float(c.dot(c))
 
 
 def cost_gradient(c: np.ndarray, z1: np.ndarray, z2: np.ndarray) -> tuple[float, float, np.ndarray]:
     """(dC/dk1, dC/dk2, dC/dd_hat) with dc/dk_i = -z_i and dc/dd_hat = -I (spec §5)."""
-    return -float(c @ z1), -float(c @ z2), -c
+    return -float(c.dot(z1)), -float(c.dot(z2)), -c
 
 
 def learning_update(
@@ -152,8 +158,12 @@ def learning_update(
 
 
 def control_law(model: NominalModel, state: LearningState, z1: np.ndarray, z2: np.ndarray, u_max: float = 0.0) -> np.ndarray:
-    """u = g_hat^-1 (-f_hat(z) - k1 z1 - k2 z2 - d_hat), clipped to |u_k| <= u_max if u_max > 0; shape (K,)."""
-    u = model.input_inverse @ (-model.drift(z1, z2) - state.k1 * z1 - state.k2 * z2 - state.d_hat)
+    """u = g_hat^-1 (-f_hat(z) - k1 z1 - k2 z2 - d_hat), clipped to |u_k| <= u_max if u_max > 0; shape (K,).
+
+    Computed as linearising_gain @ (z1, z2) - g_hat^-1 (k1 z1 + k2 z2 + d_hat): the
+    same law in fewer operations on small arrays (the controller runs every step)."""
+    u = (model.linearising_gain.dot(np.concatenate((z1, z2)))
+         - model.input_inverse.dot(state.k1 * z1 + state.k2 * z2 + state.d_hat))
     return np.clip(u, -u_max, u_max) if u_max > 0 else u
 
 

@@ -17,6 +17,9 @@ no polynomial follows that kink. The steps are equal
 sub-steps no longer than ``max_step`` (and tau), and land on t0 + tau and t0 + 2 tau,
 where the solution's derivatives jump (the usual breakpoints of a delay equation).
 King's law without delay (tau = 0) is integrated by classical RK4 instead.
+
+The per-step products use ndarray.dot rather than @: on arrays of a few elements it
+costs half as much, and a co-simulation calls them every communication step.
 """
 from __future__ import annotations
 
@@ -120,8 +123,8 @@ def modal_acceleration(
     v_f(t - tau), used by the delayed variants only.
     """
     p = model.params
-    v_f = float(model.psi_f @ eta)
-    v_f_dot = float(model.psi_f @ eta_dot)
+    v_f = float(model.psi_f.dot(eta))
+    v_f_dot = float(model.psi_f.dot(eta_dot))
     q = heat_release(p.heat_release, p.kings_constant, p.tau, v_f, v_f_dot, v_f_delayed)
     return -model.zeta * eta_dot - model.omega_sq * eta + model.heat_forcing * q + actuation
 
@@ -172,6 +175,7 @@ class DuctSimulation:
             self.history = DelayHistory(self.time, *self._heater_velocity())
         self._pending: float | None = None  # delayed v_f at the next step's start
         self._discretisations: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._linear_steps: dict[float, np.ndarray] = {}
         # the augmented matrix of the exact discretisation (see _discretisation)
         z_dim = 2 * n
         m = np.zeros((z_dim + n + 4, z_dim + n + 4))
@@ -205,7 +209,7 @@ class DuctSimulation:
         return self.z[self.params.n_modes:]
 
     def _heater_velocity(self) -> tuple[float, float]:
-        return float(self.model.psi_f @ self.eta), float(self.model.psi_f @ self.eta_dot)
+        return float(self.model.psi_f.dot(self.eta)), float(self.model.psi_f.dot(self.eta_dot))
 
     def _breakpoints(self, t_end: float) -> list[float]:
         if self.history is None:
@@ -235,6 +239,18 @@ class DuctSimulation:
             self._discretisations[dt] = cached
         return cached
 
+    def _linear_step(self, dt: float) -> np.ndarray:
+        """[Phi, Gamma g, Gamma] for a step dt of a linear plant: z(t + dt) = this @ (z, u, d),
+        shape (2N, 2N + K + N); one product per step."""
+        stacked = self._linear_steps.get(dt)
+        if stacked is None:
+            phi, gamma, _ = self._discretisation(dt)
+            stacked = np.hstack([phi, gamma @ self.model.input_matrix, gamma])
+            if len(self._linear_steps) >= _MAX_CACHED_STEPS:
+                self._linear_steps.pop(next(iter(self._linear_steps)))
+            self._linear_steps[dt] = stacked
+        return stacked
+
     def step(self, h: float, actuator, disturbance=None) -> None:
         """Advance by h with actuator signals u (shape (K,)) and modal disturbance
         accelerations d (shape (N,)) held constant."""
@@ -247,14 +263,13 @@ class DuctSimulation:
             raise ValueError(f"actuator must have K = {p.n_actuators} entries, got {u.size}")
         if d.shape != (p.n_modes,):
             raise ValueError(f"disturbance must have N = {p.n_modes} entries, got {d.size}")
-        held = self.model.input_matrix @ u + d
         t_end = self.time + h
         if not (self._forcing or self._rk4_only):  # linear: exact in one step
-            phi, gamma, _ = self._discretisation(h)
-            self.z = phi @ self.z + gamma @ held
+            self.z = self._linear_step(h).dot(np.concatenate((self.z, u, d)))
             self.time = t_end
             self.steps += 1
             return
+        held = self.model.input_matrix.dot(u) + d
         edges = [self.time, *self._breakpoints(t_end), t_end]
         for a, b in zip(edges[:-1], edges[1:]):
             n_sub = max(1, math.ceil((b - a) / self.max_step - 1e-9))
@@ -287,7 +302,7 @@ class DuctSimulation:
                 return
         q = [heat_release(p.heat_release, p.kings_constant, tau, 0.0, 0.0, vk) for vk in v.tolist()]
         phi, gamma, w = self._discretisation(dt)
-        self.z = phi @ self.z + gamma @ held + w @ q
+        self.z = phi.dot(self.z) + gamma.dot(held) + w.dot(q)
         self._pending = float(v[3])  # where the next step starts
         self.history.append(t_next, *self._heater_velocity())
         self.history.discard_before(t_next - tau)
@@ -297,7 +312,7 @@ class DuctSimulation:
         m, n = self.model, self.params.n_modes
 
         def f(z):
-            return np.concatenate([z[n:], modal_acceleration(m, z[:n], z[n:], float(m.psi_f @ z[:n]), held)])
+            return np.concatenate([z[n:], modal_acceleration(m, z[:n], z[n:], float(m.psi_f.dot(z[:n])), held)])
 
         z = self.z
         k1 = f(z)
@@ -310,16 +325,16 @@ class DuctSimulation:
 
     def velocities(self) -> np.ndarray:
         """v at the sensors, noise-free, shape (S,)."""
-        return (self.model.output_matrix @ self.z)[self.params.n_sensors:]
+        return self.model.output_matrix.dot(self.z)[self.params.n_sensors:]
 
     def pressures(self) -> np.ndarray:
         """p at the sensors, noise-free, shape (S,)."""
-        return (self.model.output_matrix @ self.z)[: self.params.n_sensors]
+        return self.model.output_matrix.dot(self.z)[: self.params.n_sensors]
 
     def measure(self) -> tuple[np.ndarray, np.ndarray]:
         """(pressure, velocity) at the sensors with the configured noise, each shape (S,)."""
         s = self.params.n_sensors
-        readings = self.model.output_matrix @ self.z
+        readings = self.model.output_matrix.dot(self.z)
         if self.noise_std != 0.0:
             noise_p, noise_v = sensor_noise(self.noise_seed, self.steps, s, self.noise_std)
             readings += np.concatenate([noise_p, noise_v])
@@ -327,7 +342,7 @@ class DuctSimulation:
 
     def acoustic_energy(self) -> float:
         """E = 1/4 sum_j (eta_j^2 + eta_dot_j^2 / (j pi)^2) (see plant.modes.acoustic_energy)."""
-        return float(self.z @ (self.model.energy_weights * self.z))
+        return float(self.z.dot(self.model.energy_weights * self.z))
 
     # --- state (for FMI get/set state and refused steps) ---------------------------------
 
