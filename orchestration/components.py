@@ -102,6 +102,7 @@ class Channel:
     def write(self, values) -> None:
         """Set Real variables from a ctypes array of the same size (e.g. another channel's)."""
         c = self.component
+        c.changes += 1
         status = self._set(c.fmu.component, self.references, self.size, values)
         if status > 1:
             c._raise("setReal", status)
@@ -144,6 +145,11 @@ class FMUComponent:
             raise ComponentError(f"{name}: cannot instantiate {self.path.name}: {self.last_error() or exc}") from exc
         # the raw function (argument types set by fmpy) for the hot loop; see Channel
         self._raw_do_step = getattr(self.fmu.dll, "fmi2DoStep")
+        self.real_outputs = [v.name for v in self.variables.values() if v.causality == "output" and v.type == "Real"]
+        self._outputs = Channel(self, self.real_outputs)
+        # counts the calls that may change an output; output_values() reads again after one
+        self.changes = 0
+        self._outputs_read_at = -1
 
     @staticmethod
     def _feedthrough(md) -> dict[str, set[str] | None]:
@@ -178,6 +184,17 @@ class FMUComponent:
         """The newest message the FMU logged with status error or fatal."""
         errors = [m for s, m in self.messages if s >= 3]
         return errors[-1] if errors else None
+
+    def output_values(self) -> np.ndarray:
+        """Every Real output, in the order of ``real_outputs``, shape (len(real_outputs),).
+
+        Read from the FMU at most once between two changes (a step, a set, a state
+        restore; see ``changes``), so the master's connections and the recorder share one
+        getReal per component and step. The array is reused: copy what must be kept."""
+        if self._outputs_read_at != self.changes:
+            self._outputs.read()
+            self._outputs_read_at = self.changes
+        return self._outputs.array
 
     def _raise(self, what: str, status: int):
         label = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)
@@ -217,6 +234,7 @@ class FMUComponent:
 
     def set_value(self, name: str, value) -> None:
         var = self.variable(name)
+        self.changes += 1
         vr = [var.value_reference]
         if var.type == "Real":
             self._call(f"setting {name}", self.fmu.setReal, vr, [float(value)])
@@ -246,15 +264,19 @@ class FMUComponent:
     # --- life cycle --------------------------------------------------------------------
 
     def setup(self, start_time: float, stop_time: float) -> None:
+        self.changes += 1
         self._call("setupExperiment", self.fmu.setupExperiment, None, start_time, stop_time)
 
     def enter_initialization(self) -> None:
+        self.changes += 1
         self._call("enterInitializationMode", self.fmu.enterInitializationMode)
 
     def exit_initialization(self) -> None:
+        self.changes += 1
         self._call("exitInitializationMode", self.fmu.exitInitializationMode)
 
     def do_step(self, t: float, h: float) -> None:
+        self.changes += 1
         status = self._raw_do_step(self.fmu.component, t, h, fmi2True)
         if status > 1:
             self._raise(f"doStep at t = {t:g}", status)
@@ -263,6 +285,7 @@ class FMUComponent:
         return self._call("getFMUstate", self.fmu.getFMUstate)
 
     def set_state(self, state) -> None:
+        self.changes += 1
         self._call("setFMUstate", self.fmu.setFMUstate, state)
 
     def serialize_state(self, state) -> bytes:
@@ -273,6 +296,7 @@ class FMUComponent:
 
     def free(self) -> None:
         """Terminate (if possible) and free the instance; never raises."""
+        self.changes += 1
         try:
             self.fmu.terminate()
         except Exception:  # noqa: BLE001 - an instance in error cannot terminate

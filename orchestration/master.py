@@ -18,6 +18,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from graphlib import CycleError, TopologicalSorter
 
+import numpy as np
+
 from .components import ComponentError, FMUComponent
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
@@ -96,15 +98,18 @@ class Master:
         self.initial_exchange = initial_exchange
         self._check_connections()
         self.order = self._check_order(order) if order is not None else self.derived_order()
-        # connections grouped per (source, target) pair: one getReal and one setReal each,
-        # through preallocated buffers (the target is set from the source's buffer)
-        self._links = []
+        # connections grouped per (source, target) pair: the source's outputs come from
+        # its output_values() (one getReal per change, shared with the recorder), the
+        # target's inputs go in one setReal through a preallocated channel
+        self._links_into: dict[str, list[tuple]] = {name: [] for name in components}
         for src in components:
             for dst in components:
                 conns = [c for c in self.connections if c.source == src and c.target == dst]
                 if conns:
-                    self._links.append((dst, components[src].channel([c.output for c in conns]),
-                                        components[dst].channel([c.input for c in conns])))
+                    source = components[src]
+                    indices = np.array([source.real_outputs.index(c.output) for c in conns])
+                    self._links_into[dst].append((source, indices, components[dst].channel([c.input for c in conns])))
+        self._links = [link for name in components for link in self._links_into[name]]
 
     def _check_connections(self) -> None:
         driven = {}
@@ -145,11 +150,19 @@ class Master:
     def connected_inputs(self) -> set[tuple[str, str]]:
         return {(c.target, c.input) for c in self.connections}
 
-    def _transfer(self, targets=None) -> None:
-        for target, source, destination in self._links:
-            if targets is None or target in targets:
-                source.read()
-                destination.write(source.values)
+    def _transfer_into(self, target: str) -> None:
+        """Set the connected inputs of ``target`` from its sources' current outputs."""
+        for source, indices, destination in self._links_into[target]:
+            np.take(source.output_values(), indices, out=destination.array)
+            destination.write(destination.values)
+
+    def _transfer(self) -> None:
+        """Every connected input from the current outputs: all read before any is set,
+        so no output read reflects an input set in the same exchange."""
+        for source, indices, destination in self._links:
+            np.take(source.output_values(), indices, out=destination.array)
+        for _, _, destination in self._links:
+            destination.write(destination.values)
 
     def initialize(self, start_time: float, stop_time: float, values: dict[str, dict[str, object]]) -> None:
         """Set up, set parameters and start values, and leave initialisation mode.
@@ -166,7 +179,7 @@ class Master:
                 comp.set_value(var, value)
         for name in sorted(self.order, key=lambda n: not self._no_feedthrough(n)):
             if self.initial_exchange:
-                self._transfer({name})
+                self._transfer_into(name)
             self.components[name].exit_initialization()
         if self.initial_exchange:
             self._transfer()
@@ -183,7 +196,7 @@ class Master:
             self._transfer()
         else:
             for name in self.order:
-                self._transfer({name})
+                self._transfer_into(name)
                 self.components[name].do_step(t, h)
 
     def get_state(self) -> dict[str, object]:

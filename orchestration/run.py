@@ -168,7 +168,6 @@ def run_cosimulation(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: P
         raise
 
     plant = scenario.roles.get("plant")
-    eta_cols = [i for i, (q, _, _) in enumerate(recorded) if plant and q.startswith(f"{plant}.eta[")]
     dtype = [("time", np.float64)] + [(q, RECORDED_TYPES[c.variables[v].type]) for q, c, v in recorded]
     rows = np.zeros(e.n_steps // e.output_every + 1, dtype=dtype)
     n_rows, status, error = 0, COMPLETE, ""
@@ -182,22 +181,36 @@ def run_cosimulation(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: P
         "shared": scenario.shared,
     }
 
-    # one FMI call per component and type for a whole row, through channels
-    columns = {q: i for i, (q, _, _) in enumerate(recorded)}
-    channels = []
+    # one read per component and type for a whole row; each fills a contiguous slice of
+    # a data row (columns in read order). Real outputs come from output_values(), which
+    # the master's connections share, so a step reads each component's outputs once.
+    columns: dict[str, int] = {}
+    readers = []
     for comp in components.values():
         for kind in RECORDED_TYPES:
             mine = [(q, v) for q, c, v in recorded if c is comp and comp.variables[v].type == kind]
-            if mine:
-                channels.append((comp.channel([v for _, v in mine], kind), np.array([columns[q] for q, _ in mine])))
+            if not mine:
+                continue
+            start = len(columns)
+            columns.update((q, start + i) for i, (q, _) in enumerate(mine))
+            names = [v for _, v in mine]
+            if names == comp.real_outputs:
+                readers.append((comp.output_values, start, len(columns)))
+            elif kind == "Real" and set(names) <= set(comp.real_outputs):
+                indices = np.array([comp.real_outputs.index(v) for v in names])
+                readers.append((lambda comp=comp, indices=indices: comp.output_values()[indices], start, len(columns)))
+            else:
+                readers.append((comp.channel(names, kind).read, start, len(columns)))
+    eta_cols = np.array([columns[q] for q, _, _ in recorded if plant and q.startswith(f"{plant}.eta[")], dtype=int)
     times = np.zeros(len(rows))
     data = np.zeros((len(rows), len(recorded)))
 
     def record(t: float) -> None:
         nonlocal n_rows
         times[n_rows] = t
-        for channel, cols in channels:
-            data[n_rows, cols] = channel.read()
+        row = data[n_rows]
+        for read, start, stop in readers:
+            row[start:stop] = read()
         n_rows += 1
 
     wall_start = time.perf_counter()
@@ -219,8 +232,9 @@ def run_cosimulation(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: P
             steps += 1
             if (n + 1) % e.output_every == 0:
                 record(e.start_time + (n + 1) * e.step)
-                if eta_cols:
-                    norm = float(np.linalg.norm(data[n_rows - 1, eta_cols]))
+                if eta_cols.size:
+                    eta = data[n_rows - 1, eta_cols]
+                    norm = math.sqrt(eta @ eta)  # not np.linalg.norm: a few values, every step
                     if not norm <= e.max_state_norm:
                         status = DIVERGED
                         error = (f"diverged: ||{plant}.eta|| = {norm:.3g} exceeds max_state_norm = "

@@ -14,7 +14,7 @@ HERE = Path(__file__).parent / "third_party"
 @pytest.fixture(scope="session")
 def third_party(tmp_path_factory):
     out = tmp_path_factory.mktemp("third_party")
-    return {name: FmuBuilder.build_FMU(HERE / f"{name}.py", dest=out) for name in ("Sine", "Integrator", "Gain")}
+    return {name: FmuBuilder.build_FMU(HERE / f"{name}.py", dest=out) for name in ("Sine", "Integrator", "Gain", "LiveGain")}
 
 
 def make(third_party, **names):
@@ -45,6 +45,34 @@ def test_source_into_integrator_matches_the_sampled_solution(third_party, algori
     else:
         expected = np.cumsum(h * np.r_[0.0, u[:-1]])  # one step late
     np.testing.assert_allclose(x, expected, rtol=1e-12, atol=1e-15)
+
+
+def test_output_values_are_read_again_after_every_change(third_party):
+    # y = g u is evaluated when read, so a value kept from before a set would be stale
+    comps = make(third_party, gain="LiveGain")
+    gain = comps["gain"]
+    gain.setup(0.0, 1.0)
+    gain.enter_initialization()
+    gain.exit_initialization()
+    y = gain.real_outputs.index("y")
+    for u in (1.5, -4.0):
+        gain.set_value("u", u)
+        assert gain.output_values()[y] == 2.0 * u
+    gain.free()
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_outputs_after_a_step_follow_the_inputs_just_set(third_party, algorithm):
+    # Jacobi reads gain.y for the integrator, then sets gain.u: y must be read again
+    comps = make(third_party, src="Sine", gain="LiveGain", integ="Integrator")
+    master = Master(comps, connect("src.y", "gain.u", comps) + connect("gain.y", "integ.u", comps), algorithm)
+    h = 0.1
+    master.initialize(0.0, 1.0, {})
+    for n in range(5):
+        master.step(n * h, h)
+        y = comps["gain"].output_values()[comps["gain"].real_outputs.index("y")]
+        assert y == pytest.approx(2.0 * np.sin((n + 1) * h), rel=1e-12)
+    master.free()
 
 
 def test_explicit_order_and_by_name_connections(third_party):
