@@ -6,6 +6,8 @@ times before the start the history is constant (spec §2: eta(s) = eta(0) for s 
 """
 from __future__ import annotations
 
+from bisect import bisect_right
+
 import numpy as np
 
 
@@ -56,26 +58,25 @@ class DelayHistory:
 
     def value(self, s: float) -> float:
         """The interpolated signal at time s (constant before the start time)."""
+        # bisect and item() on Python floats: a numpy call per query costs more than the
+        # whole interpolation, and the plant asks for several values every step
         t = self._t
         first, end = self._first, self._end
-        if s <= t[first]:
-            if s < t[first] and t[first] != self.start_time:
-                raise ValueError(f"history no longer holds time {s!r} (oldest {t[first]!r})")
-            return float(self._v[first])
-        if s >= t[end - 1]:
-            if s > t[end - 1]:
-                raise ValueError(f"history does not reach time {s!r} yet (newest {t[end - 1]!r})")
-            return float(self._v[end - 1])
-        i = first + int(np.searchsorted(t[first:end], s, side="right")) - 1
-        h = t[i + 1] - t[i]
-        x = (s - t[i]) / h
+        if s <= t.item(first):
+            if s < t.item(first) and t.item(first) != self.start_time:
+                raise ValueError(f"history no longer holds time {s!r} (oldest {t.item(first)!r})")
+            return self._v.item(first)
+        if s >= t.item(end - 1):
+            if s > t.item(end - 1):
+                raise ValueError(f"history does not reach time {s!r} yet (newest {t.item(end - 1)!r})")
+            return self._v.item(end - 1)
+        i = bisect_right(t, s, first, end) - 1
+        t0, v0, dv0 = t.item(i), self._v.item(i), self._dv.item(i)
+        v1, dv1 = self._v.item(i + 1), self._dv.item(i + 1)
+        h = t.item(i + 1) - t0
+        x = (s - t0) / h
         x2, x3 = x * x, x * x * x
-        return float(
-            (2 * x3 - 3 * x2 + 1) * self._v[i]
-            + (x3 - 2 * x2 + x) * h * self._dv[i]
-            + (-2 * x3 + 3 * x2) * self._v[i + 1]
-            + (x3 - x2) * h * self._dv[i + 1]
-        )
+        return (2 * x3 - 3 * x2 + 1) * v0 + (x3 - 2 * x2 + x) * h * dv0 + (-2 * x3 + 3 * x2) * v1 + (x3 - x2) * h * dv1
 
     def checkpoint(self) -> tuple:
         """A cheap marker to undo the appends and discards that follow (no copies: the

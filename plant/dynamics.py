@@ -63,6 +63,7 @@ class PlantModel:
         heat_release_in_matrix: whether linear_matrix already contains the heat release
         output_matrix: (p, v) at the sensors = output_matrix @ z, shape (2S, 2N)
         energy_weights: acoustic energy = z . (energy_weights * z), shape (2N,)
+        kings_constant: K of params (computed once: the heat release needs it every step)
     """
 
     params: DuctParameters
@@ -77,6 +78,7 @@ class PlantModel:
     heat_release_in_matrix: bool
     output_matrix: np.ndarray
     energy_weights: np.ndarray
+    kings_constant: float
 
 
 def plant_model(p: DuctParameters) -> PlantModel:
@@ -107,6 +109,7 @@ def plant_model(p: DuctParameters) -> PlantModel:
         heat_release_in_matrix=linear,
         output_matrix=np.block([[np.zeros_like(pressure), pressure], [velocity, np.zeros_like(velocity)]]),
         energy_weights=0.25 * np.concatenate([np.ones(n), 1.0 / w**2]),  # spec §1: E = 1/4 sum(eta^2 + eta'^2/(j pi)^2)
+        kings_constant=p.kings_constant,
     )
 
 
@@ -125,7 +128,7 @@ def modal_acceleration(
     p = model.params
     v_f = float(model.psi_f.dot(eta))
     v_f_dot = float(model.psi_f.dot(eta_dot))
-    q = heat_release(p.heat_release, p.kings_constant, p.tau, v_f, v_f_dot, v_f_delayed)
+    q = heat_release(p.heat_release, model.kings_constant, p.tau, v_f, v_f_dot, v_f_delayed)
     return -model.zeta * eta_dot - model.omega_sq * eta + model.heat_forcing * q + actuation
 
 
@@ -286,24 +289,24 @@ class DuctSimulation:
     def _exponential_step(self, t_next: float, held: np.ndarray, depth: int = 0) -> None:
         p = self.params
         tau, dt = p.tau, t_next - self.time
-        # v_f at the four delayed nodes (scalar look-ups: faster than numpy for four);
-        # the last is exactly where the next step starts
+        # v_f at the four delayed nodes, as Python floats (for four values numpy only adds
+        # overhead); the last is exactly where the next step starts
         s0 = self.time - tau
         value = self.history.value
-        v = np.array([value(s0) if self._pending is None else self._pending,
-                      value(s0 + _NODES[1] * dt), value(s0 + _NODES[2] * dt), value(t_next - tau)])
+        v = [value(s0) if self._pending is None else self._pending,
+             value(s0 + dt / 3.0), value(s0 + 2.0 * dt / 3.0), value(t_next - tau)]
         if p.heat_release == "kings_law" and depth < _MAX_KINK_HALVINGS:
-            x = v + 1.0 / 3.0
-            if x.min() < 0.0 < x.max():  # the wire's velocity reverses: Q has a kink here
+            if min(v) + 1.0 / 3.0 < 0.0 < max(v) + 1.0 / 3.0:  # the wire's velocity reverses: Q has a kink here
                 middle = self.time + 0.5 * dt
                 self._exponential_step(middle, held, depth + 1)
                 self.time = middle
                 self._exponential_step(t_next, held, depth + 1)
                 return
-        q = [heat_release(p.heat_release, p.kings_constant, tau, 0.0, 0.0, vk) for vk in v.tolist()]
+        k = self.model.kings_constant
+        q = [heat_release(p.heat_release, k, tau, 0.0, 0.0, vk) for vk in v]
         phi, gamma, w = self._discretisation(dt)
         self.z = phi.dot(self.z) + gamma.dot(held) + w.dot(q)
-        self._pending = float(v[3])  # where the next step starts
+        self._pending = v[3]  # where the next step starts
         self.history.append(t_next, *self._heater_velocity())
         self.history.discard_before(t_next - tau)
 
