@@ -1,0 +1,77 @@
+"""Where a macro step's time goes: each kind of FMI call of the master's loop, timed.
+
+    python benchmarks/fmi_call_split.py [--plant-variant expanded] [--stop-time 50]
+
+Runs the FMI floor (benchmarks/floor/) and the co-simulation of case1 at h = 0.01 with a
+timer around every getReal/getInteger/getBoolean (channel reads), setReal (channel
+writes) and doStep, and prints µs per macro step for each kind and component; "rest" is
+the master's own loop, the recorder and the timers. The timers add overhead, so the
+totals are above those of cosim_speed.py: use this for the split, cosim_speed.py for the
+figures.
+"""
+from __future__ import annotations
+
+import argparse
+import collections
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+import orchestration.components as components  # noqa: E402
+from orchestration.run import run_cosimulation  # noqa: E402
+from orchestration.scenario import load_scenario  # noqa: E402
+from cosim_speed import floor_scenario  # noqa: E402
+
+totals: dict[str, float] = collections.defaultdict(float)
+calls: collections.Counter = collections.Counter()
+
+
+def timed(label, method, component_of):
+    def wrapper(self, *args):
+        start = time.perf_counter()
+        try:
+            return method(self, *args)
+        finally:
+            key = f"{label} {component_of(self).name}"
+            totals[key] += time.perf_counter() - start
+            calls[key] += 1
+    return wrapper
+
+
+components.Channel.read = timed("get", components.Channel.read, lambda c: c.component)
+components.Channel.write = timed("set", components.Channel.write, lambda c: c.component)
+components.FMUComponent.do_step = timed("doStep", components.FMUComponent.do_step, lambda c: c)
+
+
+def report(label: str, scenario, fmu_dir: Path) -> None:
+    run_cosimulation(scenario, fmu_dir=fmu_dir)  # warm-up: builds and loads the FMUs
+    totals.clear()
+    calls.clear()
+    result = run_cosimulation(scenario, fmu_dir=fmu_dir)
+    per_step = result.wall_time / result.steps * 1e6
+    print(f"{label}: {per_step:.1f} us per macro step")
+    accounted = 0.0
+    for key in sorted(totals):
+        us = totals[key] / result.steps * 1e6
+        accounted += us
+        print(f"  {key:<24} {us:7.1f} us  ({calls[key] / result.steps:.1f} calls, "
+              f"{totals[key] / calls[key] * 1e6:.1f} us each)")
+    print(f"  {'rest':<24} {per_step - accounted:7.1f} us")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--plant-variant", default="expanded", choices=["expanded", "linear_delay", "kings_law"])
+    parser.add_argument("--stop-time", type=float, default=50.0)
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        report("FMI floor (trivial FMUs)", floor_scenario(tmp, args.stop_time), tmp)
+        case1 = load_scenario("case1").with_overrides(stop_time=args.stop_time, plant_variant=args.plant_variant)
+        report(f"co-simulation case1 {args.plant_variant}", case1, tmp)
+
+
+if __name__ == "__main__":
+    main()
