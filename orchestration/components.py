@@ -147,7 +147,8 @@ class FMUComponent:
         self._raw_do_step = getattr(self.fmu.dll, "fmi2DoStep")
         self.real_outputs = [v.name for v in self.variables.values() if v.causality == "output" and v.type == "Real"]
         self._outputs = Channel(self, self.real_outputs)
-        # counts the calls that may change an output; output_values() reads again after one
+        # counts the calls that may change an output (see _call); output_values() reads
+        # again after one
         self.changes = 0
         self._outputs_read_at = -1
 
@@ -196,6 +197,10 @@ class FMUComponent:
             self._outputs_read_at = self.changes
         return self._outputs.array
 
+    def output_indices(self, names: list[str]) -> np.ndarray:
+        """Positions of these Real outputs in :meth:`output_values`."""
+        return np.array([self.real_outputs.index(n) for n in names], dtype=int)
+
     def _raise(self, what: str, status: int):
         label = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)
         reason = self.last_error()  # the FMU's own message says where and why
@@ -206,6 +211,9 @@ class FMUComponent:
         return Channel(self, names, kind)
 
     def _call(self, what: str, function, *args):
+        # any call through fmpy may change an output (a set, a state, a preview in
+        # initialisation mode); the hot loop's calls (Channel, do_step) count themselves
+        self.changes += 1
         try:
             return function(*args)
         except FMICallException as exc:
@@ -234,7 +242,6 @@ class FMUComponent:
 
     def set_value(self, name: str, value) -> None:
         var = self.variable(name)
-        self.changes += 1
         vr = [var.value_reference]
         if var.type == "Real":
             self._call(f"setting {name}", self.fmu.setReal, vr, [float(value)])
@@ -264,15 +271,12 @@ class FMUComponent:
     # --- life cycle --------------------------------------------------------------------
 
     def setup(self, start_time: float, stop_time: float) -> None:
-        self.changes += 1
         self._call("setupExperiment", self.fmu.setupExperiment, None, start_time, stop_time)
 
     def enter_initialization(self) -> None:
-        self.changes += 1
         self._call("enterInitializationMode", self.fmu.enterInitializationMode)
 
     def exit_initialization(self) -> None:
-        self.changes += 1
         self._call("exitInitializationMode", self.fmu.exitInitializationMode)
 
     def do_step(self, t: float, h: float) -> None:
@@ -285,7 +289,6 @@ class FMUComponent:
         return self._call("getFMUstate", self.fmu.getFMUstate)
 
     def set_state(self, state) -> None:
-        self.changes += 1
         self._call("setFMUstate", self.fmu.setFMUstate, state)
 
     def serialize_state(self, state) -> bytes:
@@ -296,7 +299,6 @@ class FMUComponent:
 
     def free(self) -> None:
         """Terminate (if possible) and free the instance; never raises."""
-        self.changes += 1
         try:
             self.fmu.terminate()
         except Exception:  # noqa: BLE001 - an instance in error cannot terminate

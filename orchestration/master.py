@@ -107,8 +107,8 @@ class Master:
                 conns = [c for c in self.connections if c.source == src and c.target == dst]
                 if conns:
                     source = components[src]
-                    indices = np.array([source.real_outputs.index(c.output) for c in conns])
-                    self._links_into[dst].append((source, indices, components[dst].channel([c.input for c in conns])))
+                    self._links_into[dst].append((source, source.output_indices([c.output for c in conns]),
+                                                  components[dst].channel([c.input for c in conns])))
         self._links = [link for name in components for link in self._links_into[name]]
 
     def _check_connections(self) -> None:

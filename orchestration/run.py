@@ -197,7 +197,7 @@ def run_cosimulation(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: P
             if names == comp.real_outputs:
                 readers.append((comp.output_values, start, len(columns)))
             elif kind == "Real" and set(names) <= set(comp.real_outputs):
-                indices = np.array([comp.real_outputs.index(v) for v in names])
+                indices = comp.output_indices(names)
                 readers.append((lambda comp=comp, indices=indices: comp.output_values()[indices], start, len(columns)))
             else:
                 readers.append((comp.channel(names, kind).read, start, len(columns)))

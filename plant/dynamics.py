@@ -45,6 +45,15 @@ _MAX_KINK_HALVINGS = 3  # a step whose delayed window holds King's law's kink is
 DEFAULT_MAX_STEP = 0.01
 
 
+def _remember(cache: dict, key: float, value):
+    """Store ``value`` in a per-step-size cache of at most _MAX_CACHED_STEPS entries
+    (the oldest goes first: a run uses one or two step sizes); returns ``value``."""
+    if len(cache) >= _MAX_CACHED_STEPS:
+        cache.pop(next(iter(cache)))
+    cache[key] = value
+    return value
+
+
 @dataclass(frozen=True)
 class PlantModel:
     """Arrays derived once from DuctParameters for the right-hand side (N modes, K actuators).
@@ -236,10 +245,7 @@ class DuctSimulation:
             e = expm(m)
             phi, gamma = e[:z_dim, :z_dim], e[:z_dim, z_dim:z_dim + n]
             powers = e[:z_dim, z_dim + n:] * np.array([1.0, 1.0, 2.0, 6.0])  # j! (x^j/j!) = x^j
-            cached = (phi, gamma, powers @ _VALUES_TO_POWERS)
-            if len(self._discretisations) >= _MAX_CACHED_STEPS:
-                self._discretisations.pop(next(iter(self._discretisations)))
-            self._discretisations[dt] = cached
+            cached = _remember(self._discretisations, dt, (phi, gamma, powers @ _VALUES_TO_POWERS))
         return cached
 
     def _linear_step(self, dt: float) -> np.ndarray:
@@ -248,10 +254,7 @@ class DuctSimulation:
         stacked = self._linear_steps.get(dt)
         if stacked is None:
             phi, gamma, _ = self._discretisation(dt)
-            stacked = np.hstack([phi, gamma @ self.model.input_matrix, gamma])
-            if len(self._linear_steps) >= _MAX_CACHED_STEPS:
-                self._linear_steps.pop(next(iter(self._linear_steps)))
-            self._linear_steps[dt] = stacked
+            stacked = _remember(self._linear_steps, dt, np.hstack([phi, gamma @ self.model.input_matrix, gamma]))
         return stacked
 
     def step(self, h: float, actuator, disturbance=None) -> None:
