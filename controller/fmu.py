@@ -14,6 +14,7 @@ physical parameters and positions carry the plant's names, so one value can feed
 import math
 
 import numpy as np
+from pythonfmu.default_experiment import DefaultExperiment
 
 from fmi_adapter.slave import GuardedSlave, SlaveError, build_sizes
 from controller.estimation import modal_estimator
@@ -36,8 +37,9 @@ class LearningController(GuardedSlave):
         "linearisation on a nominal modal model; k1, k2 and d_hat learn by gradient descent"
     )
 
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=50.0, step_size=0.01)  # case1's
+
+    def declare(self) -> None:
         n, k, s = self.n_modes, self.n_actuators, self.n_sensors = build_sizes(self.resources)
         defaults = duct_parameters(n, k, s, heat_release="expanded")
         settings = LearningSettings()
@@ -103,7 +105,6 @@ class LearningController(GuardedSlave):
         self.add_scalar("held_commands", "integer", "output",
                         "Steps whose feedback was non-finite and whose command was held (on_bad_input = 'hold')")
         self.declare_dependencies(actuator, pressure + velocity + eta + eta_dot)
-        self.apply_build_defaults()
 
     def initialize(self) -> None:
         for name, allowed in (("feedback", FEEDBACK_MODES), ("on_bad_input", BAD_INPUT_POLICIES)):

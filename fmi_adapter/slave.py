@@ -2,27 +2,34 @@
 
 pythonfmu turns a Python exception into fmi2Fatal and leaves the host process unsafe,
 and it can report nothing between fmi2Discard and fmi2Fatal. :class:`GuardedSlave`
-therefore catches everything, logs it through the FMI logger, and sets the Integer
-variable ``fmi_status`` (value reference 0). The FMU's binary (``status_shim.c``)
-reads that flag after the calls that can fail and returns fmi2Error where it says so.
+therefore catches everything (KeyboardInterrupt included), logs it through the FMI
+logger and writes the status into the block it shares with the FMU's binary
+(``fmu_binary.c``), which returns fmi2Error where the slave says so.
+
+The block also holds the port values (Real inputs and outputs, Integer and Boolean
+outputs; see :func:`port_slots`): input arrays are views into it, and outputs are
+published into it after every change, so that after initialisation the binary answers
+their get/set calls without entering Python.
 
 It also provides what every model FMU here needs and pythonfmu does not: array ports
 (``name[i]``, 1-based), a check that inputs are finite before a step and outputs after
-it, the whole internal state in FMI get/set state and serialisation, and an honest
-ModelStructure (output dependencies and initial unknowns).
+it, the whole internal state in FMI get/set state and serialisation (validated as a
+whole before anything is applied), units, and an honest ModelStructure.
 
-A model subclasses it and implements :meth:`initialize`, :meth:`advance`,
-:meth:`internal_state` and :meth:`restore_internal_state`.
+A model subclasses it and implements :meth:`declare`, :meth:`initialize`,
+:meth:`advance`, :meth:`internal_state` and :meth:`restore_internal_state`.
 """
 from __future__ import annotations
 
+import ctypes
+import functools
 import io
 import json
 import math
 import sys
 import traceback
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterable, Sequence
 from xml.etree.ElementTree import Element, SubElement
 
 import numpy as np
@@ -30,18 +37,27 @@ from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, 
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 from pythonfmu.variables import Boolean
 
-STATUS_VALUE_REFERENCE = 0
-"""``fmi_status`` is registered first, so pythonfmu gives it value reference 0."""
-
 OK, DISCARD, ERROR = int(Fmi2Status.ok), int(Fmi2Status.discard), int(Fmi2Status.error)
 
 _KINDS = {"real": Real, "integer": Integer, "boolean": Boolean, "string": String}
 _CAUSALITY = {c.name: c for c in Fmi2Causality}
 _VARIABILITY = {v.name: v for v in Fmi2Variability}
 
-
 BUILD_CONFIG = "rijke_build.json"
 """Build options the builder writes into an FMU's resources folder."""
+
+SI_UNITS: dict[str, dict[str, int]] = {
+    "1": {},
+    "m": {"m": 1},
+    "m2": {"m": 2},
+    "m/s": {"m": 1, "s": -1},
+    "K": {"K": 1},
+    "Pa": {"kg": 1, "m": -1, "s": -2},
+    "kg/m3": {"kg": 1, "m": -3},
+    "J/(kg.K)": {"m": 2, "s": -2, "K": -1},
+    "W/(m.K)": {"kg": 1, "m": 1, "s": -3, "K": -1},
+}
+"""The units a variable may carry, as exponents of SI base units (FMI UnitDefinitions)."""
 
 
 class SlaveError(Exception):
@@ -62,9 +78,42 @@ def build_sizes(resources: str | None) -> tuple[int, int, int]:
     return int(config["modes"]), int(config["actuators"]), int(config["sensors"])
 
 
+def port_slots(variables: Iterable[tuple[int, str, str]]) -> dict[int, int]:
+    """Value reference -> slot (0-based) in the port part of the shared block.
+
+    ``variables``: (value reference, type "Real"/"Integer"/"Boolean"/"String", causality).
+    Ports are Real inputs and outputs and Integer/Boolean outputs, in value-reference
+    order. The FMU's binary (from the model description, at build time) and the slave
+    (from its registered variables) both call this: one rule, one layout."""
+    ports = sorted(vr for vr, kind, causality in variables
+                   if (kind == "Real" and causality in ("input", "output"))
+                   or (kind in ("Integer", "Boolean") and causality == "output"))
+    return {vr: slot for slot, vr in enumerate(ports)}
+
+
 def _element_order(name: str) -> int:
     """Index of an array element name ``x[i]`` (0 for a scalar)."""
     return int(name[name.index("[") + 1:-1]) if name.endswith("]") else 0
+
+
+def _guarded(call: str, on_failure: Callable[..., Any] = lambda self, *args: None):
+    """Run an FMI entry point so that nothing escapes it: a failure (any BaseException,
+    KeyboardInterrupt too) is logged and reported, and ``on_failure(self, *args)`` is
+    returned (values of the right count and type for pythonfmu's binary)."""
+    def wrap(method):
+        @functools.wraps(method)
+        def guarded(self, *args):
+            try:
+                return method(self, *args)
+            except BaseException as exc:  # noqa: BLE001 - nothing may escape a slave
+                self._fail(call, exc)
+                return on_failure(self, *args)
+        return guarded
+    return wrap
+
+
+def _default_values(value: Any) -> Callable[..., list]:
+    return lambda self, vrs, *rest: [value] * len(vrs)
 
 
 class GuardedSlave(Fmi2Slave):
@@ -77,29 +126,25 @@ class GuardedSlave(Fmi2Slave):
         if self.resources is not None:
             while sys.path.count(self.resources) > 1:
                 sys.path.remove(self.resources)
-        self.fmi_status = OK
-        self.register_variable(
-            Integer(
-                "fmi_status",
-                causality=Fmi2Causality.local,
-                variability=Fmi2Variability.discrete,
-                description="Status of the last FMI call as the slave saw it "
-                "(0 ok, 2 discard, 3 error); read by the FMU's binary to report fmi2Error",
-            )
-        )
+        self.start_time = 0.0
+        self._block = np.zeros(1)  # replaced by _attach_block once the ports are known
         self._initialized = False
         self._in_initialization = False
         self._output_dependencies: dict[str, list[str]] = {}
-        # Real inputs and outputs to check for finite values: scalars by getter, arrays whole
-        self._real_inputs: list[tuple[str, Callable[[], float]]] = []
-        self._real_outputs: list[tuple[str, Callable[[], float]]] = []
-        self._array_inputs: list[tuple[str, str]] = []  # (port name, attribute)
-        self._array_outputs: list[tuple[str, str]] = []
+        self._units: dict[str, str] = {}
         self._elements: dict[int, tuple[str, int]] = {}  # value reference -> (attribute, index)
         self._writable: set[int] = set()  # the elements of input and parameter arrays
+        self._arrays: dict[str, tuple[str, list[int], str]] = {}  # port name -> (attribute, vrs, causality)
         self._plans: dict[tuple, tuple] = {}  # get/set plans per requested value references
+        self.declare()
+        self._attach_block()
+        self.apply_build_defaults()
 
     # --- declaring variables ---------------------------------------------------------------
+
+    def declare(self) -> None:
+        """Register the model's variables (called once by ``__init__``)."""
+        raise NotImplementedError
 
     def add_variable(
         self,
@@ -110,19 +155,26 @@ class GuardedSlave(Fmi2Slave):
         getter: Callable[[], Any],
         setter: Callable[[Any], None] | None = None,
         variability: str | None = None,
+        unit: str | None = None,
     ) -> None:
         """Register one scalar variable.
 
         kind: real | integer | boolean | string. causality: parameter | input | output |
         calculatedParameter | local. variability defaults to fixed for parameters,
         discrete for non-real variables and continuous otherwise (pythonfmu's own default
-        for Integer/Boolean, continuous, is illegal).
+        for Integer/Boolean, continuous, is illegal). unit: a key of SI_UNITS; Real
+        variables default to "1" (nondimensional).
         """
         if variability is None:
             if causality in ("parameter", "calculatedParameter"):
                 variability = "fixed"
             else:
                 variability = "continuous" if kind == "real" else "discrete"
+        if kind == "real":
+            unit = unit or "1"
+            if unit not in SI_UNITS:
+                raise ValueError(f"unit {unit!r} of {name} is not one of {', '.join(SI_UNITS)}")
+            self._units[name] = unit
         initial = Fmi2Initial.calculated if causality == "calculatedParameter" else None
         var = _KINDS[kind](
             name,
@@ -135,18 +187,11 @@ class GuardedSlave(Fmi2Slave):
         )
         self.register_variable(var, nested=False)
 
-    def _track_finite(self, name: str, kind: str, causality: str, getter) -> None:
-        if kind == "real" and causality == "input":
-            self._real_inputs.append((name, getter))
-        if kind == "real" and causality == "output":
-            self._real_outputs.append((name, getter))
-
     def add_scalar(self, name: str, kind: str, causality: str, description: str, **options) -> None:
         """Register the attribute ``self.<name>`` as a scalar variable."""
         setter = None if causality in ("output", "calculatedParameter") else (lambda v: setattr(self, name, v))
         getter = lambda: getattr(self, name)  # noqa: E731
         self.add_variable(name, kind, causality, description, getter, setter, **options)
-        self._track_finite(name, kind, causality, getter)
 
     def add_array(
         self,
@@ -159,11 +204,14 @@ class GuardedSlave(Fmi2Slave):
     ) -> list[str]:
         """Register ``self.<attribute>`` (a float array of ``size``) as ``name[1]..name[size]``.
 
-        ``description(i)`` gives the text of element i (1-based). The attribute is looked
-        up at every access, so the model may replace the array. Returns the names.
+        ``description(i)`` gives the text of element i (1-based). Outputs and parameters
+        are looked up at every access, so the model may replace those arrays; an input
+        array becomes a view into the shared block and must be written in place.
+        Returns the names.
         """
         attribute = attribute or name
-        names = []
+        names, vrs = [], []
+        writable = causality not in ("output", "calculatedParameter")
         for i in range(size):
             var_name = f"{name}[{i + 1}]"
 
@@ -173,17 +221,15 @@ class GuardedSlave(Fmi2Slave):
             def setter(value, i=i):
                 getattr(self, attribute)[i] = value
 
-            writable = causality not in ("output", "calculatedParameter")
             self.add_variable(var_name, "real", causality, description(i + 1), getter,
                               setter if writable else None, **options)
-            self._elements[len(self.vars) - 1] = (attribute, i)
+            vr = len(self.vars) - 1
+            self._elements[vr] = (attribute, i)
             if writable:
-                self._writable.add(len(self.vars) - 1)
+                self._writable.add(vr)
             names.append(var_name)
-        if causality == "input":
-            self._array_inputs.append((name, attribute))
-        elif causality == "output":
-            self._array_outputs.append((name, attribute))
+            vrs.append(vr)
+        self._arrays[name] = (attribute, vrs, causality)
         return names
 
     def declare_dependencies(self, outputs: Sequence[str], inputs: Sequence[str]) -> None:
@@ -194,8 +240,7 @@ class GuardedSlave(Fmi2Slave):
 
     def apply_build_defaults(self) -> None:
         """Give parameters the start values baked in at build time (``defaults`` of the
-        build configuration; arrays by element name ``x[i]`` or whole). Call at the end of
-        ``__init__``, after every variable is registered."""
+        build configuration; arrays by element name ``x[i]`` or whole)."""
         by_name = {v.name: v for v in self.vars.values()}
         for name, value in read_build_config(self.resources).get("defaults", {}).items():
             names = [name] if name in by_name else [n for n in by_name if n.startswith(name + "[")]
@@ -213,6 +258,70 @@ class GuardedSlave(Fmi2Slave):
         """Log a warning through the FMI logger."""
         self.log(message, Fmi2Status.warning)
 
+    # --- the block shared with the FMU's binary --------------------------------------------
+
+    def _attach_block(self) -> None:
+        """Lay the ports out in the block (see :func:`port_slots`): the binary's own block
+        when this slave runs inside the project's FMU binary, a private one otherwise."""
+        slots = port_slots((vr, type(v).__name__, v.causality.name) for vr, v in self.vars.items())
+        self._block = self._binary_block(len(slots))
+        if self._block is None:
+            self._block = np.zeros(1 + len(slots))
+        self._block[1:] = [float(self.vars[vr].getter()) for vr in slots]
+        in_arrays = {vr for _, vrs, _ in self._arrays.values() for vr in vrs}
+        self._published: list[tuple[int, int, str]] = []  # (first slot, last slot + 1, attribute)
+        self._scalar_ports: list[tuple[int, str, str]] = []  # (slot, name, causality)
+        for name, (attribute, vrs, causality) in self._arrays.items():
+            if vrs and vrs[0] in slots:
+                start = 1 + slots[vrs[0]]
+                if causality == "input":  # the model reads these where the binary writes them
+                    setattr(self, attribute, self._block[start:start + len(vrs)])
+                else:
+                    self._published.append((start, start + len(vrs), attribute))
+        for vr, slot in slots.items():
+            var = self.vars[vr]
+            if vr not in in_arrays:
+                self._scalar_ports.append((1 + slot, var.name, var.causality.name))
+                if var.causality == Fmi2Causality.input:  # served from the block, read in advance
+                    var.getter = lambda s=1 + slot: float(self._block[s])
+                    var.setter = lambda value, s=1 + slot: self._block.__setitem__(s, value)
+        # what _check_finite looks at: Real ports, arrays by attribute and scalars by name
+        self._finite_checks = {
+            causality: ([(n, a) for n, (a, _, c) in self._arrays.items() if c == causality],
+                        [n for _, n, c in self._scalar_ports if c == causality and n in self._units])
+            for causality in ("input", "output")
+        }
+        self._by_name = {v.name: v for v in self.vars.values()}
+
+    def _binary_block(self, slots: int) -> np.ndarray | None:
+        """The block of the FMU binary instance creating this slave, or None (no such
+        binary in this process: pythonfmu's own binary, a build, a test)."""
+        if self.resources is None:
+            return None
+        binary = Path(self.resources).parent / "binaries" / "linux64" / f"{type(self).__name__}.so"
+        try:
+            function = ctypes.CDLL(str(binary)).fmi_adapter_block
+        except (OSError, AttributeError):
+            return None
+        function.restype = ctypes.POINTER(ctypes.c_double)
+        function.argtypes = [ctypes.c_size_t]
+        pointer = function(slots)
+        return np.ctypeslib.as_array(pointer, shape=(slots + 1,)) if pointer else None
+
+    def _publish(self) -> None:
+        """Copy the outputs into the block (after every change of the model's state)."""
+        block = self._block
+        for start, stop, attribute in self._published:
+            block[start:stop] = getattr(self, attribute)
+        for slot, name, causality in self._scalar_ports:
+            if causality == "output":
+                block[slot] = getattr(self, name)
+
+    def _pull_scalar_inputs(self) -> None:
+        for slot, name, causality in self._scalar_ports:
+            if causality == "input":
+                setattr(self, name, float(self._block[slot]))
+
     # --- what a model implements -----------------------------------------------------------
 
     def initialize(self) -> None:
@@ -228,19 +337,21 @@ class GuardedSlave(Fmi2Slave):
         raise NotImplementedError
 
     def restore_internal_state(self, state: dict[str, np.ndarray]) -> None:
+        """Restore :meth:`internal_state`; raise SlaveError naming what does not fit
+        (the slave then puts back the state it had)."""
         raise NotImplementedError
 
     def check_inputs(self, current_time: float) -> None:
         """Refuse a step whose real inputs are not finite; a model may override."""
-        self._check_finite(self._real_inputs, self._array_inputs, "input",
-                           lambda: f"at t = {current_time:g} is not finite; step refused")
+        self._check_finite("input", lambda: f"at t = {current_time:g} is not finite; step refused")
 
-    def _check_finite(self, scalars, arrays, kind: str, suffix: Callable[[], str]) -> None:
-        """Raise SlaveError naming the first non-finite value; ``suffix()`` ends the
-        message (a callable: the text is built only for a failure, not every step)."""
+    def _check_finite(self, causality: str, suffix: Callable[[], str]) -> None:
+        """Raise SlaveError naming the first non-finite Real of this causality;
+        ``suffix()`` ends the message (built only for a failure, not every step)."""
+        arrays, scalars = self._finite_checks[causality]
         # One sum over everything first (a few values: Python floats beat numpy here); a
         # non-finite sum, or an overflow of the sum, sends us to the loops that name it.
-        values = [g() for _, g in scalars]
+        values = [float(getattr(self, name)) for name in scalars]
         for _, attribute in arrays:
             values += getattr(self, attribute).tolist()
         if math.isfinite(sum(values)):
@@ -249,11 +360,11 @@ class GuardedSlave(Fmi2Slave):
             array = getattr(self, attribute)
             if not np.isfinite(array).all():
                 i = int(np.argmin(np.isfinite(array)))
-                raise SlaveError(f"{kind} {name}[{i + 1}] = {float(array[i])!r} {suffix()}")
-        for name, getter in scalars:
-            value = getter()
+                raise SlaveError(f"{causality} {name}[{i + 1}] = {float(array[i])!r} {suffix()}")
+        for name in scalars:
+            value = float(getattr(self, name))
             if not math.isfinite(value):
-                raise SlaveError(f"{kind} {name} = {value!r} {suffix()}")
+                raise SlaveError(f"{causality} {name} = {value!r} {suffix()}")
 
     def checkpoint(self) -> Any:
         """A marker of the model's state for :meth:`rollback` (default: a full copy; a
@@ -266,13 +377,23 @@ class GuardedSlave(Fmi2Slave):
     # --- FMI calls, guarded ----------------------------------------------------------------
 
     def _fail(self, where: str, exc: BaseException) -> None:
-        if isinstance(exc, (SlaveError, ValueError)):
-            message = f"{where}: {exc}"
-        else:  # a bug: keep the traceback for the log
-            message = f"{where}: internal error {exc!r}\n{traceback.format_exc()}"
-        self.fmi_status = ERROR
-        self.log(message, Fmi2Status.error)
+        self._block[0] = ERROR  # first: the binary must see the refusal whatever follows
+        try:
+            if isinstance(exc, (SlaveError, ValueError)):
+                message = f"{where}: {exc}"
+            elif isinstance(exc, (KeyboardInterrupt, SystemExit)):
+                message = f"{where}: interrupted ({type(exc).__name__}); the call was refused and changed nothing"
+            else:  # a bug: keep the traceback for the log
+                message = f"{where}: internal error {exc!r}\n{traceback.format_exc()}"
+            self.log(message, Fmi2Status.error)
+        except BaseException:  # noqa: BLE001 - a second interrupt while reporting the first
+            pass
 
+    @_guarded("setupExperiment")
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self.start_time = float(start_time)
+
+    @_guarded("enterInitializationMode")
     def enter_initialization_mode(self):
         self._in_initialization = True
 
@@ -296,9 +417,8 @@ class GuardedSlave(Fmi2Slave):
     def _plan(self, vrs) -> tuple | None:
         """How to serve a request for Real value references: runs of consecutive
         elements of one array, (attribute, start, stop, None), and scalars,
-        (None, 0, 0, getter), in the order asked. Cached per request (a master asks for
-        the same value references every step); None if a reference is not a Real
-        variable (pythonfmu then reports it)."""
+        (None, 0, 0, getter), in the order asked. Cached per request; None if a
+        reference is not a Real variable (pythonfmu then reports it)."""
         key = tuple(vrs)
         plan = self._plans.get(key)
         if plan is None:
@@ -319,6 +439,7 @@ class GuardedSlave(Fmi2Slave):
                 self._plans[key] = plan
         return plan
 
+    @_guarded("getReal", _default_values(0.0))
     def get_real(self, vrs):
         if self._in_initialization:
             self._refresh_initial_outputs(vrs)
@@ -326,7 +447,6 @@ class GuardedSlave(Fmi2Slave):
         if plan is None:
             return super().get_real(vrs)
         # slices of whole runs and plain lists: far cheaper than numpy fancy indexing
-        # for the few values of a step
         out: list[float] = []
         for attribute, start, stop, getter in plan:
             if getter is None:
@@ -335,6 +455,7 @@ class GuardedSlave(Fmi2Slave):
                 out.append(float(getter()))
         return out
 
+    @_guarded("setReal")
     def set_real(self, vrs, values):
         plan = self._plan(vrs) if self._writable.issuperset(vrs) else None
         if plan is None:
@@ -344,104 +465,175 @@ class GuardedSlave(Fmi2Slave):
             getattr(self, attribute)[start:stop] = values[position:position + stop - start]
             position += stop - start
 
+    @_guarded("getInteger", _default_values(0))
     def get_integer(self, vrs):
         if self._in_initialization:
             self._refresh_initial_outputs(vrs)
         return super().get_integer(vrs)
 
+    @_guarded("getBoolean", _default_values(False))
     def get_boolean(self, vrs):
         if self._in_initialization:
             self._refresh_initial_outputs(vrs)
         return super().get_boolean(vrs)
 
+    @_guarded("getString", _default_values(""))
+    def get_string(self, vrs):
+        return super().get_string(vrs)
+
+    @_guarded("setInteger")
+    def set_integer(self, vrs, values):
+        return super().set_integer(vrs, values)
+
+    @_guarded("setBoolean")
+    def set_boolean(self, vrs, values):
+        return super().set_boolean(vrs, values)
+
+    @_guarded("setString")
+    def set_string(self, vrs, values):
+        return super().set_string(vrs, values)
+
+    @_guarded("exitInitializationMode")
     def exit_initialization_mode(self):
         self._in_initialization = False  # before initialize(): this run is the real one
-        self.fmi_status = OK
         try:
             self.initialize()
             self._check_outputs(lambda: "initialization")
             self._initialized = True
-        except Exception as exc:  # noqa: BLE001 - nothing may escape a slave
+            self._publish()
+        except BaseException:
             self._initialized = False
-            self._fail("exitInitializationMode", exc)
+            self._in_initialization = True  # still in initialisation mode: parameters may be corrected
+            raise
 
+    @_guarded("doStep", lambda self, *args: False)
     def do_step(self, current_time: float, step_size: float) -> bool:
-        self.fmi_status = OK
         if not self._initialized:
-            self._fail("doStep", SlaveError("the FMU was not initialised successfully; no step is possible"))
-            return False
-        mark = None
+            raise SlaveError("the FMU was not initialised successfully; no step is possible")
+        self._pull_scalar_inputs()
+        self.check_inputs(current_time)
+        mark = self.checkpoint()
         try:
-            self.check_inputs(current_time)
-            mark = self.checkpoint()
             with np.errstate(all="ignore"):  # overflow is reported by _check_outputs instead
                 self.advance(current_time, step_size)
             self._check_outputs(lambda: f"t = {current_time + step_size:g}")
-            return True
-        except Exception as exc:  # noqa: BLE001 - nothing may escape a slave
-            if mark is not None:
-                self.rollback(mark)  # a refused step changes nothing
-            self._fail("doStep", exc)
-            return False
+        except BaseException:
+            self._undo(mark)  # a refused step changes nothing
+            raise
+        self._publish()
+        return True
+
+    def _undo(self, mark: Any) -> None:
+        try:
+            self.rollback(mark)
+            self._publish()
+        except BaseException:  # noqa: BLE001 - the state is unknown now: no further step
+            self._initialized = False
+            self._block[0] = ERROR
+            self.log("doStep: the refused step could not be rolled back; reset or restore a state", Fmi2Status.error)
+
+    @_guarded("terminate")
+    def terminate(self):
+        pass
 
     def _check_outputs(self, when: Callable[[], str]) -> None:
-        self._check_finite(self._real_outputs, self._array_outputs, "output",
-                           lambda: f"at {when()}: the model diverged; step refused")
+        self._check_finite("output", lambda: f"at {when()}: the model diverged; step refused")
 
     # --- FMU state -------------------------------------------------------------------------
 
-    def _get_fmu_state(self) -> dict[str, Any]:
-        self.fmi_status = OK
-        try:
-            state = {
-                f"var:{v.name}": v.getter()
-                for v in self.vars.values()
-                if v.setter is not None and v.name != "fmi_status"
-            }
-            state.update({f"internal:{k}": np.array(v, copy=True) for k, v in self.internal_state().items()})
-            state["initialized"] = self._initialized
-            return state
-        except Exception as exc:  # noqa: BLE001
-            self._fail("getFMUstate", exc)
-            return {}
+    def _state_variables(self) -> dict[str, Any]:
+        """The variables an FMU state saves: every one with a setter."""
+        return {v.name: v for v in self.vars.values() if v.setter is not None}
 
+    def _snapshot(self) -> dict[str, Any]:
+        state: dict[str, Any] = {"model": type(self).__name__, "initialized": self._initialized}
+        state.update({f"var:{name}": v.getter() for name, v in self._state_variables().items()})
+        if self._initialized:
+            state.update({f"internal:{k}": np.array(v, copy=True) for k, v in self.internal_state().items()})
+        return state
+
+    @_guarded("getFMUstate", lambda self: {})
+    def _get_fmu_state(self) -> dict[str, Any]:
+        return self._snapshot()
+
+    @_guarded("setFMUstate")
     def _set_fmu_state(self, state: dict[str, Any]) -> None:
-        self.fmi_status = OK
+        values, internal, initialized = self._checked_state(state)
+        before = self._snapshot()
         try:
-            if not state:
-                raise SlaveError("the FMU state is empty (it was not saved successfully)")
-            by_name = {v.name: v for v in self.vars.values()}
-            for key, value in state.items():
-                if key.startswith("var:"):
-                    by_name[key[4:]].setter(value.item() if isinstance(value, np.ndarray) else value)
-            self._initialized = bool(state["initialized"])
-            internal = {k[9:]: v for k, v in state.items() if k.startswith("internal:")}
-            if internal:
-                self.restore_internal_state(internal)
-        except Exception as exc:  # noqa: BLE001
-            self._fail("setFMUstate", exc)
+            self._apply_state(values, internal, initialized)
+        except BaseException:
+            self._apply_state(*self._checked_state(before))  # refused as a whole
+            raise
+
+    def _checked_state(self, state: Any) -> tuple[dict, dict, bool]:
+        """(variable values, internal arrays, initialized) of a state, checked against
+        this FMU before anything is applied; SlaveError says what does not fit."""
+        if not isinstance(state, dict) or not state:
+            raise SlaveError("the FMU state is empty or unreadable (it was not saved successfully)")
+        model = str(np.asarray(state.get("model", "")))
+        if model != type(self).__name__:
+            raise SlaveError(f"the state is one of {model or 'an unknown model'}, not of {type(self).__name__}")
+        expected = self._state_variables()
+        saved = {k[4:] for k in state if k.startswith("var:")}
+        missing, unknown = sorted(expected.keys() - saved), sorted(saved - expected.keys())
+        if missing or unknown:
+            raise SlaveError("the state does not fit this FMU: "
+                             + "; ".join(f"{label} {', '.join(names[:5])}{' ...' if len(names) > 5 else ''}"
+                                         for label, names in (("missing", missing), ("unknown", unknown)) if names))
+        values = {name: _state_value(var, state[f"var:{name}"]) for name, var in expected.items()}
+        internal = {k[9:]: np.asarray(v) for k, v in state.items() if k.startswith("internal:")}
+        others = set(state) - {"model", "initialized"} - {f"var:{n}" for n in saved} - {f"internal:{k}" for k in internal}
+        if others:
+            raise SlaveError(f"the state has entries this FMU does not know: {', '.join(sorted(others)[:5])}")
+        initialized = bool(np.asarray(state.get("initialized", False)))
+        if initialized != bool(internal):
+            raise SlaveError("the state's model state is missing" if initialized else
+                             "the state has a model state but says it was not initialised")
+        return values, internal, initialized
+
+    def _apply_state(self, values: dict[str, Any], internal: dict, initialized: bool) -> None:
+        parameters = [name for name, var in self._state_variables().items() if var.causality == Fmi2Causality.parameter]
+        rebuild = not self._initialized or any(self._by_name[n].getter() != values[n] for n in parameters)
+        for name, value in values.items():
+            self._by_name[name].setter(value)
+        self._initialized = initialized
+        if initialized:
+            if rebuild:  # the model as the restored parameters define it
+                self.initialize()
+            self.restore_internal_state(internal)
+            self._publish()
 
     @staticmethod
     def _fmu_state_to_bytes(state: dict[str, Any]) -> bytes:
-        # numpy's .npz keeps every float bit for bit and loads without pickle.
-        buffer = io.BytesIO()
-        np.savez(buffer, **{k: np.asarray(v) for k, v in state.items()})
-        return buffer.getvalue()
+        # numpy's .npz keeps every float bit for bit and loads without pickle; b"" tells
+        # the binary that the state could not be serialised.
+        try:
+            buffer = io.BytesIO()
+            np.savez(buffer, **{k: np.asarray(v) for k, v in state.items()})
+            return buffer.getvalue() if state else b""
+        except BaseException:  # noqa: BLE001
+            return b""
 
     @staticmethod
     def _fmu_state_from_bytes(data: bytes) -> dict[str, Any]:
         try:
             with np.load(io.BytesIO(data), allow_pickle=False) as npz:
                 return {k: npz[k] for k in npz.files}
-        except Exception:  # noqa: BLE001 - reported by _set_fmu_state as an empty state
+        except BaseException:  # noqa: BLE001 - refused by _set_fmu_state as an empty state
             return {}
 
     # --- model description -----------------------------------------------------------------
 
     def to_xml(self, model_options: dict[str, str] = dict()) -> Element:  # noqa: B006 - pythonfmu's signature
-        """pythonfmu's model description with an honest ModelStructure: output
-        dependencies as declared, and the initial unknowns FMI 2 requires."""
+        """pythonfmu's model description with units, the capability flags this FMU has,
+        and an honest ModelStructure: output dependencies as declared, and the initial
+        unknowns FMI 2 requires."""
         root = super().to_xml(model_options)
+        cosimulation = root.find("CoSimulation")
+        cosimulation.set("maxOutputDerivativeOrder", "0")
+        cosimulation.set("providesDirectionalDerivative", "false")
+        self._add_units(root)
         structure = root.find("ModelStructure")
         for child in list(structure):
             structure.remove(child)
@@ -462,3 +654,29 @@ class GuardedSlave(Fmi2Slave):
             for v in initial_unknowns:  # no 'dependencies': they may depend on every known
                 SubElement(node, "Unknown", index=str(index[v.name]))
         return root
+
+    def _add_units(self, root: Element) -> None:
+        """UnitDefinitions (after CoSimulation, as the schema orders them) and each Real's unit."""
+        used = sorted(set(self._units.values()))
+        definitions = Element("UnitDefinitions")
+        for unit in used:
+            SubElement(SubElement(definitions, "Unit", name=unit), "BaseUnit",
+                       {k: str(v) for k, v in SI_UNITS[unit].items()})
+        position = list(root).index(root.find("CoSimulation")) + 1
+        root.insert(position, definitions)
+        for scalar in root.find("ModelVariables"):
+            unit = self._units.get(scalar.get("name"))
+            if unit is not None:
+                scalar.find("Real").set("unit", unit)
+
+
+def _state_value(var: Any, value: Any) -> Any:
+    """A saved variable's value, checked to be one scalar of the variable's type."""
+    array = np.asarray(value)
+    if array.shape != ():
+        raise SlaveError(f"the state's value of {var.name} has shape {array.shape}, not a scalar")
+    item = array.item()
+    kinds = {Real: (float, int), Integer: (int,), Boolean: (bool, int), String: (str,)}[type(var)]
+    if not isinstance(item, kinds) or (type(var) is not Boolean and isinstance(item, bool)):
+        raise SlaveError(f"the state's value of {var.name} is {item!r}, not a {type(var).__name__}")
+    return item

@@ -264,7 +264,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"rijke-cosim: interrupted{detail}", file=sys.stderr)
         return 130
     except Exception as exc:  # noqa: BLE001 - one line, never a traceback
-        from fmi_adapter.shim import ShimBuildError
+        from fmi_adapter.binary import BinaryBuildError
 
         from .build import BuildError
         from .run import RunError
@@ -272,7 +272,7 @@ def main(argv: list[str] | None = None) -> int:
         if isinstance(exc, RunError):
             print(f"rijke-cosim: error: {exc}", file=sys.stderr)
             return EXIT_USAGE
-        kind = "build failed" if isinstance(exc, (BuildError, ShimBuildError)) else "failed"
+        kind = "build failed" if isinstance(exc, (BuildError, BinaryBuildError)) else "failed"
         print(f"rijke-cosim: {kind}: {exc}", file=sys.stderr)
         return EXIT_FAILED
 

@@ -9,10 +9,11 @@ Imports are absolute (``from plant...``): the builder ships these packages under
 unique to their source, so FMUs built from different sources never collide.
 """
 import numpy as np
+from pythonfmu.default_experiment import DefaultExperiment
 
-from fmi_adapter.slave import GuardedSlave, SlaveError, build_sizes
+from fmi_adapter.slave import GuardedSlave, build_sizes
 from plant.dynamics import DEFAULT_MAX_STEP, SIMULATION_VALUE_NAMES, DuctSimulation, duct_simulation_from_values
-from plant.parameters import CONSTANT_DESCRIPTIONS, DuctParameters, default_initial_eta, duct_parameters
+from plant.parameters import CONSTANT_DESCRIPTIONS, CONSTANT_UNITS, DuctParameters, default_initial_eta, duct_parameters
 
 def register_duct_parameters(slave: GuardedSlave, defaults: DuctParameters, note: str = "") -> None:
     """Register the duct's parameters (Table 2 constants, x_f, tau, zeta[j], x_actuator[k],
@@ -21,7 +22,7 @@ def register_duct_parameters(slave: GuardedSlave, defaults: DuctParameters, note
     n, k, s = defaults.n_modes, defaults.n_actuators, defaults.n_sensors
     for name, text in CONSTANT_DESCRIPTIONS.items():
         setattr(slave, name, float(getattr(defaults.constants, name)))
-        slave.add_scalar(name, "real", "parameter", note + text)
+        slave.add_scalar(name, "real", "parameter", note + text, unit=CONSTANT_UNITS[name])
     slave.x_f, slave.tau = defaults.x_f, defaults.tau
     slave.add_scalar("x_f", "real", "parameter", f"{note}Heater position x_f in (0, 1) [-]")
     slave.add_scalar("tau", "real", "parameter", f"{note}Heat-release time delay tau >= 0, in units of L0/c0 [-]")
@@ -45,8 +46,9 @@ class RijkePlant(GuardedSlave):
         "(expanded, linear_delay or kings_law), monopole actuators and sensor arrays"
     )
 
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=50.0, step_size=0.01)  # case1's
+
+    def declare(self) -> None:
         n, k, s = self.n_modes, self.n_actuators, self.n_sensors = build_sizes(self.resources)
         defaults = duct_parameters(n, k, s)
         self.simulation: DuctSimulation | None = None
@@ -92,10 +94,6 @@ class RijkePlant(GuardedSlave):
                         "Acoustic energy in the duct, integral of (p^2 + v^2)/2 over x [-]")
         # Every output is a function of the state only: no direct feedthrough from
         # actuator or disturbance inputs (the default of declare_dependencies).
-        self.apply_build_defaults()
-
-    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        self.start_time = float(start_time)
 
     def initialize(self) -> None:
         values = {name: getattr(self, name) for name in SIMULATION_VALUE_NAMES}
@@ -106,10 +104,8 @@ class RijkePlant(GuardedSlave):
         self._update_outputs()
 
     def advance(self, current_time: float, step_size: float) -> None:
-        sim = self.simulation
-        if abs(current_time - sim.time) > 1e-9 * max(1.0, abs(sim.time)):
-            raise SlaveError(f"doStep from t = {current_time!r}, but the plant is at t = {sim.time!r}")
-        sim.step(step_size, self.actuator, self.disturbance)
+        # the FMU's binary has checked that current_time is where the last step ended
+        self.simulation.step(step_size, self.actuator, self.disturbance)
         self._update_outputs()
 
     def _update_outputs(self) -> None:

@@ -86,6 +86,12 @@ CONSTANT_DESCRIPTIONS = {
 }
 """Description (with unit) of every field of PhysicalConstants, for FMI variables."""
 
+CONSTANT_UNITS = {
+    "rho0": "kg/m3", "c_v": "J/(kg.K)", "L0": "m", "c0": "m/s", "T0": "K", "d_w": "m", "p0": "Pa",
+    "thermal_conductivity": "W/(m.K)", "gamma": "1", "L_w": "m", "u0": "m/s", "T_w": "K", "duct_area": "m2",
+}
+"""SI unit of every field of PhysicalConstants (Table 2), for FMI's unit attributes."""
+
 
 def kings_constant(c: PhysicalConstants) -> float:
     """King's constant K of spec §2 (nondimensional); 5.2995 with Table 2."""

@@ -1,0 +1,767 @@
+/*
+ * The linux64 binary of the project's FMUs: a small FMI 2.0 co-simulation layer in front
+ * of pythonfmu's own binary (pythonfmu-export.so, beside this file). Generic: the model
+ * enters only through model_table.h, written by fmi_adapter/binary.py at build time.
+ *
+ * What it adds to pythonfmu 0.7, and why:
+ *  1. Python for hosts that run none (C/C++ tools): pythonfmu's binary does not link
+ *     libpython. When no interpreter runs in the process, this binary loads the
+ *     libpython recorded in resources/python_environment.txt globally and starts it for
+ *     the recorded environment, without signal handlers (the host owns them). A running
+ *     interpreter (fmpy, libcosimpy) is used as it is.
+ *  2. No abort at exit: pythonfmu releases its interpreter state twice at exit (a C++
+ *     static destructor, then a library destructor on the freed block). Releasing it once,
+ *     from an atexit handler that runs before both, leaves them an empty pointer.
+ *  3. The FMI calling sequence: every call is checked against the instance's state and
+ *     the variable table (value reference, type, causality, variability; FMI 2.0 §4.2.4)
+ *     and refused with fmi2Error and a logged message before Python sees it.
+ *  4. fmi2Error: pythonfmu can only say fmi2Discard or fmi2Fatal. The slave writes its
+ *     status into the shared block; this binary reads it after every call it forwards.
+ *  5. Safe log messages: FMI hands the logger a printf format; pythonfmu passes the
+ *     slave's text as that format, so every message gets its '%' escaped here.
+ *  6. Port values from memory: after initialisation the Real inputs and outputs and the
+ *     Integer/Boolean outputs live in a block shared with the Python slave, so their
+ *     get/set calls never enter Python; doStep, parameters, states and strings do.
+ *  7. FMU states wrapped with this model's GUID, mode and time; serialised with a header
+ *     (magic, GUID, size, CRC-32), so a foreign or damaged state is refused as a whole.
+ */
+#define _GNU_SOURCE
+#include <Python.h> /* types and layouts only: every function is looked up with dlsym */
+
+#include <dlfcn.h>
+#include <errno.h>
+#include <math.h>
+#include <pthread.h>
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "fmi2Functions.h"
+
+enum { TYPE_REAL, TYPE_INTEGER, TYPE_BOOLEAN, TYPE_STRING };
+enum { CAUSALITY_PARAMETER, CAUSALITY_CALCULATED_PARAMETER, CAUSALITY_INPUT, CAUSALITY_OUTPUT, CAUSALITY_LOCAL };
+enum { VARIABILITY_CONSTANT, VARIABILITY_FIXED, VARIABILITY_TUNABLE, VARIABILITY_DISCRETE, VARIABILITY_CONTINUOUS };
+
+typedef struct {
+    const char *name;
+    int type, causality, variability;
+    int slot; /* index in the shared block, or -1: served by Python */
+} VariableInfo;
+
+#include "model_table.h" /* MODEL_GUID, N_VARIABLES, VARIABLES[], N_SLOTS */
+
+#define REAL_LIBRARY "pythonfmu-export.so"
+#define ENVIRONMENT_RECORD "python_environment.txt"
+static const char *const TYPE_NAMES[] = {"Real", "Integer", "Boolean", "String"};
+static const char *const CAUSALITY_NAMES[] = {"parameter", "calculatedParameter", "input", "output", "local"};
+
+/* ---- pythonfmu's binary ---------------------------------------------------------------- */
+
+#define FMI2_CS_FUNCTIONS(X) \
+    X(fmi2SetDebugLogging) X(fmi2Instantiate) X(fmi2FreeInstance) X(fmi2SetupExperiment) \
+    X(fmi2EnterInitializationMode) X(fmi2ExitInitializationMode) X(fmi2Terminate) X(fmi2Reset) \
+    X(fmi2GetReal) X(fmi2GetInteger) X(fmi2GetBoolean) X(fmi2GetString) \
+    X(fmi2SetReal) X(fmi2SetInteger) X(fmi2SetBoolean) X(fmi2SetString) \
+    X(fmi2GetFMUstate) X(fmi2SetFMUstate) X(fmi2FreeFMUstate) X(fmi2SerializedFMUstateSize) \
+    X(fmi2SerializeFMUstate) X(fmi2DeSerializeFMUstate) X(fmi2GetDirectionalDerivative) \
+    X(fmi2SetRealInputDerivatives) X(fmi2GetRealOutputDerivatives) X(fmi2DoStep) X(fmi2CancelStep) \
+    X(fmi2GetStatus) X(fmi2GetRealStatus) X(fmi2GetIntegerStatus) X(fmi2GetBooleanStatus) \
+    X(fmi2GetStringStatus)
+
+static struct {
+#define DECLARE(name) name##TYPE *name;
+    FMI2_CS_FUNCTIONS(DECLARE)
+#undef DECLARE
+} real;
+
+static pthread_mutex_t load_lock = PTHREAD_MUTEX_INITIALIZER;
+static void *real_library = NULL;
+static void (*release_pythonfmu_state)(void) = NULL;
+
+/* pythonfmu's state, released once before its own two releases at exit (see 2. above). */
+static void release_pythonfmu_at_exit(void) {
+    if (release_pythonfmu_state) release_pythonfmu_state();
+}
+
+/* ---- instances ------------------------------------------------------------------------- */
+
+typedef enum { MODE_INSTANTIATED, MODE_INITIALIZATION, MODE_STEP_COMPLETE, MODE_TERMINATED } Mode;
+static const char *const MODE_NAMES[] = {"instantiated", "initialization mode", "stepping", "terminated"};
+
+typedef struct {
+    fmi2Component inner;            /* pythonfmu's instance */
+    fmi2CallbackFunctions host;     /* the host's callbacks */
+    fmi2CallbackFunctions to_inner; /* ours, given to pythonfmu: its logger escapes '%' */
+    char *name;
+    Mode mode;
+    double time;     /* where the last step ended (the start time before the first) */
+    double *block;   /* [0]: the slave's status of the last call; [1..N_SLOTS]: ports */
+    int attached;    /* the Python slave uses the block (else every call goes to Python) */
+} Instance;
+
+/* The instance whose Python slave is being created on this thread (see fmi_adapter_block). */
+static __thread Instance *instance_being_created = NULL;
+
+/* Send text to the host's logger as a printf format that prints the text as written. */
+static void log_text(const Instance *inst, fmi2Status status, const char *category, const char *text) {
+    if (!inst->host.logger || !text) return;
+    size_t n = strlen(text), extra = 0;
+    for (size_t i = 0; i < n; i++) extra += text[i] == '%';
+    char *escaped = malloc(n + extra + 1);
+    if (!escaped) return;
+    char *out = escaped;
+    for (size_t i = 0; i < n; i++) {
+        *out++ = text[i];
+        if (text[i] == '%') *out++ = '%';
+    }
+    *out = '\0';
+    inst->host.logger(inst->host.componentEnvironment, inst->name, status, category, escaped);
+    free(escaped);
+}
+
+static void inner_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
+                         fmi2String message, ...) {
+    (void)name; /* pythonfmu passes its text with no arguments: it is the message itself */
+    log_text((const Instance *)env, status, category ? category : "logAll", message);
+}
+
+static fmi2Status refuse(const Instance *inst, const char *call, const char *format, ...)
+    __attribute__((format(printf, 3, 4)));
+static fmi2Status refuse(const Instance *inst, const char *call, const char *format, ...) {
+    char reason[1024], text[1200];
+    va_list args;
+    va_start(args, format);
+    vsnprintf(reason, sizeof reason, format, args);
+    va_end(args);
+    snprintf(text, sizeof text, "%s: %s", call, reason);
+    log_text(inst, fmi2Error, "logStatusError", text);
+    return fmi2Error;
+}
+
+/* The worse of a forwarded call's status and the one the slave wrote into the block. */
+static fmi2Status with_slave_status(const Instance *inst, fmi2Status status) {
+    int flag = (int)inst->block[0];
+    return (flag > (int)status && flag <= fmi2Error) ? (fmi2Status)flag : status;
+}
+/* Every call on an instance starts here: a NULL instance is refused, not dereferenced. */
+#define INSTANCE(c) Instance *inst = (c); if (!inst) return fmi2Error
+#define FORWARD(inst, call) (inst->block[0] = 0, with_slave_status(inst, call))
+
+/* ---- Python for hosts that run none ----------------------------------------------------- */
+
+typedef struct {
+    char library[4096], executable[4096], version[32];
+} EnvironmentRecord;
+
+static void trim(char *s) {
+    size_t n = strlen(s);
+    while (n && (s[n - 1] == '\n' || s[n - 1] == '\r' || s[n - 1] == ' ' || s[n - 1] == '\t')) s[--n] = '\0';
+    size_t start = strspn(s, " \t");
+    memmove(s, s + start, strlen(s + start) + 1);
+}
+
+/* Read "key = value" lines; returns 0 with a message in error on failure. */
+static int read_record(const char *path, EnvironmentRecord *record, char *error, size_t size) {
+    FILE *f = fopen(path, "r");
+    if (!f) {
+        snprintf(error, size, "cannot read %s (%s)", path, strerror(errno));
+        return 0;
+    }
+    memset(record, 0, sizeof *record);
+    char line[4200];
+    while (fgets(line, sizeof line, f)) {
+        char *eq = strchr(line, '=');
+        if (line[0] == '#' || !eq) continue;
+        *eq = '\0';
+        char *key = line, *value = eq + 1;
+        trim(key);
+        trim(value);
+        if (!strcmp(key, "library")) snprintf(record->library, sizeof record->library, "%s", value);
+        else if (!strcmp(key, "executable")) snprintf(record->executable, sizeof record->executable, "%s", value);
+        else if (!strcmp(key, "version")) snprintf(record->version, sizeof record->version, "%s", value);
+    }
+    fclose(f);
+    if (!record->library[0] || !record->executable[0] || !record->version[0]) {
+        snprintf(error, size, "%s lacks one of library, executable, version", path);
+        return 0;
+    }
+    return 1;
+}
+
+/* "3.11.7 (main, ...)" starts with "3.11" and the next character is no digit. */
+static int same_version(const char *running, const char *recorded) {
+    size_t n = strlen(recorded);
+    return strncmp(running, recorded, n) == 0 && (running[n] < '0' || running[n] > '9');
+}
+
+#define PYTHON_FUNCTIONS(X) \
+    X(Py_IsInitialized) X(Py_GetVersion) X(PyConfig_InitPythonConfig) X(PyConfig_SetBytesString) \
+    X(Py_InitializeFromConfig) X(PyConfig_Clear) X(PyStatus_Exception) X(PyEval_SaveThread)
+
+typedef struct {
+#define DECLARE_PY(name) __typeof__(name) *name;
+    PYTHON_FUNCTIONS(DECLARE_PY)
+#undef DECLARE_PY
+} PythonApi;
+
+static int resolve_python(void *handle, PythonApi *py) {
+#define RESOLVE_PY(name) if (!(py->name = (__typeof__(name) *)dlsym(handle, #name))) return 0;
+    PYTHON_FUNCTIONS(RESOLVE_PY)
+#undef RESOLVE_PY
+    return 1;
+}
+
+/* Start the recorded environment's interpreter; a user's PYTHONHOME still wins. */
+static int start_python(const PythonApi *py, const EnvironmentRecord *record, const char *path, char *error,
+                        size_t size) {
+    PyConfig config;
+    py->PyConfig_InitPythonConfig(&config);
+    config.install_signal_handlers = 0; /* the host owns SIGINT and the others */
+    config.parse_argv = 0;
+    PyStatus status = py->PyConfig_SetBytesString(&config, &config.executable, record->executable);
+    if (!py->PyStatus_Exception(status)) status = py->Py_InitializeFromConfig(&config);
+    py->PyConfig_Clear(&config);
+    if (py->PyStatus_Exception(status)) {
+        snprintf(error, size, "Python %s could not start for the environment %s recorded in %s: %s", record->version,
+                 record->executable, path, status.err_msg ? status.err_msg : "unknown reason");
+        return 0;
+    }
+    py->PyEval_SaveThread(); /* release the GIL: pythonfmu takes it for every call */
+    return 1;
+}
+
+static int python_ready = 0;
+
+/* Make sure an interpreter runs in this process (once; under load_lock). */
+static int ensure_python(const char *resources, char *error, size_t size) {
+    if (python_ready) return 1;
+    char path[4096];
+    EnvironmentRecord record;
+    snprintf(path, sizeof path, "%s/%s", resources, ENVIRONMENT_RECORD);
+    if (!read_record(path, &record, error, size)) return 0;
+    const char *fix = "rebuild the FMU (rijke-cosim build) in the environment it should run in, or edit that file";
+    PythonApi py;
+    void *handle = RTLD_DEFAULT;
+    if (!resolve_python(RTLD_DEFAULT, &py)) { /* no Python in the process yet */
+        if (access(record.executable, X_OK) != 0) {
+            snprintf(error, size, "the Python environment %s recorded in %s is missing (%s); %s", record.executable,
+                     path, strerror(errno), fix);
+            return 0;
+        }
+        handle = dlopen(record.library, RTLD_NOW | RTLD_GLOBAL);
+        if (!handle || !resolve_python(handle, &py)) {
+            snprintf(error, size, "cannot load the Python library %s recorded in %s (%s); %s", record.library, path,
+                     handle ? "it lacks the Python C API" : dlerror(), fix);
+            return 0;
+        }
+    }
+    const char *running = py.Py_GetVersion();
+    if (!same_version(running, record.version)) {
+        snprintf(error, size, "this FMU was built for Python %s (%s), but the process has Python %.20s; %s",
+                 record.version, path, running, fix);
+        return 0;
+    }
+    if (!py.Py_IsInitialized() && !start_python(&py, &record, path, error, size)) return 0;
+    python_ready = 1;
+    return 1;
+}
+
+/* Load pythonfmu's binary from this library's own folder (once per process). */
+static int load_real_library(char *error, size_t size) {
+    Dl_info info;
+    char path[4096];
+    if (real_library) return 1;
+    if (!dladdr((void *)&load_real_library, &info) || !info.dli_fname) {
+        snprintf(error, size, "the FMU's binary cannot find its own path");
+        return 0;
+    }
+    snprintf(path, sizeof path, "%s", info.dli_fname);
+    char *slash = strrchr(path, '/');
+    if (slash) *(slash + 1) = '\0'; else path[0] = '\0';
+    strncat(path, REAL_LIBRARY, sizeof path - strlen(path) - 1);
+    void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!lib) {
+        snprintf(error, size, "cannot load %s: %s", path, dlerror());
+        return 0;
+    }
+#define RESOLVE(name) \
+    if (!(real.name = (name##TYPE *)dlsym(lib, #name))) { \
+        snprintf(error, size, "%s lacks %s", path, #name); \
+        return 0; \
+    }
+    FMI2_CS_FUNCTIONS(RESOLVE)
+#undef RESOLVE
+    release_pythonfmu_state = (void (*)(void))dlsym(lib, "finalizePythonInterpreter");
+    atexit(release_pythonfmu_at_exit); /* registered after pythonfmu's destructors: runs first */
+    real_library = lib;
+    return 1;
+}
+
+/* "file:///a%20b/resources" -> "/a b/resources"; 0 if it is no file URI. */
+static int resource_path(const char *uri, char *path, size_t size) {
+    if (!uri) return 0;
+    const char *p = uri;
+    if (!strncmp(p, "file://", 7)) p += 7;
+    else if (!strncmp(p, "file:", 5)) p += 5;
+    else return 0;
+    if (!strncmp(p, "localhost/", 10)) p += 9;
+    size_t n = 0;
+    for (; *p && n + 1 < size; p++) {
+        unsigned int byte;
+        if (*p == '%' && sscanf(p + 1, "%2x", &byte) == 1) {
+            path[n++] = (char)byte;
+            p += 2;
+        } else {
+            path[n++] = *p;
+        }
+    }
+    path[n] = '\0';
+    while (n > 1 && path[n - 1] == '/') path[--n] = '\0';
+    return 1;
+}
+
+/* Python's side of the shared block: the slave of the instance being created asks for it
+ * (through ctypes) with the number of slots it expects; NULL if it does not match. */
+double *fmi_adapter_block(size_t slots) {
+    Instance *inst = instance_being_created;
+    if (!inst || slots != N_SLOTS) return NULL;
+    inst->attached = 1;
+    return inst->block;
+}
+
+static void free_instance(Instance *inst) {
+    free(inst->name);
+    free(inst->block);
+    free(inst);
+}
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
+                              fmi2Boolean visible, fmi2Boolean loggingOn) {
+    Instance *inst = calloc(1, sizeof *inst);
+    if (!inst) return NULL;
+    inst->name = strdup(instanceName ? instanceName : "");
+    inst->block = calloc(N_SLOTS + 1, sizeof(double));
+    if (functions) inst->host = *functions;
+    if (!inst->name || !inst->block || !functions) {
+        free_instance(inst);
+        return NULL;
+    }
+    inst->to_inner = inst->host;
+    inst->to_inner.logger = inner_logger;
+    inst->to_inner.componentEnvironment = inst;
+    char error[6000] = "", resources[4096];
+    int ok = 1;
+    if (fmuType != fmi2CoSimulation) ok = 0, snprintf(error, sizeof error, "this FMU supports co-simulation only");
+    else if (!fmuGUID || strcmp(fmuGUID, MODEL_GUID))
+        ok = 0, snprintf(error, sizeof error, "GUID %s does not match this FMU's %s", fmuGUID ? fmuGUID : "(null)",
+                         MODEL_GUID);
+    else if (!resource_path(fmuResourceLocation, resources, sizeof resources))
+        ok = 0, snprintf(error, sizeof error, "resource location %s is not a file URI",
+                         fmuResourceLocation ? fmuResourceLocation : "(null)");
+    if (ok) {
+        pthread_mutex_lock(&load_lock);
+        ok = ensure_python(resources, error, sizeof error) && load_real_library(error, sizeof error);
+        pthread_mutex_unlock(&load_lock);
+    }
+    if (ok) {
+        instance_being_created = inst;
+        inst->inner = real.fmi2Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &inst->to_inner,
+                                           visible, loggingOn);
+        instance_being_created = NULL;
+        if (!inst->inner) ok = 0, snprintf(error, sizeof error, "the Python slave could not be created");
+    }
+    if (!ok) {
+        refuse(inst, "fmi2Instantiate", "%s", error);
+        free_instance(inst);
+        return NULL;
+    }
+    return inst;
+}
+
+void fmi2FreeInstance(fmi2Component c) {
+    Instance *inst = c;
+    if (!inst) return;
+    real.fmi2FreeInstance(inst->inner);
+    free_instance(inst);
+}
+
+/* ---- the calling sequence ---------------------------------------------------------------- */
+
+static int allowed(Instance *inst, const char *call, int modes) {
+    if (modes & (1 << inst->mode)) return 1;
+    refuse(inst, call, "not allowed when the FMU is %s", MODE_NAMES[inst->mode]);
+    return 0;
+}
+#define IN(mode) (1 << (mode))
+#define ANY_MODE (IN(MODE_INSTANTIATED) | IN(MODE_INITIALIZATION) | IN(MODE_STEP_COMPLETE) | IN(MODE_TERMINATED))
+
+/* May this variable be set now (FMI 2.0 §4.2.4, footnotes 1, 3 and 6)? NULL if so. */
+static const char *set_refusal(const Instance *inst, const VariableInfo *v) {
+    int parameter = v->causality == CAUSALITY_PARAMETER, input = v->causality == CAUSALITY_INPUT;
+    if (!parameter && !input) return "its causality forbids setting it";
+    if (inst->mode == MODE_STEP_COMPLETE && parameter && v->variability != VARIABILITY_TUNABLE)
+        return "it is a fixed parameter, settable only before fmi2ExitInitializationMode";
+    if (inst->mode == MODE_TERMINATED) return "the FMU is terminated";
+    return NULL;
+}
+
+/* Check every value reference of a get/set call; 1 if all may be served now. */
+static int check_access(Instance *inst, const char *call, int type, int setting, const fmi2ValueReference vr[],
+                        size_t n, const void *values) {
+    if (n > 0 && (!vr || !values)) {
+        refuse(inst, call, "NULL value reference or value array for %zu values", n);
+        return 0;
+    }
+    for (size_t i = 0; i < n; i++) {
+        if (vr[i] >= N_VARIABLES) {
+            refuse(inst, call, "value reference %u is not a variable of this FMU (it has 0..%d)", vr[i],
+                   N_VARIABLES - 1);
+            return 0;
+        }
+        const VariableInfo *v = &VARIABLES[vr[i]];
+        if (v->type != type) {
+            refuse(inst, call, "value reference %u (%s) is a %s variable, not %s", vr[i], v->name,
+                   TYPE_NAMES[v->type], TYPE_NAMES[type]);
+            return 0;
+        }
+        const char *why = setting ? set_refusal(inst, v) : NULL;
+        if (why) {
+            refuse(inst, call, "cannot set %s (%s %s): %s", v->name, CAUSALITY_NAMES[v->causality],
+                   TYPE_NAMES[v->type], why);
+            return 0;
+        }
+    }
+    return 1;
+}
+
+/* 1 if every value reference is a port in the block and the block is authoritative now
+ * (after initialisation; inputs also before it, since the slave reads them there). */
+static int from_block(const Instance *inst, const fmi2ValueReference vr[], size_t n, int setting) {
+    if (!inst->attached) return 0;
+    if (!(inst->mode == MODE_STEP_COMPLETE || inst->mode == MODE_TERMINATED || setting)) return 0;
+    for (size_t i = 0; i < n; i++)
+        if (vr[i] >= N_VARIABLES || VARIABLES[vr[i]].slot < 0) return 0;
+    return 1;
+}
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t n, const fmi2String categories[]) {
+    INSTANCE(c);
+    return FORWARD(inst, real.fmi2SetDebugLogging(inst->inner, loggingOn, n, categories));
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
+                               fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    INSTANCE(c);
+    if (!allowed(inst, "fmi2SetupExperiment", IN(MODE_INSTANTIATED))) return fmi2Error;
+    if (!isfinite(startTime))
+        return refuse(inst, "fmi2SetupExperiment", "start time %g is not finite", startTime);
+    if (stopTimeDefined && !(stopTime >= startTime))
+        return refuse(inst, "fmi2SetupExperiment", "stop time %g is before the start time %g", stopTime, startTime);
+    fmi2Status status = FORWARD(inst, real.fmi2SetupExperiment(inst->inner, toleranceDefined, tolerance, startTime,
+                                                               stopTimeDefined, stopTime));
+    if (status <= fmi2Warning) inst->time = startTime;
+    return status;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    INSTANCE(c);
+    if (!allowed(inst, "fmi2EnterInitializationMode", IN(MODE_INSTANTIATED))) return fmi2Error;
+    fmi2Status status = FORWARD(inst, real.fmi2EnterInitializationMode(inst->inner));
+    if (status <= fmi2Warning) inst->mode = MODE_INITIALIZATION;
+    return status;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    INSTANCE(c);
+    if (!allowed(inst, "fmi2ExitInitializationMode", IN(MODE_INITIALIZATION))) return fmi2Error;
+    fmi2Status status = FORWARD(inst, real.fmi2ExitInitializationMode(inst->inner));
+    if (status <= fmi2Warning) inst->mode = MODE_STEP_COMPLETE;
+    return status; /* refused: still in initialisation mode, parameters may be corrected */
+}
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
+                      fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
+    INSTANCE(c);
+    const double t = currentCommunicationPoint, h = communicationStepSize;
+    if (inst->mode != MODE_STEP_COMPLETE) {
+        return refuse(inst, "fmi2DoStep", "not allowed when the FMU is %s%s", MODE_NAMES[inst->mode],
+                      inst->mode < MODE_STEP_COMPLETE ? " (call fmi2ExitInitializationMode first)" : "");
+    }
+    if (!(h > 0) || !isfinite(h))
+        return refuse(inst, "fmi2DoStep", "step size %.17g at t = %.17g must be finite and > 0", h, t);
+    if (!isfinite(t) || fabs(t - inst->time) > 1e-9 * fmax(1.0, fabs(inst->time)))
+        return refuse(inst, "fmi2DoStep", "communication point %.17g is not where the last step ended (%.17g)", t,
+                      inst->time);
+    fmi2Status status = FORWARD(inst, real.fmi2DoStep(inst->inner, t, h, noSetFMUStatePriorToCurrentPoint));
+    if (status <= fmi2Warning) inst->time = t + h;
+    return status;
+}
+
+fmi2Status fmi2Terminate(fmi2Component c) {
+    INSTANCE(c);
+    if (!allowed(inst, "fmi2Terminate", IN(MODE_STEP_COMPLETE))) return fmi2Error;
+    fmi2Status status = FORWARD(inst, real.fmi2Terminate(inst->inner));
+    inst->mode = MODE_TERMINATED;
+    return status;
+}
+
+fmi2Status fmi2Reset(fmi2Component c) {
+    INSTANCE(c);
+    instance_being_created = inst; /* pythonfmu creates the Python slave anew */
+    inst->attached = 0;
+    fmi2Status status = FORWARD(inst, real.fmi2Reset(inst->inner));
+    instance_being_created = NULL;
+    if (status <= fmi2Warning) inst->mode = MODE_INSTANTIATED, inst->time = 0.0;
+    return status;
+}
+
+/* Get/set: the block serves ports after initialisation; the rest goes to Python. */
+#define GETTER(Kind, TYPE, C_TYPE, FROM_DOUBLE) \
+    fmi2Status fmi2Get##Kind(fmi2Component c, const fmi2ValueReference vr[], size_t n, C_TYPE value[]) { \
+        INSTANCE(c); \
+        if (!check_access(inst, "fmi2Get" #Kind, TYPE, 0, vr, n, value)) return fmi2Error; \
+        if (from_block(inst, vr, n, 0)) { \
+            for (size_t i = 0; i < n; i++) value[i] = FROM_DOUBLE(inst->block[1 + VARIABLES[vr[i]].slot]); \
+            return fmi2OK; \
+        } \
+        return FORWARD(inst, real.fmi2Get##Kind(inst->inner, vr, n, value)); \
+    }
+#define AS_REAL(x) (x)
+#define AS_INTEGER(x) ((fmi2Integer)(x))
+#define AS_BOOLEAN(x) ((x) != 0.0 ? fmi2True : fmi2False)
+GETTER(Real, TYPE_REAL, fmi2Real, AS_REAL)
+GETTER(Integer, TYPE_INTEGER, fmi2Integer, AS_INTEGER)
+GETTER(Boolean, TYPE_BOOLEAN, fmi2Boolean, AS_BOOLEAN)
+
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String value[]) {
+    INSTANCE(c);
+    if (!check_access(inst, "fmi2GetString", TYPE_STRING, 0, vr, n, value)) return fmi2Error;
+    return FORWARD(inst, real.fmi2GetString(inst->inner, vr, n, value));
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real value[]) {
+    INSTANCE(c);
+    if (!check_access(inst, "fmi2SetReal", TYPE_REAL, 1, vr, n, value)) return fmi2Error;
+    if (from_block(inst, vr, n, 1)) { /* only inputs have slots among settable variables */
+        for (size_t i = 0; i < n; i++) inst->block[1 + VARIABLES[vr[i]].slot] = value[i];
+        return fmi2OK;
+    }
+    return FORWARD(inst, real.fmi2SetReal(inst->inner, vr, n, value));
+}
+
+#define SETTER(Kind, TYPE, C_TYPE) \
+    fmi2Status fmi2Set##Kind(fmi2Component c, const fmi2ValueReference vr[], size_t n, const C_TYPE value[]) { \
+        INSTANCE(c); \
+        if (!check_access(inst, "fmi2Set" #Kind, TYPE, 1, vr, n, value)) return fmi2Error; \
+        return FORWARD(inst, real.fmi2Set##Kind(inst->inner, vr, n, value)); \
+    }
+SETTER(Integer, TYPE_INTEGER, fmi2Integer)
+SETTER(Boolean, TYPE_BOOLEAN, fmi2Boolean)
+SETTER(String, TYPE_STRING, fmi2String)
+
+/* ---- FMU states -------------------------------------------------------------------------- */
+
+#define STATE_MAGIC 0x534b4a52u /* "RJKS" */
+typedef struct {
+    uint32_t magic;
+    char guid[64];
+    Mode mode;
+    double time;
+    fmi2FMUstate inner; /* pythonfmu's state (a Python object) */
+} State;
+
+static State *own_state(Instance *inst, const char *call, fmi2FMUstate state) {
+    State *s = state;
+    if (!s || s->magic != STATE_MAGIC) {
+        refuse(inst, call, "%s is not an FMU state made by fmi2GetFMUstate or fmi2DeSerializeFMUstate",
+               s ? "the state" : "a NULL state");
+        return NULL;
+    }
+    if (strcmp(s->guid, MODEL_GUID)) {
+        refuse(inst, call, "the state belongs to another FMU (GUID %.40s), not to this one (%s)", s->guid, MODEL_GUID);
+        return NULL;
+    }
+    return s;
+}
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
+    INSTANCE(c);
+    if (!state) return refuse(inst, "fmi2GetFMUstate", "NULL state pointer");
+    State *s = *state ? own_state(inst, "fmi2GetFMUstate", *state) : calloc(1, sizeof(State));
+    if (!s) return *state ? fmi2Error : refuse(inst, "fmi2GetFMUstate", "out of memory");
+    fmi2FMUstate inner = NULL;
+    fmi2Status status = FORWARD(inst, real.fmi2GetFMUstate(inst->inner, &inner));
+    if (status > fmi2Warning) {
+        if (inner) real.fmi2FreeFMUstate(inst->inner, &inner);
+        if (!*state) free(s);
+        return status;
+    }
+    if (s->inner) real.fmi2FreeFMUstate(inst->inner, &s->inner); /* a state given to be overwritten */
+    s->magic = STATE_MAGIC;
+    snprintf(s->guid, sizeof s->guid, "%s", MODEL_GUID);
+    s->mode = inst->mode;
+    s->time = inst->time;
+    s->inner = inner;
+    *state = s;
+    return status;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
+    INSTANCE(c);
+    State *s = own_state(inst, "fmi2SetFMUstate", state);
+    if (!s) return fmi2Error;
+    fmi2Status status = FORWARD(inst, real.fmi2SetFMUstate(inst->inner, s->inner));
+    if (status <= fmi2Warning) inst->mode = s->mode, inst->time = s->time;
+    return status;
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
+    INSTANCE(c);
+    if (!state || !*state) return fmi2OK;
+    State *s = own_state(inst, "fmi2FreeFMUstate", *state);
+    if (!s) return fmi2Error;
+    fmi2Status status = real.fmi2FreeFMUstate(inst->inner, &s->inner);
+    s->magic = 0;
+    free(s);
+    *state = NULL;
+    return status;
+}
+
+/* Serialised: magic, GUID, mode, time, payload size, CRC-32 of the payload, payload. */
+#define HEADER_SIZE (4 + 64 + 4 + 8 + 8 + 4)
+
+static uint32_t crc32_of(const unsigned char *data, size_t n) {
+    uint32_t crc = 0xffffffffu;
+    for (size_t i = 0; i < n; i++) {
+        crc ^= data[i];
+        for (int k = 0; k < 8; k++) crc = (crc >> 1) ^ (0xedb88320u & (0u - (crc & 1u)));
+    }
+    return ~crc;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size) {
+    INSTANCE(c);
+    State *s = own_state(inst, "fmi2SerializedFMUstateSize", state);
+    if (!s || !size) return fmi2Error;
+    size_t payload = 0;
+    fmi2Status status = FORWARD(inst, real.fmi2SerializedFMUstateSize(inst->inner, s->inner, &payload));
+    if (status > fmi2Warning) return status;
+    if (payload == 0) return refuse(inst, "fmi2SerializedFMUstateSize", "the slave could not serialise its state");
+    *size = HEADER_SIZE + payload;
+    return status;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size) {
+    INSTANCE(c);
+    State *s = own_state(inst, "fmi2SerializeFMUstate", state);
+    if (!s) return fmi2Error;
+    if (!bytes || size <= HEADER_SIZE) return refuse(inst, "fmi2SerializeFMUstate", "buffer of %zu bytes too small", size);
+    uint64_t payload = size - HEADER_SIZE;
+    unsigned char *out = (unsigned char *)bytes;
+    fmi2Status status = FORWARD(inst, real.fmi2SerializeFMUstate(inst->inner, s->inner, (fmi2Byte *)out + HEADER_SIZE,
+                                                                 payload));
+    if (status > fmi2Warning) return status;
+    uint32_t magic = STATE_MAGIC, mode = (uint32_t)s->mode, crc = crc32_of(out + HEADER_SIZE, payload);
+    memcpy(out, &magic, 4);
+    memset(out + 4, 0, 64);
+    memcpy(out + 4, s->guid, strlen(s->guid));
+    memcpy(out + 68, &mode, 4);
+    memcpy(out + 72, &s->time, 8);
+    memcpy(out + 80, &payload, 8);
+    memcpy(out + 88, &crc, 4);
+    return status;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state) {
+    INSTANCE(c);
+    const char *call = "fmi2DeSerializeFMUstate";
+    const unsigned char *in = (const unsigned char *)bytes;
+    uint32_t magic = 0, mode = 0, crc = 0;
+    uint64_t payload = 0;
+    char guid[65] = "";
+    if (!state) return refuse(inst, call, "NULL state pointer");
+    if (!bytes || size <= HEADER_SIZE) return refuse(inst, call, "%zu bytes are no serialised state of this FMU", size);
+    memcpy(&magic, in, 4);
+    memcpy(guid, in + 4, 64);
+    memcpy(&mode, in + 68, 4);
+    memcpy(&payload, in + 80, 8);
+    memcpy(&crc, in + 88, 4);
+    if (magic != STATE_MAGIC) return refuse(inst, call, "the bytes are no serialised state of this FMU");
+    if (strcmp(guid, MODEL_GUID)) return refuse(inst, call, "the state belongs to another FMU (GUID %.40s), not %s", guid, MODEL_GUID);
+    if (payload != size - HEADER_SIZE || mode > MODE_TERMINATED || crc32_of(in + HEADER_SIZE, payload) != crc)
+        return refuse(inst, call, "the serialised state is damaged (size or checksum do not match)");
+    State *s = *state ? own_state(inst, call, *state) : calloc(1, sizeof(State));
+    if (!s) return *state ? fmi2Error : refuse(inst, call, "out of memory");
+    fmi2FMUstate inner = NULL;
+    fmi2Status status = FORWARD(inst, real.fmi2DeSerializeFMUstate(inst->inner, bytes + HEADER_SIZE, payload, &inner));
+    if (status > fmi2Warning) {
+        if (inner) real.fmi2FreeFMUstate(inst->inner, &inner);
+        if (!*state) free(s);
+        return status;
+    }
+    if (s->inner) real.fmi2FreeFMUstate(inst->inner, &s->inner);
+    s->magic = STATE_MAGIC;
+    snprintf(s->guid, sizeof s->guid, "%s", MODEL_GUID);
+    s->mode = (Mode)mode;
+    memcpy(&s->time, in + 72, 8);
+    s->inner = inner;
+    *state = s;
+    return status;
+}
+
+/* ---- not supported by co-simulation with pythonfmu -------------------------------------- */
+
+static fmi2Status unsupported(fmi2Component c, const char *call) {
+    INSTANCE(c);
+    return refuse(inst, call, "not supported by this FMU (its capability flags say so)");
+}
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown[], size_t nUnknown,
+                                        const fmi2ValueReference vKnown[], size_t nKnown,
+                                        const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
+    (void)vUnknown, (void)nUnknown, (void)vKnown, (void)nKnown, (void)dvKnown, (void)dvUnknown;
+    return unsupported(c, "fmi2GetDirectionalDerivative");
+}
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                       const fmi2Integer order[], const fmi2Real value[]) {
+    (void)vr, (void)n, (void)order, (void)value;
+    return unsupported(c, "fmi2SetRealInputDerivatives");
+}
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                        const fmi2Integer order[], fmi2Real value[]) {
+    (void)vr, (void)n, (void)order, (void)value;
+    return unsupported(c, "fmi2GetRealOutputDerivatives");
+}
+fmi2Status fmi2CancelStep(fmi2Component c) { return unsupported(c, "fmi2CancelStep"); }
+
+/* doStep always completes before it returns, so there is never a pending status. */
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *v) {
+    (void)s, (void)v;
+    return unsupported(c, "fmi2GetStatus");
+}
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *v) {
+    INSTANCE(c);
+    if (s == fmi2LastSuccessfulTime && v) {
+        *v = inst->time;
+        return fmi2OK;
+    }
+    return unsupported(c, "fmi2GetRealStatus");
+}
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *v) {
+    (void)s, (void)v;
+    return unsupported(c, "fmi2GetIntegerStatus");
+}
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *v) {
+    (void)s, (void)v;
+    return unsupported(c, "fmi2GetBooleanStatus");
+}
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *v) {
+    (void)s, (void)v;
+    return unsupported(c, "fmi2GetStringStatus");
+}
