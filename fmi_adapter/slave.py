@@ -26,7 +26,10 @@ import functools
 import io
 import json
 import math
+import os
+import signal
 import sys
+import threading
 import traceback
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
@@ -91,6 +94,52 @@ def port_slots(variables: Iterable[tuple[int, str, str]]) -> dict[int, int]:
     return {vr: slot for slot, vr in enumerate(ports)}
 
 
+class _DeferredInterrupt:
+    """Ctrl-C while Python runs slave code, deferred to the end of the FMI call.
+
+    A KeyboardInterrupt can be raised at the first instruction of any Python frame,
+    before a ``try`` could catch it, and pythonfmu frees the slave when one escapes.
+    So in a Python host the slave wraps the host's SIGINT handler (main thread only):
+    a signal that arrives while a frame of slave code (any file under an FMU's
+    resources folder) is running only sets ``pending``; doStep then refuses the step
+    as interrupted and rolls it back. Elsewhere the host's handler runs as before."""
+
+    def __init__(self) -> None:
+        self.pending = False
+        self.roots: set[str] = set()
+
+    def install(self, resources: str) -> None:
+        self.roots.add(str(Path(resources).resolve()) + os.sep)
+        if threading.current_thread() is not threading.main_thread():
+            return
+        current = signal.getsignal(signal.SIGINT)
+        if not callable(current) or getattr(current, "defers_slave_code", False):
+            return  # ignored, or a C-level default: nothing is raised in Python
+
+        def handler(signum, frame, previous=current):
+            if self._in_slave_code(frame):
+                self.pending = True
+            else:
+                previous(signum, frame)
+
+        handler.defers_slave_code = True
+        signal.signal(signal.SIGINT, handler)
+
+    def _in_slave_code(self, frame) -> bool:
+        while frame is not None:
+            if frame.f_code.co_filename.startswith(tuple(self.roots)):
+                return True
+            frame = frame.f_back
+        return False
+
+    def take(self) -> bool:
+        pending, self.pending = self.pending, False
+        return pending
+
+
+DEFERRED_INTERRUPT = _DeferredInterrupt()
+
+
 def _element_order(name: str) -> int:
     """Index of an array element name ``x[i]`` (0 for a scalar)."""
     return int(name[name.index("[") + 1:-1]) if name.endswith("]") else 0
@@ -136,6 +185,8 @@ class GuardedSlave(Fmi2Slave):
         self._writable: set[int] = set()  # the elements of input and parameter arrays
         self._arrays: dict[str, tuple[str, list[int], str]] = {}  # port name -> (attribute, vrs, causality)
         self._plans: dict[tuple, tuple] = {}  # get/set plans per requested value references
+        if self.resources is not None:
+            DEFERRED_INTERRUPT.install(self.resources)
         self.declare()
         self._attach_block()
         self.apply_build_defaults()
@@ -517,6 +568,8 @@ class GuardedSlave(Fmi2Slave):
             with np.errstate(all="ignore"):  # overflow is reported by _check_outputs instead
                 self.advance(current_time, step_size)
             self._check_outputs(lambda: f"t = {current_time + step_size:g}")
+            if DEFERRED_INTERRUPT.take():
+                raise KeyboardInterrupt
         except BaseException:
             self._undo(mark)  # a refused step changes nothing
             raise
@@ -601,8 +654,27 @@ class GuardedSlave(Fmi2Slave):
         if initialized:
             if rebuild:  # the model as the restored parameters define it
                 self.initialize()
+            self._check_internal_state(internal)
             self.restore_internal_state(internal)
             self._publish()
+
+    variable_length_state: frozenset[str] = frozenset()
+    """Internal-state entries whose length may differ from the current one (buffers)."""
+
+    def _check_internal_state(self, internal: dict[str, np.ndarray]) -> None:
+        """The saved model state has the entries, shapes and kinds of the model's own."""
+        template = self.internal_state()
+        missing, unknown = sorted(template.keys() - internal.keys()), sorted(internal.keys() - template.keys())
+        if missing or unknown:
+            raise SlaveError("the state's model state does not fit this FMU: "
+                             + "; ".join(f"{label} {', '.join(names)}" for label, names
+                                         in (("missing", missing), ("unknown", unknown)) if names))
+        for key, current in template.items():
+            saved, current = np.asarray(internal[key]), np.asarray(current)
+            fits = (saved.ndim == current.ndim) if key in self.variable_length_state else saved.shape == current.shape
+            if not fits or saved.dtype.kind not in "biuf":
+                raise SlaveError(f"the state's {key} is {saved.dtype} of shape {saved.shape}; this FMU "
+                                 f"keeps {current.dtype} of shape {current.shape} there")
 
     @staticmethod
     def _fmu_state_to_bytes(state: dict[str, Any]) -> bytes:

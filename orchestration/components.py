@@ -169,12 +169,14 @@ class FMUComponent:
         callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         # Not fmpy's addLoggerProxy: it keeps one logger per process, so every FMU's
-        # messages would reach the last component created. The message arrives as the
-        # format string; pythonfmu FMUs pass their text there, unformatted and whole.
+        # messages would reach the last component created.
         return callbacks
 
     def _log_message(self, env, instance_name, status, category, message) -> None:
         text = message.decode("utf-8", errors="replace") if isinstance(message, bytes) else str(message)
+        # FMI passes a printf format; FMUs that log plain text escape '%' as '%%' (this
+        # project's do) and pass no arguments, so printing it means undoing that.
+        text = text.replace("%%", "%")
         self.messages.append((int(status), text))
         # An error's text travels in the ComponentError that follows the failed call,
         # so it is logged at debug level only; warnings reach the user as they come.

@@ -16,6 +16,7 @@ from tqdm import tqdm
 
 from .build import BuildOptions, default_fmu_dir, ensure_fmu
 from .components import ComponentError, FMUComponent
+from .interrupts import deferred_interrupt
 from .master import Connection, Master, MasterError, connect, connect_by_name
 from .results import COMPLETE, DIVERGED, FAILED, INTERRUPTED, RunResult, write_results
 from .scenario import RunSpec, Scenario, ScenarioError
@@ -216,30 +217,33 @@ def run_cosimulation(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: P
     wall_start = time.perf_counter()
     steps = 0
     try:
-        record(e.start_time)
-        action_index = 0
-        for n in tqdm(range(e.n_steps), desc=spec.name, unit="step", disable=not progress, delay=1.0, leave=False):
-            t = e.start_time + n * e.step
-            while action_index < len(actions) and actions[action_index][0] <= n:
-                _, kind, comp, var, value = actions[action_index]
-                if kind == "on":
-                    restore.setdefault((comp, var), components[comp].get_value(var))
-                    components[comp].set_value(var, value)
-                else:
-                    components[comp].set_value(var, restore[(comp, var)])
-                action_index += 1
-            master.step(t, e.step)
-            steps += 1
-            if (n + 1) % e.output_every == 0:
-                record(e.start_time + (n + 1) * e.step)
-                if eta_cols.size:
-                    eta = data[n_rows - 1, eta_cols]
-                    norm = math.sqrt(eta @ eta)  # not np.linalg.norm: a few values, every step
-                    if not norm <= e.max_state_norm:
-                        status = DIVERGED
-                        error = (f"diverged: ||{plant}.eta|| = {norm:.3g} exceeds max_state_norm = "
-                                 f"{e.max_state_norm:g} at t = {times[n_rows - 1]:g}")
-                        break
+        with deferred_interrupt() as interrupt:
+            record(e.start_time)
+            action_index = 0
+            for n in tqdm(range(e.n_steps), desc=spec.name, unit="step", disable=not progress, delay=1.0, leave=False):
+                if interrupt.requested:
+                    raise KeyboardInterrupt
+                t = e.start_time + n * e.step
+                while action_index < len(actions) and actions[action_index][0] <= n:
+                    _, kind, comp, var, value = actions[action_index]
+                    if kind == "on":
+                        restore.setdefault((comp, var), components[comp].get_value(var))
+                        components[comp].set_value(var, value)
+                    else:
+                        components[comp].set_value(var, restore[(comp, var)])
+                    action_index += 1
+                master.step(t, e.step)
+                steps += 1
+                if (n + 1) % e.output_every == 0:
+                    record(e.start_time + (n + 1) * e.step)
+                    if eta_cols.size:
+                        eta = data[n_rows - 1, eta_cols]
+                        norm = math.sqrt(eta @ eta)  # not np.linalg.norm: a few values, every step
+                        if not norm <= e.max_state_norm:
+                            status = DIVERGED
+                            error = (f"diverged: ||{plant}.eta|| = {norm:.3g} exceeds max_state_norm = "
+                                     f"{e.max_state_norm:g} at t = {times[n_rows - 1]:g}")
+                            break
     except ComponentError as exc:
         status, error = FAILED, str(exc)
     except KeyboardInterrupt:  # keep what was computed; run() stops after writing it

@@ -46,6 +46,7 @@ class RijkePlant(GuardedSlave):
         "(expanded, linear_delay or kings_law), monopole actuators and sensor arrays"
     )
 
+    variable_length_state = frozenset({"pending", "history_t", "history_v", "history_dv"})  # buffers
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=50.0, step_size=0.01)  # case1's
 
     def declare(self) -> None:

@@ -56,25 +56,3 @@ def build(fmu_dir):
 @pytest.fixture(scope="session")
 def plant_fmu(build):
     return build("RijkePlant")
-
-
-_exit_status = 0
-
-
-def pytest_sessionfinish(session, exitstatus):
-    global _exit_status
-    _exit_status = int(exitstatus)
-
-
-def pytest_unconfigure(config):
-    """Leave without the C libraries' exit handlers, keeping pytest's exit status.
-
-    Known problem (README, "Using the FMUs elsewhere"): a process that has run pythonfmu
-    FMUs with numpy can abort in the exit handler of numpy's bundled libgfortran, after
-    all its work is done. Every test has run and been reported by now; this keeps such
-    an abort from turning a green run red."""
-    import os
-
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(_exit_status)

@@ -2,6 +2,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -125,3 +126,28 @@ def test_console_script_error_has_no_traceback(tmp_path):
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert proc.stderr.strip() == "rijke-cosim: error: unknown scenario 'nope'; shipped: case1, case2, case3, case4, " \
                                   "open_loop (or give the path of a .toml file)"
+
+
+def test_ctrl_c_during_a_run_keeps_its_partial_results_every_time(tmp_path):
+    """SIGINT while FMUs step: the master finishes the step, writes what it has (marked
+    interrupted) and exits with 130; never a crash, in five tries."""
+    import json
+    import signal
+    import time
+
+    exe = Path(sys.executable).with_name("rijke-cosim")
+    subprocess.run([str(exe), "build", "--out", str(tmp_path / "fmus")], cwd=tmp_path, check=True,
+                   capture_output=True)
+    for attempt in range(5):
+        out = tmp_path / f"out{attempt}"
+        proc = subprocess.Popen([str(exe), "run", "case1", "--stop-time", "5000", "--out", str(out)], cwd=tmp_path,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        time.sleep(2.0 + 0.3 * attempt)
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=120)
+        assert proc.returncode == 130, f"try {attempt}: exit {proc.returncode}\n{stderr[-2000:]}"
+        assert "Traceback" not in stderr and stderr.strip().startswith("rijke-cosim: interrupted")
+        summary = json.loads((out / "case1.json").read_text())
+        assert summary["complete"] is False and summary["status"] == "interrupted"
+        rows = (out / "case1.csv").read_text().splitlines()
+        assert len(rows) > 10

@@ -1,24 +1,28 @@
-"""The plant FMU in a host that is not a Python process: a small C program
-(native_host/fmi_host.c) that loads the FMU's binary with dlopen. pythonfmu then starts
-its own interpreter, which needs libpython preloaded and the environment's packages on
-PYTHONPATH (the README's recipe)."""
-import os
+"""The FMUs in a host that is not a Python process, with an empty environment: the
+project's small C master (native_host/fmi_host.c) co-simulates plant and controller, and
+the FMUs' binary must start Python by itself, agree with `rijke-cosim run`, and let the
+process exit cleanly every time."""
+from __future__ import annotations
+
+import re
 import shutil
-import site
 import subprocess
-import sys
-import sysconfig
 from pathlib import Path
 
 import fmpy
 import numpy as np
 import pytest
-from fmpy import extract, read_model_description
+from fmpy import extract
 
+from orchestration.components import FMUComponent
 from plant import DuctSimulation, default_initial_eta, duct_parameters
+from orchestration.master import Master
+from orchestration.run import component_values, fmu_paths, run, scenario_connections
+from orchestration.scenario import load_scenario
 
 HERE = Path(__file__).parent / "native_host"
-STEPS, H = 100, 0.01
+EMPTY_ENVIRONMENT = {"PATH": "/usr/bin:/bin"}
+STEPS = 1000
 
 
 @pytest.fixture(scope="module")
@@ -28,47 +32,118 @@ def host(tmp_path_factory):
         pytest.skip("no C compiler")
     exe = tmp_path_factory.mktemp("native") / "fmi_host"
     headers = Path(fmpy.__file__).parent / "c-code"
-    subprocess.run([compiler, "-O1", "-Wall", f"-I{headers}", str(HERE / "fmi_host.c"), "-o", str(exe), "-ldl"],
-                   check=True)
+    subprocess.run([compiler, "-O1", "-g", "-Wall", "-Werror", f"-I{headers}", str(HERE / "fmi_host.c"), "-o",
+                    str(exe), "-ldl"], check=True)
     return exe
 
 
-def native_environment() -> dict[str, str]:
-    """What a C/C++ FMI tool needs to run a pythonfmu FMU (see README)."""
-    libpython = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("LDLIBRARY")
-    return {
-        "PATH": "/usr/bin:/bin",
-        "LD_PRELOAD": str(libpython),
-        "PYTHONHOME": sys.base_prefix,
-        "PYTHONPATH": os.pathsep.join(site.getsitepackages()),
-    }
+def host_script(scenario, fmu_dir: Path, unzip_root: Path, steps: int) -> tuple[str, list[str]]:
+    """The C host's script for one run of ``scenario``: the values, connections and
+    stepping order the project's master uses, by value reference. Returns the script and
+    the recorded columns."""
+    paths = fmu_paths(scenario, fmu_dir)
+    components = {name: FMUComponent(name, path) for name, path in paths.items()}
+    try:
+        master = Master(components, scenario_connections(scenario, components), "gauss-seidel")
+        values = component_values(scenario, components)
+        init_order = sorted(master.order, key=lambda n: not master._no_feedthrough(n))
+        lines, columns = [], []
+        for name in init_order:
+            md = components[name].model_description
+            folder = extract(str(paths[name]), str(unzip_root / name))
+            lines.append(f"fmu {name} {folder} {md.coSimulation.modelIdentifier} {md.guid}")
+        for name, vals in values.items():
+            for var, value in vals.items():
+                v = components[name].variable(var)
+                kind = "string" if v.type == "String" else "real"
+                lines.append(f"{kind} {name} {v.value_reference} {float(value) if kind == 'real' else value}")
+        for c in master.connections:
+            lines.append(f"connect {c.source} {components[c.source].variable(c.output).value_reference} "
+                         f"{c.target} {components[c.target].variable(c.input).value_reference}")
+        lines.append("step " + " ".join(master.order))
+        for name, comp in components.items():
+            for var in comp.real_outputs:
+                lines.append(f"output {name} {comp.variable(var).value_reference}")
+                columns.append(f"{name}.{var}")
+        lines.append(f"run {steps} {scenario.experiment.step!r}")
+    finally:
+        for comp in components.values():
+            comp.free()
+    return "\n".join(lines) + "\n", columns
 
 
-def run_native(host, fmu, unzip_dir):
-    md = read_model_description(str(fmu))
+def run_host(host, script: str) -> subprocess.CompletedProcess:
+    return subprocess.run([str(host)], input=script, env=EMPTY_ENVIRONMENT, capture_output=True, text=True,
+                          timeout=300)
+
+
+def rows_of(proc) -> np.ndarray:
+    return np.array([[float(x) for x in line.split(",")] for line in proc.stdout.splitlines()])
+
+
+@pytest.fixture(scope="module")
+def case1(tmp_path_factory, host):
+    scenario = load_scenario("case1").with_overrides(stop_time=STEPS * 0.01)
+    fmu_dir = tmp_path_factory.mktemp("fmus")
+    [reference] = run(scenario, fmu_dir=fmu_dir)
+    script, columns = host_script(scenario, fmu_dir, tmp_path_factory.mktemp("unzip"), STEPS)
+    return reference, script, columns
+
+
+def test_c_host_co_simulates_case1_like_the_project(host, case1):
+    reference, script, columns = case1
+    for attempt in range(10):
+        proc = run_host(host, script)
+        assert proc.returncode == 0, f"run {attempt}: exit {proc.returncode}\n{proc.stderr[-2000:]}"
+        rows = rows_of(proc)
+        assert rows.shape == (STEPS + 1, len(columns) + 1)
+        np.testing.assert_allclose(rows[:, 0], reference.rows["time"], rtol=0, atol=1e-12)
+        for i, column in enumerate(columns):
+            np.testing.assert_allclose(rows[:, i + 1], reference.rows[column], rtol=0, atol=1e-12, err_msg=column)
+
+
+def test_two_plants_of_different_variants_in_one_c_process(host, plant_fmu, tmp_path):
+    md = fmpy.read_model_description(str(plant_fmu))
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    args = [str(host), extract(str(fmu), str(unzip_dir)), md.coSimulation.modelIdentifier, md.guid, str(STEPS), str(H),
-            f"s:{vr['heat_release']}=expanded", f"o:{vr['eta[1]']}", f"o:{vr['eta[2]']}", f"o:{vr['pressure[1]']}"]
-    return subprocess.run(args, env=native_environment(), capture_output=True, text=True, timeout=120)
+    lines = []
+    for name, variant in (("expanded", "expanded"), ("kings", "kings_law")):
+        folder = extract(str(plant_fmu), str(tmp_path / name))
+        lines += [f"fmu {name} {folder} RijkePlant {md.guid}", f"string {name} {vr['heat_release']} {variant}",
+                  f"output {name} {vr['eta[1]']}"]
+    lines += ["step expanded kings", "run 2000 0.01"]
+    proc = run_host(host, "\n".join(lines) + "\n")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    rows = rows_of(proc)
+
+    for column, variant in ((1, "expanded"), (2, "kings_law")):  # the library, stepped alike: bit for bit
+        sim = DuctSimulation(duct_parameters(2, heat_release=variant), default_initial_eta(2))
+        expected = [sim.eta[0]]
+        for _ in range(2000):
+            sim.step(0.01, np.zeros(2))
+            expected.append(sim.eta[0])
+        np.testing.assert_array_equal(rows[:, column], expected, err_msg=variant)
+    assert np.max(np.abs(rows[:, 1] - rows[:, 2])) > 0.1  # two models, not one seen twice
 
 
-def test_native_host_reproduces_the_library(host, plant_fmu, tmp_path):
-    proc = run_native(host, plant_fmu, tmp_path)
-    rows = np.array([[float(x) for x in line.split(",")] for line in proc.stdout.splitlines()])
-    assert rows.shape == (STEPS + 1, 4), proc.stderr
-
-    sim = DuctSimulation(duct_parameters(2, heat_release="expanded"), default_initial_eta(2))
-    expected = [np.r_[sim.eta, sim.pressures()[0]]]
-    for _ in range(STEPS):
-        sim.step(H, np.zeros(2))
-        expected.append(np.r_[sim.eta, sim.pressures()[0]])
-    np.testing.assert_array_equal(rows[:, 1:], np.array(expected))
-
-
-@pytest.mark.xfail(strict=False, reason=(
-    "known: after the host has finished, the process can abort in the exit handler of the libgfortran "
-    "bundled with numpy's wheel ('free(): corrupted unsorted chunks' in _gfortrani_close_units); "
-    "reproduced with a plain pythonfmu FMU calling numpy.linalg.pinv, so not in this project's code"))
-def test_native_host_exits_cleanly(host, plant_fmu, tmp_path):
-    proc = run_native(host, plant_fmu, tmp_path)
-    assert proc.returncode == 0, proc.stderr[-500:]
+def test_valgrind_finds_no_invalid_access_in_the_fmu_binaries(host, case1, tmp_path):
+    valgrind = shutil.which("valgrind")
+    if valgrind is None:
+        pytest.skip("valgrind is not installed (Debian package valgrind; .ci/run installs it)")
+    _, script, _ = case1
+    script = script.replace(f"run {STEPS} ", "run 20 ")
+    log = tmp_path / "valgrind.log"
+    proc = subprocess.run(
+        [valgrind, "--error-exitcode=99", f"--log-file={log}", "--errors-for-leak-kinds=none",
+         "--suppressions=/dev/null", str(host)],
+        input=script, env={**EMPTY_ENVIRONMENT, "PYTHONMALLOC": "malloc"}, capture_output=True, text=True,
+        timeout=900)
+    report = log.read_text()
+    assert proc.returncode in (0, 99), proc.stderr[-2000:]
+    blocks = re.split(r"\n==\d+== *\n", report)
+    ours = [block for block in blocks if "Invalid read" in block or "Invalid write" in block]
+    in_fmu_binaries = [b for b in ours if "RijkePlant.so" in b or "LearningController.so" in b
+                       or "pythonfmu-export.so" in b]
+    assert not in_fmu_binaries, "\n".join(in_fmu_binaries)[:4000]
+    summary = re.search(r"ERROR SUMMARY: .*", report)
+    assert summary, report[-2000:]
+    print(summary.group(0))

@@ -1,12 +1,20 @@
 /*
- * A minimal FMI 2.0 co-simulation host in C: no Python in the process until the FMU
- * brings its own interpreter (pythonfmu FMUs need LD_PRELOAD=libpythonX.Y.so).
+ * A minimal FMI 2.0 co-simulation master in C, for the tests: no Python in the process
+ * until an FMU brings its own. It reads a script from standard input, one command a line:
  *
- *   fmi_host UNZIP_DIR MODEL_IDENTIFIER GUID STEPS STEP_SIZE [r:VR=VALUE] [s:VR=TEXT] [o:VR] ...
+ *   fmu NAME UNZIP_DIR MODEL_IDENTIFIER GUID   load and instantiate (initialisation order)
+ *   real NAME VR VALUE | string NAME VR TEXT     set before initialisation
+ *   connect SRC VR DST VR                        Real output -> Real input
+ *   step NAME ...                                Gauss-Seidel stepping order
+ *   output NAME VR                               a Real printed in every row
+ *   run STEPS STEP_SIZE                          co-simulate and print the rows
  *
- * r: and s: set a Real / String before initialisation; o: prints a Real output.
- * Prints "time,out1,out2,..." after initialisation and after every step; the FMU's log
- * messages go to stderr. Exit code 1 on any failed call.
+ * Initialisation: setupExperiment and enterInitializationMode for all; the values set;
+ * then, in the order of the fmu lines, each FMU's connected inputs are set from its
+ * sources and it leaves initialisation; finally every connection is exchanged. Each step:
+ * in stepping order, an FMU takes its inputs from its sources, then steps. A row
+ * "time,out1,out2,..." is printed after initialisation and after every step.
+ * The FMUs' log messages go to stderr. Exit code 1 on any failed call, 2 on a bad script.
  */
 #include <dlfcn.h>
 #include <stdarg.h>
@@ -16,57 +24,149 @@
 
 #include "fmi2Functions.h"
 
+#define MAX_FMUS 8
+#define MAX_LINKS 256
+
+typedef struct {
+    char name[64];
+    fmi2Component c;
+    fmi2SetupExperimentTYPE *setup;
+    fmi2EnterInitializationModeTYPE *enter;
+    fmi2ExitInitializationModeTYPE *exit_init;
+    fmi2SetRealTYPE *set_real;
+    fmi2SetStringTYPE *set_string;
+    fmi2GetRealTYPE *get_real;
+    fmi2DoStepTYPE *do_step;
+    fmi2TerminateTYPE *terminate;
+    fmi2FreeInstanceTYPE *free_instance;
+} Fmu;
+
+typedef struct { int src, dst; fmi2ValueReference out, in; } Link;
+
+static Fmu fmus[MAX_FMUS];
+static int n_fmus = 0, order[MAX_FMUS], n_order = 0;
+static Link links[MAX_LINKS];
+static int n_links = 0, out_fmu[MAX_LINKS];
+static fmi2ValueReference out_vr[MAX_LINKS];
+static int n_out = 0;
+
 static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
                    fmi2String message, ...) {
-    (void)env; (void)category;
-    fprintf(stderr, "[%s] status %d: %s\n", name, (int)status, message);
+    (void)env, (void)category;
+    va_list args; /* the message is a printf format (FMI 2.0 section 2.1.5) */
+    va_start(args, message);
+    fprintf(stderr, "[%s] status %d: ", name, (int)status);
+    vfprintf(stderr, message, args);
+    fprintf(stderr, "\n");
+    va_end(args);
 }
 
-#define LOAD(name) name##TYPE *name = (name##TYPE *)dlsym(lib, #name); \
-    if (!name) { fprintf(stderr, "missing %s\n", #name); return 1; }
-#define CHECK(call) do { fmi2Status s_ = (call); if (s_ > fmi2Warning) { \
-    fprintf(stderr, "%s failed with status %d\n", #call, (int)s_); return 1; } } while (0)
+static fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
 
-int main(int argc, char **argv) {
-    if (argc < 6) { fprintf(stderr, "usage: %s UNZIP_DIR MODEL_ID GUID STEPS STEP [r:VR=V] [s:VR=T] [o:VR]\n", argv[0]); return 2; }
-    const char *dir = argv[1], *model = argv[2], *guid = argv[3];
-    int steps = atoi(argv[4]);
-    double h = atof(argv[5]);
-    char path[4096], resources[4096];
+#define CHECK(call) do { fmi2Status s_ = (call); if (s_ > fmi2Warning) { \
+    fprintf(stderr, "%s failed with status %d\n", #call, (int)s_); exit(1); } } while (0)
+
+static int find(const char *name) {
+    for (int i = 0; i < n_fmus; i++) if (!strcmp(fmus[i].name, name)) return i;
+    fprintf(stderr, "unknown FMU %s\n", name);
+    exit(2);
+}
+
+static void load(const char *name, const char *dir, const char *model, const char *guid) {
+    char path[8192], resources[8192];
+    Fmu *f = &fmus[n_fmus];
+    snprintf(f->name, sizeof f->name, "%s", name);
     snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", dir, model);
     snprintf(resources, sizeof resources, "file://%s/resources", dir);
     void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
-    if (!lib) { fprintf(stderr, "dlopen %s: %s\n", path, dlerror()); return 1; }
-    LOAD(fmi2Instantiate) LOAD(fmi2SetupExperiment) LOAD(fmi2EnterInitializationMode)
-    LOAD(fmi2ExitInitializationMode) LOAD(fmi2SetReal) LOAD(fmi2SetString) LOAD(fmi2GetReal)
-    LOAD(fmi2DoStep) LOAD(fmi2Terminate) LOAD(fmi2FreeInstance)
+    if (!lib) { fprintf(stderr, "dlopen %s: %s\n", path, dlerror()); exit(1); }
+#define LOAD(field, fn) if (!(f->field = (fn##TYPE *)dlsym(lib, #fn))) { fprintf(stderr, "missing %s\n", #fn); exit(1); }
+    LOAD(setup, fmi2SetupExperiment) LOAD(enter, fmi2EnterInitializationMode) LOAD(exit_init, fmi2ExitInitializationMode)
+    LOAD(set_real, fmi2SetReal) LOAD(set_string, fmi2SetString) LOAD(get_real, fmi2GetReal) LOAD(do_step, fmi2DoStep)
+    LOAD(terminate, fmi2Terminate) LOAD(free_instance, fmi2FreeInstance)
+    fmi2InstantiateTYPE *instantiate = (fmi2InstantiateTYPE *)dlsym(lib, "fmi2Instantiate");
+    if (!instantiate) { fprintf(stderr, "missing fmi2Instantiate\n"); exit(1); }
+    f->c = instantiate(name, fmi2CoSimulation, guid, resources, &callbacks, fmi2False, fmi2True);
+    if (!f->c) { fprintf(stderr, "fmi2Instantiate of %s failed\n", name); exit(1); }
+    CHECK(f->setup(f->c, fmi2False, 0.0, 0.0, fmi2False, 0.0));
+    CHECK(f->enter(f->c));
+    n_fmus++;
+}
 
-    fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
-    fmi2Component c = fmi2Instantiate("native", fmi2CoSimulation, guid, resources, &callbacks, fmi2False, fmi2True);
-    if (!c) { fprintf(stderr, "fmi2Instantiate failed\n"); return 1; }
-    CHECK(fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0));
-    CHECK(fmi2EnterInitializationMode(c));
-    fmi2ValueReference outputs[256];
-    size_t n_out = 0;
-    for (int i = 6; i < argc; i++) {
-        char kind = argv[i][0];
-        fmi2ValueReference vr = (fmi2ValueReference)strtoul(argv[i] + 2, NULL, 10);
-        const char *eq = strchr(argv[i], '=');
-        if (kind == 'r' && eq) { fmi2Real v = atof(eq + 1); CHECK(fmi2SetReal(c, &vr, 1, &v)); }
-        else if (kind == 's' && eq) { fmi2String v = eq + 1; CHECK(fmi2SetString(c, &vr, 1, &v)); }
-        else if (kind == 'o' && n_out < 256) outputs[n_out++] = vr;
-        else { fprintf(stderr, "bad argument %s\n", argv[i]); return 2; }
+/* Set the connected inputs of FMU dst (or of every FMU, dst < 0) from their sources. */
+static void exchange(int dst) {
+    for (int i = 0; i < n_links; i++) {
+        Link *l = &links[i];
+        if (dst >= 0 && l->dst != dst) continue;
+        fmi2Real v;
+        CHECK(fmus[l->src].get_real(fmus[l->src].c, &l->out, 1, &v));
+        CHECK(fmus[l->dst].set_real(fmus[l->dst].c, &l->in, 1, &v));
     }
-    CHECK(fmi2ExitInitializationMode(c));
-    fmi2Real values[256];
-    for (int n = 0; n <= steps; n++) {
-        if (n > 0) CHECK(fmi2DoStep(c, (n - 1) * h, h, fmi2True));
-        CHECK(fmi2GetReal(c, outputs, n_out, values));
-        printf("%.17g", n * h);
-        for (size_t k = 0; k < n_out; k++) printf(",%.17g", values[k]);
-        printf("\n");
+}
+
+static void print_row(double t) {
+    printf("%.17g", t);
+    for (int i = 0; i < n_out; i++) {
+        fmi2Real v;
+        CHECK(fmus[out_fmu[i]].get_real(fmus[out_fmu[i]].c, &out_vr[i], 1, &v));
+        printf(",%.17g", v);
     }
-    CHECK(fmi2Terminate(c));
-    fmi2FreeInstance(c);
+    printf("\n");
+}
+
+static void run(int steps, double h) {
+    for (int i = 0; i < n_fmus; i++) {
+        exchange(i);
+        CHECK(fmus[i].exit_init(fmus[i].c));
+    }
+    exchange(-1);
+    print_row(0.0);
+    for (int n = 0; n < steps; n++) {
+        for (int k = 0; k < n_order; k++) {
+            exchange(order[k]);
+            CHECK(fmus[order[k]].do_step(fmus[order[k]].c, n * h, h, fmi2True));
+        }
+        print_row((n + 1) * h);
+    }
+    for (int i = 0; i < n_fmus; i++) {
+        CHECK(fmus[i].terminate(fmus[i].c));
+        fmus[i].free_instance(fmus[i].c);
+    }
+}
+
+int main(void) {
+    char line[8192], a[64], b[4096], c[256], d[256];
+    while (fgets(line, sizeof line, stdin)) {
+        line[strcspn(line, "\n")] = '\0';
+        char *rest = strchr(line, ' ');
+        if (!rest) continue;
+        *rest++ = '\0';
+        if (!strcmp(line, "fmu") && sscanf(rest, "%63s %4095s %255s %255s", a, b, c, d) == 4 && n_fmus < MAX_FMUS) {
+            load(a, b, c, d);
+        } else if (!strcmp(line, "real") && sscanf(rest, "%63s %255s %255s", a, c, d) == 3) {
+            fmi2ValueReference vr = (fmi2ValueReference)strtoul(c, NULL, 10);
+            fmi2Real v = strtod(d, NULL);
+            CHECK(fmus[find(a)].set_real(fmus[find(a)].c, &vr, 1, &v));
+        } else if (!strcmp(line, "string") && sscanf(rest, "%63s %255s", a, c) == 2) {
+            fmi2ValueReference vr = (fmi2ValueReference)strtoul(c, NULL, 10);
+            fmi2String v = strchr(strchr(rest, ' ') + 1, ' ') + 1;
+            CHECK(fmus[find(a)].set_string(fmus[find(a)].c, &vr, 1, &v));
+        } else if (!strcmp(line, "connect") && sscanf(rest, "%63s %255s %63s %255s", a, c, b, d) == 4 &&
+                   n_links < MAX_LINKS) {
+            links[n_links++] = (Link){find(a), find(b), (fmi2ValueReference)strtoul(c, NULL, 10),
+                                      (fmi2ValueReference)strtoul(d, NULL, 10)};
+        } else if (!strcmp(line, "step")) {
+            for (char *name = strtok(rest, " "); name && n_order < MAX_FMUS; name = strtok(NULL, " "))
+                order[n_order++] = find(name);
+        } else if (!strcmp(line, "output") && sscanf(rest, "%63s %255s", a, c) == 2 && n_out < MAX_LINKS) {
+            out_fmu[n_out] = find(a);
+            out_vr[n_out++] = (fmi2ValueReference)strtoul(c, NULL, 10);
+        } else if (!strcmp(line, "run") && sscanf(rest, "%255s %255s", c, d) == 2) {
+            run(atoi(c), strtod(d, NULL));
+        } else {
+            fprintf(stderr, "bad line: %s %s\n", line, rest);
+            return 2;
+        }
+    }
     return 0;
 }

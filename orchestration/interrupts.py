@@ -1,0 +1,43 @@
+"""Ctrl-C as a flag between communication steps, never an exception inside FMU code.
+
+A KeyboardInterrupt raised while Python runs a slave's code would have to be caught
+there; raised between two FMI calls it would leave an FMU half-way through an exchange.
+While a run holds :func:`deferred_interrupt`, SIGINT only sets a flag that the master
+checks between steps, so an interrupted run stops at a step boundary and writes its
+partial results every time.
+"""
+from __future__ import annotations
+
+import signal
+import threading
+from contextlib import contextmanager
+from typing import Iterator
+
+
+class InterruptFlag:
+    """``requested`` turns True at the first SIGINT; a second one interrupts at once."""
+
+    def __init__(self) -> None:
+        self.requested = False
+
+
+@contextmanager
+def deferred_interrupt() -> Iterator[InterruptFlag]:
+    """Defer SIGINT to the returned flag for the duration (main thread only; elsewhere,
+    e.g. in a Dask worker's thread, signals cannot be handled and the flag stays False)."""
+    flag = InterruptFlag()
+    if threading.current_thread() is not threading.main_thread():
+        yield flag
+        return
+    previous = signal.getsignal(signal.SIGINT)
+
+    def handler(signum, frame):
+        if flag.requested:  # asked twice: the user means it
+            signal.default_int_handler(signum, frame)
+        flag.requested = True
+
+    signal.signal(signal.SIGINT, handler)
+    try:
+        yield flag
+    finally:
+        signal.signal(signal.SIGINT, previous)
