@@ -89,7 +89,7 @@ static void release_pythonfmu_at_exit(void) {
 /* ---- instances ------------------------------------------------------------------------- */
 
 typedef enum { MODE_INSTANTIATED, MODE_INITIALIZATION, MODE_STEP_COMPLETE, MODE_TERMINATED } Mode;
-static const char *const MODE_NAMES[] = {"instantiated", "initialization mode", "stepping", "terminated"};
+static const char *const MODE_NAMES[] = {"instantiated", "in initialization mode", "stepping", "terminated"};
 
 typedef struct {
     fmi2Component inner;            /* pythonfmu's instance */

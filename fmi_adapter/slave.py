@@ -109,7 +109,7 @@ class _DeferredInterrupt:
         self.roots: set[str] = set()
 
     def install(self, resources: str) -> None:
-        self.roots.add(str(Path(resources).resolve()) + os.sep)
+        self.roots.update({str(Path(resources)) + os.sep, str(Path(resources).resolve()) + os.sep})
         if threading.current_thread() is not threading.main_thread():
             return
         current = signal.getsignal(signal.SIGINT)

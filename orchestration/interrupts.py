@@ -15,7 +15,8 @@ from typing import Iterator
 
 
 class InterruptFlag:
-    """``requested`` turns True at the first SIGINT; a second one interrupts at once."""
+    """``requested`` turns True at SIGINT. A second Ctrl-C does not raise either: an
+    exception could still land inside an FMU's code, and the run stops within a step."""
 
     def __init__(self) -> None:
         self.requested = False
@@ -32,8 +33,6 @@ def deferred_interrupt() -> Iterator[InterruptFlag]:
     previous = signal.getsignal(signal.SIGINT)
 
     def handler(signum, frame):
-        if flag.requested:  # asked twice: the user means it
-            signal.default_int_handler(signum, frame)
         flag.requested = True
 
     signal.signal(signal.SIGINT, handler)

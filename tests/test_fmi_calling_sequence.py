@@ -134,8 +134,8 @@ def test_calls_out_of_sequence(fmu):
     """, {"fmu": fmu})
     check(result, "fmi2DoStep: not allowed when the FMU is instantiated (call fmi2ExitInitializationMode first)",
           "fmi2ExitInitializationMode: not allowed when the FMU is instantiated",
-          "fmi2DoStep: not allowed when the FMU is initialization mode",
-          "fmi2SetupExperiment: not allowed when the FMU is initialization mode",
+          "fmi2DoStep: not allowed when the FMU is in initialization mode",
+          "fmi2SetupExperiment: not allowed when the FMU is in initialization mode",
           "fmi2DoStep: not allowed when the FMU is terminated", "fmi2Terminate: not allowed when the FMU is terminated",
           "the FMU is terminated")
 
