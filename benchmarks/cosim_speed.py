@@ -3,8 +3,10 @@
     python benchmarks/cosim_speed.py [--stop-time 100] [--repeats 3]
 
 Measures, at a communication step h = 0.01 and recording every step:
-  1. the FMI floor: two trivial pythonfmu FMUs with the plant's and the controller's ports
-     (benchmarks/floor/), stepped by this project's master;
+  0. the minimal floor: two trivial pythonfmu FMUs with the plant's and the controller's
+     ports (benchmarks/floor/), stepped by a plain loop of fmpy FMU2Slave calls (getReal,
+     setReal, doStep; no recording): the bar every other row is divided by;
+  1. the FMI floor: the same trivial FMUs stepped by this project's master;
   2. the co-simulation of case1 (N = 2) on the expanded and the kings_law plants;
   3. the monolithic run of the same library code without FMI;
   4. the co-simulation's cost per macro step as N grows (N = K, S = N + 2).
@@ -19,8 +21,11 @@ import platform
 import statistics
 import sys
 import tempfile
+import time
 from pathlib import Path
 
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
 from pythonfmu.builder import FmuBuilder
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
@@ -32,10 +37,44 @@ TIME_UNIT_S = 1.0 / 344.0  # L0 / c0 with Table 2's values
 H = 0.01
 
 
-def floor_scenario(fmu_dir: Path, stop_time: float):
+def floor_fmus(fmu_dir: Path) -> tuple[Path, Path]:
     here = Path(__file__).resolve().parent / "floor"
-    plant = FmuBuilder.build_FMU(here / "FloorPlant.py", dest=fmu_dir)
-    controller = FmuBuilder.build_FMU(here / "FloorController.py", dest=fmu_dir)
+    return (FmuBuilder.build_FMU(here / "FloorPlant.py", dest=fmu_dir),
+            FmuBuilder.build_FMU(here / "FloorController.py", dest=fmu_dir))
+
+
+def minimal_floor_us(plant: Path, controller: Path, stop_time: float) -> float:
+    """µs per macro step of the trivial FMUs in a plain fmpy FMU2Slave loop."""
+    slaves = {}
+    for name, path in (("plant", plant), ("controller", controller)):
+        md = read_model_description(str(path))
+        slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
+                          modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        slave.instantiate()
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        slave.exitInitializationMode()
+        slaves[name] = (slave, {v.name: v.valueReference for v in md.modelVariables})
+    (p, pvr), (c, cvr) = slaves["plant"], slaves["controller"]
+    sensed = [n for n in cvr if n.split("[")[0] in ("pressure", "velocity", "eta", "eta_dot")]
+    plant_out, controller_in = [pvr[n] for n in sensed], [cvr[n] for n in sensed]
+    controller_out, plant_in = [cvr["actuator[1]"], cvr["actuator[2]"]], [pvr["actuator[1]"], pvr["actuator[2]"]]
+    steps = round(stop_time / H)
+    start = time.perf_counter()
+    for n in range(steps):
+        t = n * H
+        c.setReal(controller_in, p.getReal(plant_out))
+        c.doStep(t, H)
+        p.setReal(plant_in, c.getReal(controller_out))
+        p.doStep(t, H)
+    elapsed = time.perf_counter() - start
+    for slave in (p, c):
+        slave.terminate()
+        slave.freeInstance()
+    return elapsed / steps * 1e6
+
+
+def floor_scenario(plant: Path, controller: Path, stop_time: float):
     return parse_scenario({
         "name": "fmi_floor",
         "experiment": {"stop_time": stop_time, "step": H, "order": ["controller", "plant"]},
@@ -64,23 +103,27 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        floor = floor_scenario(tmp, args.stop_time)
+        plant, controller = floor_fmus(tmp)
+        minimal_us = statistics.median(minimal_floor_us(plant, controller, args.stop_time)
+                                       for _ in range(args.repeats))
+        floor = floor_scenario(plant, controller, args.stop_time)
         rows = {"FMI floor (trivial FMUs)": [run_cosimulation(floor, fmu_dir=tmp) for _ in range(args.repeats)]}
         for variant in ("expanded", "kings_law"):
             case1 = load_scenario("case1").with_overrides(stop_time=args.stop_time, plant_variant=variant)
             rows[f"co-simulation case1 {variant}"] = [run_cosimulation(case1, fmu_dir=tmp) for _ in range(args.repeats)]
             rows[f"monolithic case1 {variant}"] = [run_monolithic(case1) for _ in range(args.repeats)]
-        floor_us = us_per_step(rows["FMI floor (trivial FMUs)"])
-        print(f"{'run':<34} {'us/step':>9} {'real-time factor':>17} {'/ floor':>8} {'/ monolithic':>13}")
+        print(f"{'run':<38} {'us/step':>9} {'real-time factor':>17} {'/ minimal floor':>16} {'/ monolithic':>13}")
+        print(f"{'minimal floor (fmpy loop, trivial FMUs)':<38} {minimal_us:9.1f} {minimal_us / realtime_us:17.2f} "
+              f"{1.0:16.2f}")
         for name, results in rows.items():
             us = us_per_step(results)
             mono = ""
             if name.startswith("co-simulation"):
                 mono_us = us_per_step(rows[name.replace("co-simulation", "monolithic")])
                 mono = f"{us / mono_us:13.1f}"
-            print(f"{name:<34} {us:9.1f} {us / realtime_us:17.2f} {us / floor_us:8.2f} {mono}")
+            print(f"{name:<38} {us:9.1f} {us / realtime_us:17.2f} {us / minimal_us:16.2f} {mono}")
 
-        print(f"\n{'N':>3} {'S':>3} {'us/step':>9} {'/ N=2':>7}")
+        print(f"\n{'N':>3} {'S':>3} {'us/step':>9} {'/ N=2':>7} {'/ minimal floor':>16}")
         base = None
         for n in args.modes:
             scenario = load_scenario("case1").with_overrides(
@@ -88,7 +131,7 @@ def main() -> None:
                 sets={"shared.modes": n, "shared.actuators": n, "shared.sensors": n + 2})
             us = us_per_step([run_cosimulation(scenario, fmu_dir=tmp) for _ in range(args.repeats)])
             base = base or us
-            print(f"{n:>3} {n + 2:>3} {us:9.1f} {us / base:7.2f}")
+            print(f"{n:>3} {n + 2:>3} {us:9.1f} {us / base:7.2f} {us / minimal_us:16.2f}")
 
 
 if __name__ == "__main__":
