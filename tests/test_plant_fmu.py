@@ -1,6 +1,5 @@
 """The RijkePlant FMU: validation, ModelStructure, agreement with the library, FMU
 state, bad input, and a standalone run with fmpy's command line."""
-import signal
 import subprocess
 import sys
 
@@ -183,9 +182,7 @@ def test_fmpy_simulate_standalone(plant_fmu, tmp_path):
                           capture_output=True, text=True)
     from fmpy.util import read_csv
 
-    if proc.returncode == -signal.SIGABRT and out.exists() and len(read_csv(str(out))) == 5001:
-        pytest.xfail(f"known teardown abort after a complete run (see README): {proc.stderr[-300:]}")
-    assert proc.returncode == 0, proc.stderr
+    assert proc.returncode == 0, proc.stderr  # and no abort at exit (fmu_binary.c releases pythonfmu once)
     grow = read_csv(str(out))
     assert grow["acoustic_energy"][-1] > 1e6 * grow["acoustic_energy"][0]
 
