@@ -470,20 +470,23 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
     return status;
 }
 
+/* The mode a forwarded call leads to if it succeeded; a refused call changes nothing. */
+static fmi2Status then_mode(Instance *inst, fmi2Status status, Mode next) {
+    if (status <= fmi2Warning) inst->mode = next;
+    return status;
+}
+
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
     INSTANCE(c);
     if (!allowed(inst, "fmi2EnterInitializationMode", IN(MODE_INSTANTIATED))) return fmi2Error;
-    fmi2Status status = FORWARD(inst, real.fmi2EnterInitializationMode(inst->inner));
-    if (status <= fmi2Warning) inst->mode = MODE_INITIALIZATION;
-    return status;
+    return then_mode(inst, FORWARD(inst, real.fmi2EnterInitializationMode(inst->inner)), MODE_INITIALIZATION);
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     INSTANCE(c);
     if (!allowed(inst, "fmi2ExitInitializationMode", IN(MODE_INITIALIZATION))) return fmi2Error;
-    fmi2Status status = FORWARD(inst, real.fmi2ExitInitializationMode(inst->inner));
-    if (status <= fmi2Warning) inst->mode = MODE_STEP_COMPLETE;
-    return status; /* refused: still in initialisation mode, parameters may be corrected */
+    /* refused: still in initialisation mode, so the parameters may be corrected */
+    return then_mode(inst, FORWARD(inst, real.fmi2ExitInitializationMode(inst->inner)), MODE_STEP_COMPLETE);
 }
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,

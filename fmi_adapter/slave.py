@@ -292,7 +292,7 @@ class GuardedSlave(Fmi2Slave):
     def apply_build_defaults(self) -> None:
         """Give parameters the start values baked in at build time (``defaults`` of the
         build configuration; arrays by element name ``x[i]`` or whole)."""
-        by_name = {v.name: v for v in self.vars.values()}
+        by_name = self._by_name
         for name, value in read_build_config(self.resources).get("defaults", {}).items():
             names = [name] if name in by_name else [n for n in by_name if n.startswith(name + "[")]
             if not names:
@@ -320,8 +320,8 @@ class GuardedSlave(Fmi2Slave):
             self._block = np.zeros(1 + len(slots))
         self._block[1:] = [float(self.vars[vr].getter()) for vr in slots]
         in_arrays = {vr for _, vrs, _ in self._arrays.values() for vr in vrs}
-        self._published: list[tuple[int, int, str]] = []  # (first slot, last slot + 1, attribute)
-        self._scalar_ports: list[tuple[int, str, str]] = []  # (slot, name, causality)
+        self._published: list[tuple[int, int, str]] = []  # output arrays: (first slot, last + 1, attribute)
+        self._scalar_ports: dict[str, list[tuple[int, str]]] = {"input": [], "output": []}  # (slot, name)
         for name, (attribute, vrs, causality) in self._arrays.items():
             if vrs and vrs[0] in slots:
                 start = 1 + slots[vrs[0]]
@@ -332,17 +332,20 @@ class GuardedSlave(Fmi2Slave):
         for vr, slot in slots.items():
             var = self.vars[vr]
             if vr not in in_arrays:
-                self._scalar_ports.append((1 + slot, var.name, var.causality.name))
+                self._scalar_ports[var.causality.name].append((1 + slot, var.name))
                 if var.causality == Fmi2Causality.input:  # served from the block, read in advance
                     var.getter = lambda s=1 + slot: float(self._block[s])
                     var.setter = lambda value, s=1 + slot: self._block.__setitem__(s, value)
         # what _check_finite looks at: Real ports, arrays by attribute and scalars by name
         self._finite_checks = {
             causality: ([(n, a) for n, (a, _, c) in self._arrays.items() if c == causality],
-                        [n for _, n, c in self._scalar_ports if c == causality and n in self._units])
+                        [n for _, n in self._scalar_ports[causality] if n in self._units])
             for causality in ("input", "output")
         }
         self._by_name = {v.name: v for v in self.vars.values()}
+        # what an FMU state saves (every variable with a setter), and its parameters
+        self._saved_variables = {v.name: v for v in self.vars.values() if v.setter is not None}
+        self._saved_parameters = [n for n, v in self._saved_variables.items() if v.causality == Fmi2Causality.parameter]
 
     def _binary_block(self, slots: int) -> np.ndarray | None:
         """The block of the FMU binary instance creating this slave, or None (no such
@@ -364,14 +367,12 @@ class GuardedSlave(Fmi2Slave):
         block = self._block
         for start, stop, attribute in self._published:
             block[start:stop] = getattr(self, attribute)
-        for slot, name, causality in self._scalar_ports:
-            if causality == "output":
-                block[slot] = getattr(self, name)
+        for slot, name in self._scalar_ports["output"]:
+            block[slot] = getattr(self, name)
 
     def _pull_scalar_inputs(self) -> None:
-        for slot, name, causality in self._scalar_ports:
-            if causality == "input":
-                setattr(self, name, float(self._block[slot]))
+        for slot, name in self._scalar_ports["input"]:
+            setattr(self, name, float(self._block[slot]))
 
     # --- what a model implements -----------------------------------------------------------
 
@@ -594,13 +595,9 @@ class GuardedSlave(Fmi2Slave):
 
     # --- FMU state -------------------------------------------------------------------------
 
-    def _state_variables(self) -> dict[str, Any]:
-        """The variables an FMU state saves: every one with a setter."""
-        return {v.name: v for v in self.vars.values() if v.setter is not None}
-
     def _snapshot(self) -> dict[str, Any]:
         state: dict[str, Any] = {"model": type(self).__name__, "initialized": self._initialized}
-        state.update({f"var:{name}": v.getter() for name, v in self._state_variables().items()})
+        state.update({f"var:{name}": v.getter() for name, v in self._saved_variables.items()})
         if self._initialized:
             state.update({f"internal:{k}": np.array(v, copy=True) for k, v in self.internal_state().items()})
         return state
@@ -627,13 +624,9 @@ class GuardedSlave(Fmi2Slave):
         model = str(np.asarray(state.get("model", "")))
         if model != type(self).__name__:
             raise SlaveError(f"the state is one of {model or 'an unknown model'}, not of {type(self).__name__}")
-        expected = self._state_variables()
+        expected = self._saved_variables
         saved = {k[4:] for k in state if k.startswith("var:")}
-        missing, unknown = sorted(expected.keys() - saved), sorted(saved - expected.keys())
-        if missing or unknown:
-            raise SlaveError("the state does not fit this FMU: "
-                             + "; ".join(f"{label} {', '.join(names[:5])}{' ...' if len(names) > 5 else ''}"
-                                         for label, names in (("missing", missing), ("unknown", unknown)) if names))
+        _require_same_names(expected.keys(), saved, "the state does not fit this FMU")
         values = {name: _state_value(var, state[f"var:{name}"]) for name, var in expected.items()}
         internal = {k[9:]: np.asarray(v) for k, v in state.items() if k.startswith("internal:")}
         others = set(state) - {"model", "initialized"} - {f"var:{n}" for n in saved} - {f"internal:{k}" for k in internal}
@@ -646,8 +639,7 @@ class GuardedSlave(Fmi2Slave):
         return values, internal, initialized
 
     def _apply_state(self, values: dict[str, Any], internal: dict, initialized: bool) -> None:
-        parameters = [name for name, var in self._state_variables().items() if var.causality == Fmi2Causality.parameter]
-        rebuild = not self._initialized or any(self._by_name[n].getter() != values[n] for n in parameters)
+        rebuild = not self._initialized or any(self._by_name[n].getter() != values[n] for n in self._saved_parameters)
         for name, value in values.items():
             self._by_name[name].setter(value)
         self._initialized = initialized
@@ -664,11 +656,7 @@ class GuardedSlave(Fmi2Slave):
     def _check_internal_state(self, internal: dict[str, np.ndarray]) -> None:
         """The saved model state has the entries, shapes and kinds of the model's own."""
         template = self.internal_state()
-        missing, unknown = sorted(template.keys() - internal.keys()), sorted(internal.keys() - template.keys())
-        if missing or unknown:
-            raise SlaveError("the state's model state does not fit this FMU: "
-                             + "; ".join(f"{label} {', '.join(names)}" for label, names
-                                         in (("missing", missing), ("unknown", unknown)) if names))
+        _require_same_names(template.keys(), internal.keys(), "the state's model state does not fit this FMU")
         for key, current in template.items():
             saved, current = np.asarray(internal[key]), np.asarray(current)
             fits = (saved.ndim == current.ndim) if key in self.variable_length_state else saved.shape == current.shape
@@ -740,6 +728,15 @@ class GuardedSlave(Fmi2Slave):
             unit = self._units.get(scalar.get("name"))
             if unit is not None:
                 scalar.find("Real").set("unit", unit)
+
+
+def _require_same_names(expected, saved, what: str) -> None:
+    """Raise SlaveError ``what: missing a, b; unknown c`` unless both name sets agree."""
+    missing, unknown = sorted(set(expected) - set(saved)), sorted(set(saved) - set(expected))
+    if missing or unknown:
+        raise SlaveError(f"{what}: " + "; ".join(
+            f"{label} {', '.join(names[:5])}{' ...' if len(names) > 5 else ''}"
+            for label, names in (("missing", missing), ("unknown", unknown)) if names))
 
 
 def _state_value(var: Any, value: Any) -> Any:

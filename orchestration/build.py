@@ -158,7 +158,7 @@ def _stage(staging: Path, recipe: ModelRecipe, options: BuildOptions, digest: st
     (package_root / "__init__.py").write_text(f'"""rijke-cosim sources {digest}, shipped inside an FMU."""\n')
     for package, relative in _source_files():
         src = package_dir(package) / relative
-        if src.suffix != ".py":  # the shim's C source is compiled, not shipped
+        if src.suffix != ".py":  # the binary's C source is compiled, not shipped
             continue
         dst = package_root / package / relative
         dst.parent.mkdir(parents=True, exist_ok=True)

@@ -53,7 +53,6 @@ class RijkePlant(GuardedSlave):
         n, k, s = self.n_modes, self.n_actuators, self.n_sensors = build_sizes(self.resources)
         defaults = duct_parameters(n, k, s)
         self.simulation: DuctSimulation | None = None
-        self.start_time = 0.0
 
         register_duct_parameters(self, defaults)
         self.heat_release = "kings_law"

@@ -5,7 +5,8 @@ are instantiated with logging on; the code ends with ``report(...)``, whose keyw
 arguments come back as a dict (plus ``messages``: every logged text, unescaped as a
 printf-formatting host would show it, and ``returncode``).
 
-Prelude names: ``probes[name]`` (a :class:`Probe`), ``probe`` (the first), ``report``.
+Prelude names: ``probes[name]`` (a ``Probe``: tests/fmu_helpers.py's LoadedFMU with raw
+calls and FMU-state bytes), ``probe`` (the first), ``report``.
 """
 from __future__ import annotations
 
@@ -17,29 +18,11 @@ from pathlib import Path
 
 PRELUDE = r'''
 import ctypes, json, sys
-from fmpy import calloc, extract, free, read_model_description
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2FMUstate, fmi2Integer, fmi2Real,
-                       fmi2String, fmi2ValueReference, fmi2Boolean)
+sys.path.insert(0, TESTS)
+from fmpy.fmi2 import fmi2Boolean, fmi2FMUstate, fmi2Integer, fmi2Real, fmi2String, fmi2ValueReference
+from fmu_helpers import LoadedFMU
 
-messages = []
-
-def _log(env, name, status, category, message):
-    messages.append(message.decode("utf-8", "replace").replace("%%", "%"))
-
-class Probe:
-    def __init__(self, name, path):
-        self.md = read_model_description(path)
-        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(_log)
-        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self._callbacks = callbacks
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=extract(path),
-                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
-        self.fmu.instantiate(callbacks=callbacks, loggingOn=True)
-
+class Probe(LoadedFMU):
     def raw(self, function, *args):
         """The status of one FMI call, never an exception."""
         return int(getattr(self.fmu.dll, function)(self.fmu.component, *args))
@@ -47,20 +30,8 @@ class Probe:
     def refs(self, *names):
         return (fmi2ValueReference * len(names))(*[self.vr[n] if isinstance(n, str) else n for n in names])
 
-    def initialize(self, **strings):
-        assert self.raw("fmi2SetupExperiment", 0, 0.0, 0.0, 0, 0.0) == 0
-        assert self.raw("fmi2EnterInitializationMode") == 0
-        for name, text in strings.items():
-            assert self.set_string(name, text) == 0
-        assert self.raw("fmi2ExitInitializationMode") == 0
-
     def set_string(self, name, text):
         return self.raw("fmi2SetString", self.refs(name), 1, (fmi2String * 1)(text.encode()))
-
-    def real(self, name):
-        value = (fmi2Real * 1)()
-        assert self.raw("fmi2GetReal", self.refs(name), 1, value) == 0
-        return value[0]
 
     def step(self, t, h):
         return self.raw("fmi2DoStep", fmi2Real(t), fmi2Real(h), 1)
@@ -82,10 +53,12 @@ class Probe:
         status = self.raw("fmi2DeSerializeFMUstate", buffer, len(data), ctypes.byref(state))
         return status, state
 
-probes = {name: Probe(name, path) for name, path in json.loads(sys.argv[1]).items()}
+probes = {name: Probe(path) for name, path in json.loads(sys.argv[1]).items()}
 probe = next(iter(probes.values()))
 
 def report(**values):
+    # the messages as a printf-formatting host shows them
+    messages = [m.replace("%%", "%") for p in probes.values() for _, m in p.messages]
     print(json.dumps({**values, "messages": messages}))
     sys.stdout.flush()
 '''
@@ -94,7 +67,8 @@ def report(**values):
 def run_probe(code: str, fmus: dict[str, Path], timeout: float = 120) -> dict:
     """Run ``code`` after the prelude in a fresh Python process (see the module docstring)."""
     proc = subprocess.run(
-        [sys.executable, "-c", PRELUDE + textwrap.dedent(code), json.dumps({k: str(v) for k, v in fmus.items()})],
+        [sys.executable, "-c", f"TESTS = {str(Path(__file__).parent)!r}\n" + PRELUDE + textwrap.dedent(code),
+         json.dumps({k: str(v) for k, v in fmus.items()})],
         capture_output=True, text=True, timeout=timeout,
     )
     lines = [line for line in proc.stdout.splitlines() if line.startswith("{")]
