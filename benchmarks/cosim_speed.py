@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import platform
 import statistics
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -28,10 +27,9 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 from pythonfmu.builder import FmuBuilder
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from orchestration.run import run_cosimulation  # noqa: E402
-from orchestration.monolithic import run_monolithic  # noqa: E402
-from orchestration.scenario import load_scenario, parse_scenario  # noqa: E402
+from rijke_cosim.orchestration.run import run_cosimulation
+from rijke_cosim.orchestration.monolithic import run_monolithic
+from rijke_cosim.orchestration.scenario import load_scenario, parse_scenario
 
 TIME_UNIT_S = 1.0 / 344.0  # L0 / c0 with Table 2's values
 H = 0.01

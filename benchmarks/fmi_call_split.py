@@ -13,16 +13,14 @@ from __future__ import annotations
 
 import argparse
 import collections
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-import orchestration.components as components  # noqa: E402
-from orchestration.run import run_cosimulation  # noqa: E402
-from orchestration.scenario import load_scenario  # noqa: E402
-from cosim_speed import floor_scenario  # noqa: E402
+import rijke_cosim.orchestration.components as components
+from rijke_cosim.orchestration.run import run_cosimulation
+from rijke_cosim.orchestration.scenario import load_scenario
+from cosim_speed import floor_scenario
 
 totals: dict[str, float] = collections.defaultdict(float)
 calls: collections.Counter = collections.Counter()

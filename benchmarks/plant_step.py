@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import platform
 import statistics
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -20,9 +19,8 @@ import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.simulation import instantiate_fmu
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from orchestration.build import BuildOptions, build_fmu  # noqa: E402
-from plant import DuctSimulation, default_initial_eta, duct_parameters  # noqa: E402
+from rijke_cosim.orchestration.build import BuildOptions, build_fmu
+from rijke_cosim.plant import DuctSimulation, default_initial_eta, duct_parameters
 
 H = 0.01
 VARIANTS = ("expanded", "linear_delay", "kings_law")

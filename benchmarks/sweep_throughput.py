@@ -12,15 +12,13 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from orchestration.sweep import _prepare, parse_study, run_one  # noqa: E402
+from rijke_cosim.orchestration.sweep import _prepare, parse_study, run_one
 
 
 def main() -> None:

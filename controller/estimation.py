@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plant.sensors import sensor_matrices
+from ..plant.sensors import sensor_matrices
 
 
 @dataclass(frozen=True)

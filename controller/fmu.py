@@ -16,12 +16,12 @@ import math
 import numpy as np
 from pythonfmu.default_experiment import DefaultExperiment
 
-from fmi_adapter.slave import GuardedSlave, SlaveError, build_sizes
-from controller.estimation import modal_estimator
-from controller.learning import CONTROLLER_VALUE_NAMES, LearningSettings, learning_controller_from_values
-from controller.learning import LearningController as SampledController
-from plant.fmu import register_duct_parameters
-from plant.parameters import duct_parameters
+from ..fmi_adapter.slave import GuardedSlave, SlaveError, build_sizes
+from .estimation import modal_estimator
+from .learning import CONTROLLER_VALUE_NAMES, LearningSettings, learning_controller_from_values
+from .learning import LearningController as SampledController
+from ..plant.fmu import register_duct_parameters
+from ..plant.parameters import duct_parameters
 
 FEEDBACK_MODES = ("sensors", "modal")
 BAD_INPUT_POLICIES = ("error", "hold")

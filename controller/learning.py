@@ -26,8 +26,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from plant.modes import modal_matrices
-from plant.parameters import DUCT_VALUE_NAMES, DuctParameters, duct_parameters_from_values
+from ..plant.modes import modal_matrices
+from ..plant.parameters import DUCT_VALUE_NAMES, DuctParameters, duct_parameters_from_values
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,8 @@
 """Build the project's FMUs with pythonfmu.
 
 Each FMU ships the packages it needs (plant, controller, fmi_adapter) under one parent
-package named after a hash of their sources, ``rijke_<hash>``; the slave script's module
+package named after a hash of their sources, ``rijke_<hash>`` (their imports among
+themselves are relative, so they run there unchanged); the slave script's module
 is ``rijke_<model>_<hash>``. pythonfmu FMUs share ``sys.modules`` within a process, so
 FMUs built from different sources can never pick up each other's code, and FMUs built
 from the same sources share identical modules. N, K and S go into
@@ -15,7 +16,6 @@ import ast
 import hashlib
 import importlib
 import json
-import re
 import shutil
 import sys
 import tempfile
@@ -26,10 +26,12 @@ from pathlib import Path
 import pythonfmu
 from pythonfmu.builder import FmuBuilder
 
-from fmi_adapter.binary import install_binary
-from fmi_adapter.slave import BUILD_CONFIG
+from ..fmi_adapter.binary import install_binary
+from ..fmi_adapter.slave import BUILD_CONFIG
 
+PACKAGE = "rijke_cosim"
 SHIPPED_PACKAGES = ("plant", "controller", "fmi_adapter")
+"""Subpackages of rijke_cosim that the FMUs ship (orchestration stays out)."""
 
 
 def default_fmu_dir() -> Path:
@@ -38,8 +40,8 @@ def default_fmu_dir() -> Path:
 
 
 def package_dir(package: str) -> Path:
-    """Where a shipped package's sources are (a clone or site-packages)."""
-    return Path(importlib.import_module(package).__file__).resolve().parent
+    """Where the sources of ``rijke_cosim.<package>`` are (a clone or site-packages)."""
+    return Path(importlib.import_module(f"{PACKAGE}.{package}").__file__).resolve().parent
 
 
 @dataclass(frozen=True)
@@ -102,24 +104,16 @@ def source_hash() -> str:
     return digest.hexdigest()[:12]
 
 
-_IMPORT = re.compile(r"^(\s*)from\s+(" + "|".join(SHIPPED_PACKAGES) + r")(\.|\s)", re.MULTILINE)
-
-
-def rewrite_imports(source: str, prefix: str, filename: str = "<source>") -> str:
-    """Point ``from plant...`` (and the other shipped packages) at ``prefix.plant...``.
-
-    Only the ``from X import y`` form can be rewritten faithfully, so a plain
-    ``import plant`` is refused with a BuildError.
-    """
+def check_relocatable(source: str, filename: str = "<source>") -> None:
+    """Refuse shipped code that imports the project by its installed name: inside an FMU
+    it must import its own copy, through relative imports (``from ..plant import x``)."""
     for node in ast.walk(ast.parse(source, filename)):
-        if isinstance(node, ast.Import):
-            for alias in node.names:
-                if alias.name.split(".")[0] in SHIPPED_PACKAGES:
-                    raise BuildError(
-                        f"{filename}:{node.lineno}: use 'from {alias.name} import ...' "
-                        f"instead of 'import {alias.name}' in code shipped in an FMU"
-                    )
-    return _IMPORT.sub(lambda m: f"{m.group(1)}from {prefix}.{m.group(2)}{m.group(3)}", source)
+        names = [a.name for a in node.names] if isinstance(node, ast.Import) else (
+            [node.module or ""] if isinstance(node, ast.ImportFrom) and node.level == 0 else [])
+        for name in names:
+            if name.split(".")[0] in (PACKAGE, *SHIPPED_PACKAGES, "orchestration"):
+                raise BuildError(f"{filename}:{node.lineno}: code shipped in an FMU imports {name!r}; "
+                                 "import the project's modules relatively (from ..plant import ...)")
 
 
 # pythonfmu 0.7 finds the model class by running this script again for every instance
@@ -162,7 +156,9 @@ def _stage(staging: Path, recipe: ModelRecipe, options: BuildOptions, digest: st
             continue
         dst = package_root / package / relative
         dst.parent.mkdir(parents=True, exist_ok=True)
-        dst.write_text(rewrite_imports(src.read_text(), prefix, str(src)))
+        source = src.read_text()
+        check_relocatable(source, str(src))
+        dst.write_text(source)
     script = staging / f"rijke_{recipe.short_name}_{digest}.py"
     script.write_text(ENTRY_POINT.format(
         model=recipe.model_identifier, module=f"{prefix}.{recipe.package}.{Path(recipe.script).stem}", prefix=prefix,

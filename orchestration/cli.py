@@ -264,7 +264,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"rijke-cosim: interrupted{detail}", file=sys.stderr)
         return 130
     except Exception as exc:  # noqa: BLE001 - one line, never a traceback
-        from fmi_adapter.binary import BinaryBuildError
+        from ..fmi_adapter.binary import BinaryBuildError
 
         from .build import BuildError
         from .run import RunError

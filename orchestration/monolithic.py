@@ -13,9 +13,9 @@ from typing import Callable
 
 import numpy as np
 
-from controller.estimation import modal_estimator
-from controller.learning import LearningController
-from plant.dynamics import DuctSimulation
+from ..controller.estimation import modal_estimator
+from ..controller.learning import LearningController
+from ..plant.dynamics import DuctSimulation
 
 
 @dataclass
@@ -107,8 +107,8 @@ def run_monolithic(scenario, spec=None):
     """One run of a plant + controller scenario with the library code, no FMI. The
     result has the co-simulation's columns and timing (a controller output at t_n is
     the one its FMU shows after the step that ends at t_n)."""
-    from controller.learning import CONTROLLER_VALUE_NAMES, learning_controller_from_values
-    from plant.dynamics import SIMULATION_VALUE_NAMES, duct_simulation_from_values
+    from ..controller.learning import CONTROLLER_VALUE_NAMES, learning_controller_from_values
+    from ..plant.dynamics import SIMULATION_VALUE_NAMES, duct_simulation_from_values
 
     from .results import COMPLETE, DIVERGED, RunResult
 

@@ -1,7 +1,7 @@
 """The one entry point: a scenario in, results out (CLI, Python API, studies, benchmarks).
 
-    from orchestration.run import run
-    from orchestration.scenario import load_scenario
+    from .run import run
+    from .scenario import load_scenario
     results = run(load_scenario("case2").with_overrides(step=0.005), out_dir="results/case2")
 """
 from __future__ import annotations

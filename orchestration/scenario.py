@@ -272,7 +272,7 @@ def parse_scenario(data: dict[str, Any], source: Path | None = None) -> Scenario
 
 
 def scenario_dir() -> Path:
-    return Path(str(resources.files("orchestration") / "scenarios"))
+    return Path(str(resources.files(__package__) / "scenarios"))
 
 
 def available_scenarios() -> dict[str, Path]:

@@ -126,7 +126,7 @@ def parse_study(data: dict[str, Any], source: Path | None = None) -> Study:
 
 
 def study_dir() -> Path:
-    return Path(str(resources.files("orchestration") / "sweeps"))
+    return Path(str(resources.files(__package__) / "sweeps"))
 
 
 def available_studies() -> dict[str, Path]:

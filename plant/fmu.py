@@ -11,9 +11,9 @@ unique to their source, so FMUs built from different sources never collide.
 import numpy as np
 from pythonfmu.default_experiment import DefaultExperiment
 
-from fmi_adapter.slave import GuardedSlave, build_sizes
-from plant.dynamics import DEFAULT_MAX_STEP, SIMULATION_VALUE_NAMES, DuctSimulation, duct_simulation_from_values
-from plant.parameters import CONSTANT_DESCRIPTIONS, CONSTANT_UNITS, DuctParameters, default_initial_eta, duct_parameters
+from ..fmi_adapter.slave import GuardedSlave, build_sizes
+from .dynamics import DEFAULT_MAX_STEP, SIMULATION_VALUE_NAMES, DuctSimulation, duct_simulation_from_values
+from .parameters import CONSTANT_DESCRIPTIONS, CONSTANT_UNITS, DuctParameters, default_initial_eta, duct_parameters
 
 def register_duct_parameters(slave: GuardedSlave, defaults: DuctParameters, note: str = "") -> None:
     """Register the duct's parameters (Table 2 constants, x_f, tau, zeta[j], x_actuator[k],

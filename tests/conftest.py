@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from fmpy.validation import validate_fmu
 
-from orchestration.build import BuildOptions, build_fmu
+from rijke_cosim.orchestration.build import BuildOptions, build_fmu
 
 
 def fmutool_problems(fmu: Path) -> list[str]:

@@ -1,4 +1,4 @@
-"""The FMU builder: unique module names, import rewriting, staleness, and two FMUs
+"""The FMU builder: unique module names, relocatable sources, staleness, and two FMUs
 built from different sources running side by side in one process."""
 import os
 import shutil
@@ -12,29 +12,28 @@ import pytest
 from fmpy import read_model_description
 
 from fmu_helpers import LoadedFMU
-from orchestration.build import (
+from rijke_cosim.orchestration.build import (
     BuildError,
     BuildOptions,
     fmu_build_info,
     is_current,
     package_dir,
-    rewrite_imports,
+    check_relocatable,
     source_hash,
 )
 
 
-def test_rewrite_imports_targets_only_shipped_packages():
-    src = "from plant.modes import a\nfrom plantx import b\nif x:\n    from fmi_adapter import c\nfrom . import d\n"
-    out = rewrite_imports(src, "rijke_abc")
-    assert out == (
-        "from rijke_abc.plant.modes import a\nfrom plantx import b\nif x:\n"
-        "    from rijke_abc.fmi_adapter import c\nfrom . import d\n"
-    )
+@pytest.mark.parametrize("source", [
+    "from rijke_cosim.plant.modes import a\n", "import rijke_cosim\n", "if x:\n    from plant import c\n",
+    "import fmi_adapter.slave\n", "from orchestration import run\n",
+])
+def test_shipped_code_must_import_the_project_relatively(source):
+    with pytest.raises(BuildError, match="import the project's modules relatively"):
+        check_relocatable(source, "x.py")
 
 
-def test_plain_import_of_a_shipped_package_is_refused():
-    with pytest.raises(BuildError, match="from plant import"):
-        rewrite_imports("import plant\n", "rijke_abc")
+def test_relative_and_third_party_imports_ship_unchanged():
+    check_relocatable("from ..plant.modes import a\nfrom . import d\nimport numpy\nfrom plantx import b\n")
 
 
 def test_fmu_records_its_build_and_is_current(plant_fmu):
@@ -51,12 +50,14 @@ def test_fmu_records_its_build_and_is_current(plant_fmu):
 def build_from_modified_copy(tmp_path: Path) -> Path:
     """Build RijkePlant from a copy of the sources whose damping law differs (0.08 j^2)."""
     src = tmp_path / "src"
-    for package in ("plant", "fmi_adapter", "orchestration"):
-        shutil.copytree(package_dir(package), src / package, ignore=shutil.ignore_patterns("__pycache__"))
-    params = src / "plant" / "parameters.py"
+    (src / "rijke_cosim").mkdir(parents=True)
+    shutil.copy(package_dir("plant").parent / "__init__.py", src / "rijke_cosim" / "__init__.py")
+    for package in ("plant", "controller", "fmi_adapter", "orchestration"):
+        shutil.copytree(package_dir(package), src / "rijke_cosim" / package, ignore=shutil.ignore_patterns("__pycache__"))
+    params = src / "rijke_cosim" / "plant" / "parameters.py"
     params.write_text(params.read_text().replace("0.04 * j**2 + 0.004", "0.08 * j**2 + 0.004"))
     fmu = tmp_path / "Modified.fmu"
-    code = ("from orchestration.build import build_fmu, BuildOptions;"
+    code = ("from rijke_cosim.orchestration.build import build_fmu, BuildOptions;"
             f"build_fmu('RijkePlant', BuildOptions(), dest={str(fmu)!r})")
     env = {**os.environ, "PYTHONPATH": str(src)}
     subprocess.run([sys.executable, "-c", code], check=True, env=env, cwd=tmp_path)

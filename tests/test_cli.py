@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from orchestration.cli import main
+from rijke_cosim.orchestration.cli import main
 
 
 def cli(capsys, *args):
@@ -122,7 +122,7 @@ def test_list_names_every_shipped_scenario(capsys):
 
 
 def test_console_script_error_has_no_traceback(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "orchestration.cli", "run", "nope"], capture_output=True, text=True)
+    proc = subprocess.run([str(Path(sys.executable).with_name("rijke-cosim")), "run", "nope"], capture_output=True, text=True)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert proc.stderr.strip() == "rijke-cosim: error: unknown scenario 'nope'; shipped: case1, case2, case3, case4, " \
                                   "open_loop (or give the path of a .toml file)"

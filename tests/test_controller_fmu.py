@@ -6,9 +6,9 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
-from controller import LearningController, modal_estimator, nominal_model
+from rijke_cosim.controller import LearningController, modal_estimator, nominal_model
 from fmu_helpers import LoadedFMU
-from plant import duct_parameters
+from rijke_cosim.plant import duct_parameters
 
 ERROR = r"status 3 \(error\)"
 S = 4
@@ -70,8 +70,8 @@ def test_fmu_gives_the_library_commands(controller_fmu, mass_scale):
 def test_two_fmus_close_the_loop_in_one_process(plant_fmu, controller_fmu):
     """Plant and controller FMUs loaded together, stepped plant -> controller -> plant,
     reproduce the library closed loop."""
-    from orchestration.monolithic import closed_loop
-    from plant import DuctSimulation, default_initial_eta
+    from rijke_cosim.orchestration.monolithic import closed_loop
+    from rijke_cosim.plant import DuctSimulation, default_initial_eta
 
     plant, ctl = LoadedFMU(plant_fmu), LoadedFMU(controller_fmu)
     plant.initialize({"heat_release": "expanded"})

@@ -6,9 +6,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from orchestration.results import write_results
-from orchestration.run import run
-from orchestration.scenario import Event, load_scenario
+from rijke_cosim.orchestration.results import write_results
+from rijke_cosim.orchestration.run import run
+from rijke_cosim.orchestration.scenario import Event, load_scenario
 
 
 @pytest.fixture(scope="module")

@@ -11,11 +11,11 @@ from fmpy.ssp.simulation import simulate_ssp
 from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssd
 from lxml import etree
 
-from orchestration.components import FMUComponent
-from orchestration.master import Master, connect_by_name
-from orchestration.run import run
-from orchestration.scenario import load_scenario
-from orchestration.ssp import export_ssp
+from rijke_cosim.orchestration.components import FMUComponent
+from rijke_cosim.orchestration.master import Master, connect_by_name
+from rijke_cosim.orchestration.run import run
+from rijke_cosim.orchestration.scenario import load_scenario
+from rijke_cosim.orchestration.ssp import export_ssp
 
 libcosim = pytest.importorskip("libcosimpy.CosimExecution")
 from libcosimpy.CosimLogging import CosimLogLevel, log_output_level  # noqa: E402
@@ -201,7 +201,7 @@ def test_two_hundred_load_cycles_leak_no_memory(build, model):
 
 
 def test_plants_of_two_sizes_run_side_by_side(build):
-    from plant import DuctSimulation, default_initial_eta, duct_parameters
+    from rijke_cosim.plant import DuctSimulation, default_initial_eta, duct_parameters
 
     small = FMUComponent("small", build("RijkePlant", 2))
     large = FMUComponent("large", build("RijkePlant", 3))

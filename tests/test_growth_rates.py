@@ -8,7 +8,7 @@ when the rightmost root dominates.
 import numpy as np
 import pytest
 
-from plant import DuctSimulation, default_initial_eta, duct_parameters
+from rijke_cosim.plant import DuctSimulation, default_initial_eta, duct_parameters
 
 N, X_F, K_SPEC, TAU_SPEC, GAMMA = 2, 0.7, 5.2995, 0.11467, 1.4
 

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from plant import DelayHistory, DuctSimulation, duct_parameters, modal_matrices
+from rijke_cosim.plant import DelayHistory, DuctSimulation, duct_parameters, modal_matrices
 
 ETA0, ETA_DOT0 = np.array([0.2, 0.16]), np.array([0.1, -0.2])
 STEPS = [0.02, 0.01, 0.005, 0.0025]

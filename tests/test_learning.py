@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from controller import (
+from rijke_cosim.controller import (
     LearningController,
     LearningSettings,
     LearningState,
@@ -15,9 +15,9 @@ from controller import (
     stability_condition,
     target_error,
 )
-from orchestration.metrics import settling_time
-from orchestration.monolithic import closed_loop
-from plant import DuctSimulation, default_initial_eta, duct_parameters, modal_acceleration, plant_model
+from rijke_cosim.orchestration.metrics import settling_time
+from rijke_cosim.orchestration.monolithic import closed_loop
+from rijke_cosim.plant import DuctSimulation, default_initial_eta, duct_parameters, modal_acceleration, plant_model
 
 SETTINGS = LearningSettings()
 

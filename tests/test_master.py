@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from pythonfmu.builder import FmuBuilder
 
-from orchestration.components import ComponentError, FMUComponent
-from orchestration.master import Master, MasterError, connect, connect_by_name
+from rijke_cosim.orchestration.components import ComponentError, FMUComponent
+from rijke_cosim.orchestration.master import Master, MasterError, connect, connect_by_name
 
 HERE = Path(__file__).parent / "third_party"
 

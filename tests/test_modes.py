@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from plant import acoustic_energy, duct_parameters, modal_matrices, pressure_shapes, velocity_shapes
+from rijke_cosim.plant import acoustic_energy, duct_parameters, modal_matrices, pressure_shapes, velocity_shapes
 
 SPEC_K = 5.2995  # spec §6
 SPEC_TAU = 0.11467

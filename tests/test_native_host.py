@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 from fmpy import extract
 
-from orchestration.components import FMUComponent
-from plant import DuctSimulation, default_initial_eta, duct_parameters
-from orchestration.master import Master
-from orchestration.run import component_values, fmu_paths, run, scenario_connections
-from orchestration.scenario import load_scenario
+from rijke_cosim.orchestration.components import FMUComponent
+from rijke_cosim.plant import DuctSimulation, default_initial_eta, duct_parameters
+from rijke_cosim.orchestration.master import Master
+from rijke_cosim.orchestration.run import component_values, fmu_paths, run, scenario_connections
+from rijke_cosim.orchestration.scenario import load_scenario
 
 HERE = Path(__file__).parent / "native_host"
 EMPTY_ENVIRONMENT = {"PATH": "/usr/bin:/bin"}

@@ -10,7 +10,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
 from fmu_helpers import LoadedFMU
-from plant import DuctSimulation, default_initial_eta, duct_parameters
+from rijke_cosim.plant import DuctSimulation, default_initial_eta, duct_parameters
 
 ERROR = "status 3 (error)"
 
@@ -140,7 +140,7 @@ def test_bad_parameter_gives_fmi2error_with_message(plant_fmu, name, value, need
 
 
 def test_fewer_sensors_than_modes_is_refused_at_build():
-    from orchestration.build import BuildOptions
+    from rijke_cosim.orchestration.build import BuildOptions
 
     with pytest.raises(ValueError, match="sensors"):
         BuildOptions(modes=3, actuators=3, sensors=2).validate()

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from plant import DuctSimulation, default_initial_eta, duct_parameters, sensor_noise
+from rijke_cosim.plant import DuctSimulation, default_initial_eta, duct_parameters, sensor_noise
 
 
 def test_noise_is_a_pure_function_of_seed_and_sample():

@@ -1,6 +1,6 @@
 """The largest-converging-step study."""
-from orchestration.scenario import load_scenario
-from orchestration.studies import largest_converging_step
+from rijke_cosim.orchestration.scenario import load_scenario
+from rijke_cosim.orchestration.studies import largest_converging_step
 
 
 def test_bisection_brackets_the_step_limit():

@@ -9,10 +9,10 @@ from pathlib import Path
 
 import pytest
 
-from orchestration.results import summarize
-from orchestration.run import run
-from orchestration.scenario import load_scenario
-from orchestration.sweep import apply, load_study, parse_study, read_table, run_study
+from rijke_cosim.orchestration.results import summarize
+from rijke_cosim.orchestration.run import run
+from rijke_cosim.orchestration.scenario import load_scenario
+from rijke_cosim.orchestration.sweep import apply, load_study, parse_study, read_table, run_study
 
 SMALL = {
     "name": "small",
