@@ -40,6 +40,8 @@ from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, 
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 from pythonfmu.variables import Boolean
 
+from .names import element_name, expand
+
 OK, DISCARD, ERROR = int(Fmi2Status.ok), int(Fmi2Status.discard), int(Fmi2Status.error)
 
 _KINDS = {"real": Real, "integer": Integer, "boolean": Boolean, "string": String}
@@ -138,11 +140,6 @@ class _DeferredInterrupt:
 
 
 DEFERRED_INTERRUPT = _DeferredInterrupt()
-
-
-def _element_order(name: str) -> int:
-    """Index of an array element name ``x[i]`` (0 for a scalar)."""
-    return int(name[name.index("[") + 1:-1]) if name.endswith("]") else 0
 
 
 def _guarded(call: str, on_failure: Callable[..., Any] = lambda self, *args: None):
@@ -264,7 +261,7 @@ class GuardedSlave(Fmi2Slave):
         names, vrs = [], []
         writable = causality not in ("output", "calculatedParameter")
         for i in range(size):
-            var_name = f"{name}[{i + 1}]"
+            var_name = element_name(name, i + 1)
 
             def getter(i=i):
                 return float(getattr(self, attribute)[i])
@@ -294,13 +291,13 @@ class GuardedSlave(Fmi2Slave):
         build configuration; arrays by element name ``x[i]`` or whole)."""
         by_name = self._by_name
         for name, value in read_build_config(self.resources).get("defaults", {}).items():
-            names = [name] if name in by_name else [n for n in by_name if n.startswith(name + "[")]
+            names = expand(name, by_name)
             if not names:
                 raise SlaveError(f"build default {name!r} is not a variable of this FMU")
             values = value if isinstance(value, list) else [value] * len(names)
             if len(values) != len(names):
                 raise SlaveError(f"build default {name!r} needs {len(names)} values, got {len(values)}")
-            for n, v in zip(sorted(names, key=_element_order), values):
+            for n, v in zip(names, values):
                 if by_name[n].setter is None or by_name[n].causality != Fmi2Causality.parameter:
                     raise SlaveError(f"build default {n!r} is not a parameter")
                 by_name[n].setter(v)
@@ -412,7 +409,7 @@ class GuardedSlave(Fmi2Slave):
             array = getattr(self, attribute)
             if not np.isfinite(array).all():
                 i = int(np.argmin(np.isfinite(array)))
-                raise SlaveError(f"{causality} {name}[{i + 1}] = {float(array[i])!r} {suffix()}")
+                raise SlaveError(f"{causality} {element_name(name, i + 1)} = {float(array[i])!r} {suffix()}")
         for name in scalars:
             value = float(getattr(self, name))
             if not math.isfinite(value):

@@ -267,7 +267,7 @@ def main(argv: list[str] | None = None) -> int:
         from ..fmi_adapter.binary import BinaryBuildError
 
         from .build import BuildError
-        from .run import RunError
+        from .system import RunError
 
         if isinstance(exc, RunError):
             print(f"rijke-cosim: error: {exc}", file=sys.stderr)

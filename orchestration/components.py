@@ -13,6 +13,7 @@ import shutil
 import numpy as np
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
@@ -28,6 +29,8 @@ from fmpy.fmi2 import (
     fmi2ValueReference,
 )
 from fmpy import calloc, free
+
+from ..fmi_adapter.names import expand
 
 log = logging.getLogger("rijke_cosim.fmu")
 
@@ -63,10 +66,84 @@ class Variable:
 
     name: str
     value_reference: int
-    type: str  # Real | Integer | Boolean | String
+    type: str  # Real | Integer | Boolean | String | Enumeration
     causality: str
     variability: str
     start: object
+
+
+class ModelVariables:
+    """The variables of one component's FMU, by name, from its model description (read
+    once; no FMU is instantiated).
+
+    Attributes:
+        name: the component (instance) name, for messages.
+        path: the .fmu file.
+        model_description: fmpy's ModelDescription.
+        variables: name -> :class:`Variable`, in model-description order.
+        feedthrough: output -> the inputs it depends on directly (None: unknown, i.e. all).
+        real_outputs: the Real outputs' names, in model-description order.
+    """
+
+    def __init__(self, name: str, path: Path):
+        self.name = name
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise ComponentError(f"{name}: FMU file {self.path} does not exist")
+        try:
+            md = read_model_description(str(self.path))
+        except Exception as exc:  # fmpy raises plain exceptions for unreadable FMUs
+            raise ComponentError(f"{name}: cannot read {self.path}: {exc}") from exc
+        if md.fmiVersion != "2.0" or md.coSimulation is None:
+            raise ComponentError(f"{name}: {self.path} is not an FMI 2.0 co-simulation FMU")
+        self.model_description = md
+        self.variables = {
+            v.name: Variable(v.name, v.valueReference, v.type, v.causality, v.variability, v.start)
+            for v in md.modelVariables
+        }
+        self.feedthrough = {
+            unknown.variable.name: None if unknown.dependencies is None
+            else {d.name for d in unknown.dependencies if d.causality == "input"}
+            for unknown in md.outputs
+        }
+        self.real_outputs = [v.name for v in self.variables.values() if v.causality == "output" and v.type == "Real"]
+
+    def names(self, causality: str) -> list[str]:
+        return [v.name for v in self.variables.values() if v.causality == causality]
+
+    def variable(self, name: str) -> Variable:
+        try:
+            return self.variables[name]
+        except KeyError:
+            raise ComponentError(f"{self.name} has no variable {name!r}") from None
+
+    def has(self, name: str) -> bool:
+        """True if ``name`` is a variable or an array of them."""
+        return bool(expand(name, self.variables))
+
+    def expand(self, name: str) -> list[str]:
+        """``name`` itself, or all elements ``name[1]``, ``name[2]``, ... of an array."""
+        names = expand(name, self.variables)
+        if not names:
+            raise ComponentError(f"{self.name} has no variable {name!r}")
+        return names
+
+    def scalar_values(self, values: dict[str, Any], label: str) -> dict[str, Any]:
+        """{'x_sensor': [..]} -> {'x_sensor[1]': .., ...}; a scalar for an array is broadcast.
+        ``label`` says where the values come from, in messages."""
+        out = {}
+        for name, value in values.items():
+            if not self.has(name):
+                raise ComponentError(f"{label}: {self.name} has no variable {name!r}")
+            names = self.expand(name)
+            if isinstance(value, (list, tuple)):
+                if len(value) != len(names):
+                    raise ComponentError(f"{label}: {self.name}.{name} has {len(names)} elements, "
+                                         f"got {len(value)} values")
+                out.update(zip(names, value))
+            else:
+                out.update({n: value for n in names})
+        return out
 
 
 class Channel:
@@ -116,23 +193,12 @@ class FMUComponent:
         path: the .fmu file.
     """
 
-    def __init__(self, name: str, path: Path):
+    def __init__(self, name: str, path: Path, model: ModelVariables | None = None):
         self.name = name
         self.path = Path(path)
-        if not self.path.is_file():
-            raise ComponentError(f"{name}: FMU file {self.path} does not exist")
-        try:
-            md = read_model_description(str(self.path))
-        except Exception as exc:  # fmpy raises plain exceptions for unreadable FMUs
-            raise ComponentError(f"{name}: cannot read {self.path}: {exc}") from exc
-        if md.fmiVersion != "2.0" or md.coSimulation is None:
-            raise ComponentError(f"{name}: {self.path} is not an FMI 2.0 co-simulation FMU")
-        self.model_description = md
-        self.variables = {
-            v.name: Variable(v.name, v.valueReference, v.type, v.causality, v.variability, v.start)
-            for v in md.modelVariables
-        }
-        self.feedthrough = self._feedthrough(md)
+        self.model = model or ModelVariables(name, self.path)
+        md = self.model_description = self.model.model_description
+        self.variables, self.feedthrough = self.model.variables, self.model.feedthrough
         self.messages: list[tuple[int, str]] = []
         self._callbacks = self._make_callbacks()
         try:
@@ -145,23 +211,12 @@ class FMUComponent:
             raise ComponentError(f"{name}: cannot instantiate {self.path.name}: {self.last_error() or exc}") from exc
         # the raw function (argument types set by fmpy) for the hot loop; see Channel
         self._raw_do_step = getattr(self.fmu.dll, "fmi2DoStep")
-        self.real_outputs = [v.name for v in self.variables.values() if v.causality == "output" and v.type == "Real"]
+        self.real_outputs = self.model.real_outputs
         self._outputs = Channel(self, self.real_outputs)
         # counts the calls that may change an output (see _call); output_values() reads
         # again after one
         self.changes = 0
         self._outputs_read_at = -1
-
-    @staticmethod
-    def _feedthrough(md) -> dict[str, set[str] | None]:
-        """Per output, the inputs it depends on directly (None: unknown, i.e. all)."""
-        result = {}
-        for unknown in md.outputs:
-            deps = unknown.dependencies
-            result[unknown.variable.name] = None if deps is None else {
-                d.name for d in deps if d.causality == "input"
-            }
-        return result
 
     def _make_callbacks(self) -> fmi2CallbackFunctions:
         callbacks = fmi2CallbackFunctions()
@@ -225,22 +280,13 @@ class FMUComponent:
     # --- variables ---------------------------------------------------------------------
 
     def names(self, causality: str) -> list[str]:
-        return [v.name for v in self.variables.values() if v.causality == causality]
+        return self.model.names(causality)
 
     def variable(self, name: str) -> Variable:
-        try:
-            return self.variables[name]
-        except KeyError:
-            raise ComponentError(f"{self.name} has no variable {name!r}") from None
+        return self.model.variable(name)
 
     def expand(self, name: str) -> list[str]:
-        """``name`` itself, or all elements ``name[1]``, ``name[2]``, ... of an array."""
-        if name in self.variables:
-            return [name]
-        elements = [v for v in self.variables if v.startswith(name + "[") and v.endswith("]")]
-        if not elements:
-            raise ComponentError(f"{self.name} has no variable {name!r}")
-        return sorted(elements, key=lambda v: int(v[len(name) + 1:-1]) if v[len(name) + 1:-1].isdigit() else v)
+        return self.model.expand(name)
 
     def set_value(self, name: str, value) -> None:
         var = self.variable(name)

@@ -1,15 +1,9 @@
-"""The co-simulation master: FMI components, connections, algorithms and time. No physics.
+"""The co-simulation master: FMI components, connections and time. No physics.
 
-Algorithms, at each communication point t_n = t_0 + n h:
-
-- ``gauss-seidel``: components step one after another in ``order``; each first takes
-  its inputs from the newest outputs of its sources. With a controller whose commands
-  depend directly on its inputs stepped before the plant, the command of t_n uses the
-  measurement of t_n. The default order is derived from the FMUs' ModelStructure: a
-  component whose connected output depends directly on its inputs steps before the
-  component that consumes it.
-- ``jacobi``: every component takes its inputs from the outputs at t_n, then all step
-  from t_n: a one-step delay on every connection with direct feedthrough.
+How the components step is the algorithm's (orchestration/algorithms.py: Gauss-Seidel,
+Jacobi); the master keeps the stepping order and does the exchanges. The default order
+is derived from the FMUs' ModelStructure: a component whose connected output depends
+directly on its inputs steps before the component that consumes it.
 
 Connections copy Real outputs to Real inputs (arrays element by element).
 """
@@ -20,9 +14,8 @@ from graphlib import CycleError, TopologicalSorter
 
 import numpy as np
 
+from .algorithms import ALGORITHMS, Algorithm
 from .components import ComponentError, FMUComponent
-
-ALGORITHMS = ("gauss-seidel", "jacobi")
 
 
 class MasterError(ValueError):
@@ -75,13 +68,36 @@ def connect_by_name(a: str, b: str, components: dict[str, FMUComponent]) -> list
     return result
 
 
+def stepping_order(components: dict, connections: list[Connection]) -> list[str]:
+    """A component whose connected output depends directly on its inputs steps before
+    the components it feeds; an algebraic loop is an error. ``components``: name ->
+    anything with a ``feedthrough`` map (FMUComponent, ModelVariables)."""
+    graph = TopologicalSorter({name: set() for name in components})
+    for c in connections:
+        deps = components[c.source].feedthrough.get(c.output)
+        if deps is None or deps:  # unknown or non-empty: direct feedthrough
+            graph.add(c.target, c.source)
+    try:
+        return list(graph.static_order())
+    except CycleError as exc:
+        raise MasterError(f"algebraic loop through components {exc.args[1]}; give an explicit order") from None
+
+
+def initialization_order(components: dict, order: list[str]) -> list[str]:
+    """Components whose outputs need no inputs leave initialisation first, the others
+    follow in stepping order."""
+    def feeds_through(name: str) -> bool:
+        return not all(deps == set() for deps in components[name].feedthrough.values())
+    return sorted(order, key=feeds_through)
+
+
 class Master:
     """Co-simulates ``components`` joined by ``connections``.
 
     Args:
         components: name -> instantiated component.
         connections: scalar connections (see :func:`connect`, :func:`connect_by_name`).
-        algorithm: "gauss-seidel" or "jacobi".
+        algorithm: a name of :data:`ALGORITHMS` ("gauss-seidel", "jacobi") or an algorithm object.
         order: the Gauss-Seidel stepping order (default: derived, see module docstring).
         initial_exchange: set connected inputs from the initial outputs before the first
             step (default). False leaves them at their start values until the first
@@ -89,15 +105,19 @@ class Master:
     """
 
     def __init__(self, components: dict[str, FMUComponent], connections: list[Connection],
-                 algorithm: str = "gauss-seidel", order: list[str] | None = None, initial_exchange: bool = True):
-        if algorithm not in ALGORITHMS:
-            raise MasterError(f"algorithm must be one of {', '.join(ALGORITHMS)}; got {algorithm!r}")
+                 algorithm: str | Algorithm = "gauss-seidel", order: list[str] | None = None,
+                 initial_exchange: bool = True):
+        if isinstance(algorithm, str):
+            if algorithm not in ALGORITHMS:
+                raise MasterError(f"algorithm must be one of {', '.join(ALGORITHMS)}; got {algorithm!r}")
+            algorithm = ALGORITHMS[algorithm]()
         self.components = components
         self.connections = list(connections)
         self.algorithm = algorithm
         self.initial_exchange = initial_exchange
         self._check_connections()
         self.order = self._check_order(order) if order is not None else self.derived_order()
+        self.stepping = [components[name] for name in self.order]
         # connections grouped per (source, target) pair: the source's outputs come from
         # its output_values() (one getReal per change, shared with the recorder), the
         # target's inputs go in one setReal through a preallocated channel
@@ -135,28 +155,18 @@ class Master:
         return list(order)
 
     def derived_order(self) -> list[str]:
-        """A component whose connected output depends directly on its inputs steps
-        before the components it feeds; an algebraic loop is an error."""
-        graph = TopologicalSorter({name: set() for name in self.components})
-        for c in self.connections:
-            deps = self.components[c.source].feedthrough.get(c.output)
-            if deps is None or deps:  # unknown or non-empty: direct feedthrough
-                graph.add(c.target, c.source)
-        try:
-            return list(graph.static_order())
-        except CycleError as exc:
-            raise MasterError(f"algebraic loop through components {exc.args[1]}; give an explicit order") from None
+        return stepping_order(self.components, self.connections)
 
     def connected_inputs(self) -> set[tuple[str, str]]:
         return {(c.target, c.input) for c in self.connections}
 
-    def _transfer_into(self, target: str) -> None:
+    def transfer_into(self, target: str) -> None:
         """Set the connected inputs of ``target`` from its sources' current outputs."""
         for source, indices, destination in self._links_into[target]:
             np.take(source.output_values(), indices, out=destination.array)
             destination.write(destination.values)
 
-    def _transfer(self) -> None:
+    def transfer(self) -> None:
         """Every connected input from the current outputs: all read before any is set,
         so no output read reflects an input set in the same exchange."""
         for source, indices, destination in self._links:
@@ -177,27 +187,16 @@ class Master:
             comp.enter_initialization()
             for var, value in values.get(name, {}).items():
                 comp.set_value(var, value)
-        for name in sorted(self.order, key=lambda n: not self._no_feedthrough(n)):
+        for name in initialization_order(self.components, self.order):
             if self.initial_exchange:
-                self._transfer_into(name)
+                self.transfer_into(name)
             self.components[name].exit_initialization()
         if self.initial_exchange:
-            self._transfer()
-
-    def _no_feedthrough(self, name: str) -> bool:
-        return all(deps == set() for deps in self.components[name].feedthrough.values())
+            self.transfer()
 
     def step(self, t: float, h: float) -> None:
-        """One communication step from t to t + h."""
-        if self.algorithm == "jacobi":
-            # every input already holds the outputs of t (exchanged after the last step)
-            for name in self.order:
-                self.components[name].do_step(t, h)
-            self._transfer()
-        else:
-            for name in self.order:
-                self._transfer_into(name)
-                self.components[name].do_step(t, h)
+        """One communication step from t to t + h, as the algorithm does it."""
+        self.algorithm.step(self, t, h)
 
     def get_state(self) -> dict[str, object]:
         """Every component's FMU state (for a rollback with :meth:`set_state`)."""

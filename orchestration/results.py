@@ -16,6 +16,7 @@ from typing import Any, Callable
 import numpy as np
 from fmpy.util import write_csv
 
+from ..fmi_adapter.names import expand
 from .metrics import settling_time
 
 COMPLETE, FAILED, DIVERGED, INTERRUPTED = "complete", "failed", "diverged", "interrupted"
@@ -52,9 +53,8 @@ class RunResult:
         return self.status == COMPLETE
 
     def columns(self, prefix: str) -> list[str]:
-        """Fields whose name starts with ``prefix`` + '[' (an array), in index order."""
-        names = [n for n in self.rows.dtype.names if n.startswith(prefix + "[")]
-        return sorted(names, key=lambda n: int(n[len(prefix) + 1:-1]))
+        """The fields ``prefix[1]``, ``prefix[2]``, ... (an array), in index order."""
+        return [n for n in expand(prefix, self.rows.dtype.names) if n != prefix]
 
     def matrix(self, prefix: str) -> np.ndarray:
         """The array variable ``prefix`` as shape (rows, elements)."""

@@ -16,7 +16,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from .master import ALGORITHMS
+from .algorithms import ALGORITHMS
 
 BUILD_KEYS = ("modes", "actuators", "sensors")
 BUILTIN_MODELS = ("RijkePlant", "LearningController")

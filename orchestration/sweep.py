@@ -183,7 +183,7 @@ def _finished(table: Path) -> set[str]:
 
 def _prepare(study: Study, fmu_dir: Path) -> Scenario:
     """The base scenario with the study's fixed values; FMUs built for every size used."""
-    from .run import fmu_paths
+    from .system import fmu_paths
 
     base = load_scenario(study.scenario)
     if len(base.run_specs()) > 1:

@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 from fmpy import extract
 
-from rijke_cosim.orchestration.components import FMUComponent
 from rijke_cosim.plant import DuctSimulation, default_initial_eta, duct_parameters
-from rijke_cosim.orchestration.master import Master
-from rijke_cosim.orchestration.run import component_values, fmu_paths, run, scenario_connections
+from rijke_cosim.orchestration.master import initialization_order, stepping_order
+from rijke_cosim.orchestration.run import run
+from rijke_cosim.orchestration.system import resolve
 from rijke_cosim.orchestration.scenario import load_scenario
 
 HERE = Path(__file__).parent / "native_host"
@@ -41,34 +41,28 @@ def host_script(scenario, fmu_dir: Path, unzip_root: Path, steps: int) -> tuple[
     """The C host's script for one run of ``scenario``: the values, connections and
     stepping order the project's master uses, by value reference. Returns the script and
     the recorded columns."""
-    paths = fmu_paths(scenario, fmu_dir)
-    components = {name: FMUComponent(name, path) for name, path in paths.items()}
-    try:
-        master = Master(components, scenario_connections(scenario, components), "gauss-seidel")
-        values = component_values(scenario, components)
-        init_order = sorted(master.order, key=lambda n: not master._no_feedthrough(n))
-        lines, columns = [], []
-        for name in init_order:
-            md = components[name].model_description
-            folder = extract(str(paths[name]), str(unzip_root / name))
-            lines.append(f"fmu {name} {folder} {md.coSimulation.modelIdentifier} {md.guid}")
-        for name, vals in values.items():
-            for var, value in vals.items():
-                v = components[name].variable(var)
-                kind = "string" if v.type == "String" else "real"
-                lines.append(f"{kind} {name} {v.value_reference} {float(value) if kind == 'real' else value}")
-        for c in master.connections:
-            lines.append(f"connect {c.source} {components[c.source].variable(c.output).value_reference} "
-                         f"{c.target} {components[c.target].variable(c.input).value_reference}")
-        lines.append("step " + " ".join(master.order))
-        for name, comp in components.items():
-            for var in comp.real_outputs:
-                lines.append(f"output {name} {comp.variable(var).value_reference}")
-                columns.append(f"{name}.{var}")
-        lines.append(f"run {steps} {scenario.experiment.step!r}")
-    finally:
-        for comp in components.values():
-            comp.free()
+    system = resolve(scenario, fmu_dir=fmu_dir)
+    models = system.models
+    step_order = stepping_order(models, system.connections)
+    lines, columns = [], []
+    for name in initialization_order(models, step_order):
+        md = models[name].model_description
+        folder = extract(str(system.fmus[name]), str(unzip_root / name))
+        lines.append(f"fmu {name} {folder} {md.coSimulation.modelIdentifier} {md.guid}")
+    for name, vals in system.values.items():
+        for var, value in vals.items():
+            v = models[name].variable(var)
+            kind = "string" if v.type == "String" else "real"
+            lines.append(f"{kind} {name} {v.value_reference} {float(value) if kind == 'real' else value}")
+    for c in system.connections:
+        lines.append(f"connect {c.source} {models[c.source].variable(c.output).value_reference} "
+                     f"{c.target} {models[c.target].variable(c.input).value_reference}")
+    lines.append("step " + " ".join(step_order))
+    for name, model in models.items():
+        for var in model.real_outputs:
+            lines.append(f"output {name} {model.variable(var).value_reference}")
+            columns.append(f"{name}.{var}")
+    lines.append(f"run {steps} {scenario.experiment.step!r}")
     return "\n".join(lines) + "\n", columns
 
 

@@ -1,0 +1,33 @@
+"""Manipulators of a co-simulation (see orchestration/engine.py): they change inputs.
+
+:class:`EventSchedule` carries out a scenario's timed events: before the communication
+step at which an event acts it sets the variable, and at its ``until`` it puts back the
+value the variable had before the event.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+from .components import FMUComponent
+from .system import Action
+
+
+class EventSchedule:
+    def __init__(self, actions: list[Action], components: dict[str, FMUComponent]):
+        self.components = components
+        self._at: dict[int, list[Action]] = {}
+        for action in actions:  # an action before the start acts before the first step
+            self._at.setdefault(max(action.step, 0), []).append(action)
+        self._before: dict[tuple[str, str], Any] = {}
+
+    def steps(self) -> list[int]:
+        return sorted(self._at)
+
+    def act(self, n: int) -> None:
+        for a in self._at[n]:
+            component = self.components[a.component]
+            if a.restore:
+                component.set_value(a.variable, self._before[(a.component, a.variable)])
+            else:
+                self._before.setdefault((a.component, a.variable), component.get_value(a.variable))
+                component.set_value(a.variable, a.value)

@@ -1,0 +1,115 @@
+"""Observers of a co-simulation (see orchestration/engine.py): they watch, never change.
+
+- :class:`Recorder`: every output to record, at every ``interval``-th communication
+  point, into a preallocated float matrix (one FMI read per component and type);
+- :class:`DivergenceGuard`: ends the run when the norm of a recorded array exceeds a bound;
+- :class:`Progress`: a tqdm bar on stderr for runs longer than a second.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from tqdm import tqdm
+
+from .components import FMUComponent
+from .engine import StopRun
+from .results import DIVERGED
+
+RECORDED_TYPES = {"Real": np.float64, "Integer": np.int32, "Boolean": np.bool_}
+
+
+class Recorder:
+    """Records ``recorded`` ((column, component, variable) triples) at the start and
+    every ``interval`` steps, up to ``capacity`` rows.
+
+    Real outputs come from each component's output_values(), which the master's
+    connections share, so a step reads each component's outputs once; each read fills
+    a contiguous slice of a row (columns in read order)."""
+
+    def __init__(self, components: dict[str, FMUComponent], recorded: list[tuple[str, str, str]], capacity: int,
+                 interval: int = 1):
+        self.interval = interval
+        self.recorded = recorded
+        self.columns: dict[str, int] = {}
+        self._readers = []
+        for comp in components.values():
+            for kind in RECORDED_TYPES:
+                mine = [(q, v) for q, c, v in recorded if c == comp.name and comp.variables[v].type == kind]
+                if mine:
+                    start = len(self.columns)
+                    self._readers.append((self._reader(comp, kind, [v for _, v in mine]), start, start + len(mine)))
+                    self.columns.update((q, start + i) for i, (q, _) in enumerate(mine))
+        self._types = {q: RECORDED_TYPES[components[c].variables[v].type] for q, c, v in recorded}
+        self.times = np.zeros(capacity)
+        self.data = np.zeros((capacity, len(recorded)))
+        self.n_rows = 0
+
+    @staticmethod
+    def _reader(comp: FMUComponent, kind: str, names: list[str]):
+        if names == comp.real_outputs:
+            return comp.output_values
+        if kind == "Real" and set(names) <= set(comp.real_outputs):
+            indices = comp.output_indices(names)
+            return lambda: comp.output_values()[indices]
+        return comp.channel(names, kind).read
+
+    def start(self, t: float) -> None:
+        self.observe(0, t)
+
+    def observe(self, steps: int, t: float) -> None:
+        self.times[self.n_rows] = t
+        row = self.data[self.n_rows]
+        for read, start, stop in self._readers:
+            row[start:stop] = read()
+        self.n_rows += 1
+
+    @property
+    def last_time(self) -> float:
+        return float(self.times[max(self.n_rows - 1, 0)])
+
+    def rows(self) -> np.ndarray:
+        """The recorded rows as a structured array: "time" and one field per column."""
+        rows = np.zeros(self.n_rows, dtype=[("time", np.float64)] + [(q, self._types[q]) for q, _, _ in self.recorded])
+        rows["time"] = self.times[:self.n_rows]
+        for q, i in self.columns.items():
+            rows[q] = self.data[:self.n_rows, i]
+        return rows
+
+
+class DivergenceGuard:
+    """Ends the run (status ``diverged``) when the Euclidean norm of the recorded columns
+    ``columns`` (e.g. the plant's eta) exceeds ``bound`` or is not a number."""
+
+    def __init__(self, recorder: Recorder, columns: list[str], bound: float, label: str):
+        self.recorder, self.bound, self.label = recorder, bound, label
+        self.interval = recorder.interval
+        self._indices = np.array([recorder.columns[c] for c in columns], dtype=int)
+
+    def start(self, t: float) -> None:
+        pass
+
+    def observe(self, steps: int, t: float) -> None:
+        r = self.recorder
+        values = r.data[r.n_rows - 1, self._indices]
+        norm = math.sqrt(values @ values)  # not np.linalg.norm: a few values, every step
+        if not norm <= self.bound:
+            raise StopRun(DIVERGED, f"diverged: ||{self.label}|| = {norm:.3g} exceeds max_state_norm = "
+                                      f"{self.bound:g} at t = {r.times[r.n_rows - 1]:g}")
+
+
+class Progress:
+    """A progress bar (tqdm) that appears after a second, updated every ``interval`` steps."""
+
+    def __init__(self, n_steps: int, label: str, enabled: bool, interval: int = 100):
+        self.interval = max(1, min(interval, n_steps))
+        self._bar = tqdm(total=n_steps, desc=label, unit="step", disable=not enabled, delay=1.0, leave=False)
+
+    def start(self, t: float) -> None:
+        pass
+
+    def observe(self, steps: int, t: float) -> None:
+        self._bar.update(self.interval)
+
+    def close(self) -> None:
+        self._bar.close()
