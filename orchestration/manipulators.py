@@ -6,14 +6,22 @@ value the variable had before the event.
 """
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Protocol
 
-from .components import FMUComponent
 from .system import Action
 
 
+class Settable(Protocol):
+    """What the schedule needs of a component: an FMUComponent, or the monolithic
+    reference's plant inputs."""
+
+    def get_value(self, name: str) -> Any: ...
+
+    def set_value(self, name: str, value: Any) -> None: ...
+
+
 class EventSchedule:
-    def __init__(self, actions: list[Action], components: dict[str, FMUComponent]):
+    def __init__(self, actions: list[Action], components: dict[str, Settable]):
         self.components = components
         self._at: dict[int, list[Action]] = {}
         for action in actions:  # an action before the start acts before the first step

@@ -1,97 +1,32 @@
-"""The monolithic reference: plant and controller library code in one Python loop, no FMI.
+"""The monolithic reference: the plant and controller library code in one loop, no FMI
+(controller/closed_loop.py), run by the co-simulation's own engine with the same
+observers (recorder, divergence guard, progress) and the same event schedule.
 
-It performs exactly the master's Gauss-Seidel exchange (the command at t_n uses the
-measurement at t_n and is held over [t_n, t_n + h)), so the co-simulation's only
-difference from it is FMI itself; with ``delay_steps = 1`` it performs the Jacobi
-exchange (the plant uses the command of the previous communication point).
+At the same step it reproduces the co-simulation to rounding, so the co-simulation's
+only difference from it is FMI; at a much smaller step it is the reference for the
+coupling error. Its result has the co-simulation's columns and timing: a controller
+output at t_n is the one its FMU shows after the step that ends at t_n.
 """
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
-from typing import Callable
+from typing import Any
 
 import numpy as np
 
-from ..controller.estimation import modal_estimator
-from ..controller.learning import LearningController
-from ..plant.dynamics import DuctSimulation
+from ..controller.closed_loop import ClosedLoop
+from ..controller.learning import CONTROLLER_VALUE_NAMES, learning_controller_from_values
+from ..fmi_adapter.names import element_name, element_names
+from ..plant.dynamics import SIMULATION_VALUE_NAMES, duct_simulation_from_values
+from .engine import Execution, StopRun
+from .manipulators import EventSchedule
+from .observers import DivergenceGuard, Progress, Recorder
+from .results import COMPLETE, INTERRUPTED, RunResult
+from .scenario import RunSpec, Scenario
+from .system import Action, event_step
 
 
-@dataclass
-class ClosedLoopResult:
-    """Samples at every communication point t_0..t_M.
-
-    Attributes (shapes, M + 1 rows):
-        time (M+1,), eta (M+1, N), eta_dot (M+1, N), actuator (M+1, K): the command
-        applied from that time on, command (M+1, K): the command computed at that time
-        (the same as actuator but for the Jacobi delay), k1 (M+1,), k2 (M+1,),
-        d_hat (M+1, N), cost (M+1,)
-    """
-
-    time: np.ndarray
-    eta: np.ndarray
-    eta_dot: np.ndarray
-    actuator: np.ndarray
-    command: np.ndarray
-    k1: np.ndarray
-    k2: np.ndarray
-    d_hat: np.ndarray
-    cost: np.ndarray
-
-    @property
-    def eta_norm(self) -> np.ndarray:
-        return np.linalg.norm(self.eta, axis=1)
-
-
-def closed_loop(
-    plant: DuctSimulation,
-    controller: LearningController,
-    step: float,
-    stop_time: float,
-    disturbance: Callable[[float], np.ndarray] | None = None,
-    feedback: str = "sensors",
-    delay_steps: int = 0,
-) -> ClosedLoopResult:
-    """Run plant and controller from plant.time to stop_time with communication step ``step``.
-
-    ``disturbance(t)`` gives the modal disturbance held over [t, t + step) (default 0).
-    ``feedback`` is "sensors" (least-squares reconstruction from the plant's sensors)
-    or "modal" (eta, eta_dot directly). ``delay_steps`` is 0 (Gauss-Seidel) or 1 (Jacobi).
-    """
-    if delay_steps not in (0, 1):
-        raise ValueError(f"delay_steps must be 0 or 1, got {delay_steps!r}")
-    n_steps = int(round((stop_time - plant.time) / step))
-    p = plant.params
-    estimator = modal_estimator(p.x_sensor, p.n_modes) if feedback == "sensors" else None
-    rows = {k: [] for k in ("time", "eta", "eta_dot", "actuator", "command", "k1", "k2", "d_hat", "cost")}
-    t0 = plant.time
-    held = controller.preview(*_feedback(plant, estimator))  # the command after initialisation
-    for n in range(n_steps + 1):
-        t = t0 + n * step
-        z1, z2 = _feedback(plant, estimator)
-        command = controller.sample(t, z1, z2).copy()
-        applied = command if delay_steps == 0 else held
-        for key, value in (("time", t), ("eta", plant.eta.copy()), ("eta_dot", plant.eta_dot.copy()),
-                           ("actuator", applied), ("command", command), ("k1", controller.learning.k1), ("k2", controller.learning.k2),
-                           ("d_hat", controller.learning.d_hat.copy()), ("cost", controller.last_cost)):
-            rows[key].append(value)
-        if n == n_steps:
-            break
-        d = np.zeros(p.n_modes) if disturbance is None else disturbance(t)
-        plant.step(step, applied, d)
-        held = command
-    return ClosedLoopResult(**{k: np.array(v) for k, v in rows.items()})
-
-
-def _feedback(plant: DuctSimulation, estimator) -> tuple[np.ndarray, np.ndarray]:
-    if estimator is None:
-        return plant.eta.copy(), plant.eta_dot.copy()
-    pressure, velocity = plant.measure()
-    return estimator.estimate(pressure, velocity)
-
-
-def _library_values(scenario, role: str, names: tuple[str, ...], ignore: tuple[str, ...] = ()) -> dict:
+def _library_values(scenario: Scenario, role: str, names: tuple[str, ...], ignore: tuple[str, ...] = ()) -> dict:
     component = scenario.roles[role]
     values = {k: v for k, v in scenario.shared_parameters().items() if k in names}
     for key, value in scenario.components[component].parameters.items():
@@ -103,15 +38,56 @@ def _library_values(scenario, role: str, names: tuple[str, ...], ignore: tuple[s
     return values
 
 
-def run_monolithic(scenario, spec=None):
-    """One run of a plant + controller scenario with the library code, no FMI. The
-    result has the co-simulation's columns and timing (a controller output at t_n is
-    the one its FMU shows after the step that ends at t_n)."""
-    from ..controller.learning import CONTROLLER_VALUE_NAMES, learning_controller_from_values
-    from ..plant.dynamics import SIMULATION_VALUE_NAMES, duct_simulation_from_values
+class _PlantInputs:
+    """The plant's disturbance input, as the event schedule sets FMU inputs."""
 
-    from .results import COMPLETE, DIVERGED, RunResult
+    def __init__(self, loop: ClosedLoop):
+        self.loop = loop
 
+    def get_value(self, name: str) -> np.ndarray:
+        return self.loop.disturbance
+
+    def set_value(self, name: str, value: Any) -> None:
+        self.loop.disturbance = np.broadcast_to(np.asarray(value, dtype=float), self.loop.disturbance.shape).copy()
+
+
+def _disturbance_actions(scenario: Scenario) -> list[Action]:
+    """The scenario's events as actions on the plant's disturbance (the only input the
+    library loop has), at the steps the co-simulation acts on them."""
+    e, plant = scenario.experiment, scenario.roles["plant"]
+    actions = []
+    for ev in scenario.events:
+        if ev.target != f"{plant}.disturbance":
+            raise ValueError(f"monolithic mode supports disturbance events only, not {ev.target}")
+        actions.append(Action(event_step(ev.time, e.start_time, e.step), plant, "disturbance", ev.value))
+        if ev.until is not None:
+            actions.append(Action(event_step(ev.until, e.start_time, e.step), plant, "disturbance", None, True))
+    return sorted(actions, key=lambda a: a.step)
+
+
+def _recorder(loop: ClosedLoop, scenario: Scenario, capacity: int, interval: int) -> Recorder:
+    """The co-simulation's columns of the plant's modes and the controller's outputs."""
+    p, c = scenario.roles["plant"], scenario.roles["controller"]
+    n, k = loop.plant.params.n_modes, loop.plant.params.n_actuators
+    modes = [v for j in range(1, n + 1) for v in (element_name("eta", j), element_name("eta_dot", j))]
+    names = ([f"{p}.{v}" for v in modes]
+             + [f"{c}.{v}" for v in element_names("actuator", k) + ["k1", "k2"] + element_names("d_hat", n)
+                + ["cost", "stability_condition_met"]])
+    columns = [(name, np.bool_ if name.endswith("_met") else np.float64) for name in names]
+    ctl = loop.controller
+    stability = float(ctl.stability_condition_met)
+
+    def read() -> list[float]:
+        learning = ctl.learning
+        modal = np.column_stack((loop.plant.eta, loop.plant.eta_dot)).ravel().tolist()  # eta[j], eta_dot[j], ...
+        return [*modal, *loop.command.tolist(), learning.k1,
+                learning.k2, *learning.d_hat.tolist(), ctl.last_cost, stability]
+
+    return Recorder(columns, [(read, 0, len(columns))], capacity, interval)
+
+
+def run_monolithic(scenario: Scenario, spec: RunSpec | None = None, progress: bool = False) -> RunResult:
+    """One run of a plant + controller scenario with the library code, no FMI."""
     spec = spec or scenario.run_specs()[0]
     scenario = scenario.with_values(spec.sets)
     if set(scenario.roles) != {"plant", "controller"}:
@@ -123,59 +99,28 @@ def run_monolithic(scenario, spec=None):
     feedback = scenario.components[scenario.roles["controller"]].parameters.get("feedback", "sensors")
     plant = duct_simulation_from_values(n, k, s, plant_values, e.start_time)
     ctl = learning_controller_from_values(n, k, s, ctl_values)
-    stability = ctl.stability_condition_met
-    initial = {"actuator": ctl.preview(*_feedback(plant, modal_estimator(plant.params.x_sensor, n)
-                                                  if feedback == "sensors" else None)),
-               "k1": ctl.learning.k1, "k2": ctl.learning.k2, "d_hat": ctl.learning.d_hat.copy(), "cost": 0.0}
+    loop = ClosedLoop(plant, ctl, feedback, delay_steps=1 if e.algorithm == "jacobi" else 0)
 
-    pulses = []
-    for ev in scenario.events:
-        if ev.target != f"{scenario.roles['plant']}.disturbance":
-            raise ValueError(f"monolithic mode supports disturbance events only, not {ev.target}")
-        value = np.broadcast_to(np.asarray(ev.value, dtype=float), (n,))
-        pulses.append((ev.time, ev.until if ev.until is not None else np.inf, value))
-
-    def disturbance(t):
-        d = np.zeros(n)
-        for start, end, value in pulses:
-            if start - 1e-9 * e.step <= t < end - 1e-9 * e.step:
-                d = d + value
-        return d
-
-    wall = time.perf_counter()
-    with np.errstate(all="ignore"):
-        loop = closed_loop(plant, ctl, e.step, e.stop_time, disturbance, feedback,
-                           delay_steps=1 if e.algorithm == "jacobi" else 0)
-    wall = time.perf_counter() - wall
-    p_name, c_name = scenario.roles["plant"], scenario.roles["controller"]
-    columns = {"time": loop.time}
-    for j in range(n):
-        columns[f"{p_name}.eta[{j + 1}]"] = loop.eta[:, j]
-        columns[f"{p_name}.eta_dot[{j + 1}]"] = loop.eta_dot[:, j]
-
-    def shifted(key, values):  # controller outputs lag one sample in the FMI view
-        return np.concatenate([np.asarray(initial[key])[None, ...], values[:-1]])
-
-    for i in range(k):
-        columns[f"{c_name}.actuator[{i + 1}]"] = shifted("actuator", loop.command)[:, i]
-    columns[f"{c_name}.k1"] = shifted("k1", loop.k1)
-    columns[f"{c_name}.k2"] = shifted("k2", loop.k2)
-    for j in range(n):
-        columns[f"{c_name}.d_hat[{j + 1}]"] = shifted("d_hat", loop.d_hat)[:, j]
-    columns[f"{c_name}.cost"] = shifted("cost", loop.cost)
-    columns[f"{c_name}.stability_condition_met"] = np.full(len(loop.time), stability)
-    rows = np.zeros(len(loop.time), dtype=[(c, np.bool_ if c.endswith("_met") else np.float64) for c in columns])
-    for c, v in columns.items():
-        rows[c] = v
-    rows = rows[:: e.output_every]
-    norm = np.linalg.norm(loop.eta, axis=1)
+    recorder = _recorder(loop, scenario, e.n_steps // e.output_every + 1, e.output_every)
+    p_name = scenario.roles["plant"]
+    eta = [f"{p_name}.{v}" for v in element_names("eta", n)]
+    bar = Progress(e.n_steps, spec.name, progress)
+    events = EventSchedule(_disturbance_actions(scenario), {p_name: _PlantInputs(loop)})
+    execution = Execution(loop, e.start_time, e.step, e.n_steps,
+                          [recorder, DivergenceGuard(recorder, eta, e.max_state_norm, f"{p_name}.eta"), bar], [events])
     status, error = COMPLETE, ""
-    bad = np.nonzero(~(norm <= e.max_state_norm))[0]
-    if bad.size:
-        rows = rows[rows["time"] <= loop.time[bad[0]]]
-        status = DIVERGED
-        error = f"diverged: ||{p_name}.eta|| exceeds max_state_norm = {e.max_state_norm:g} at t = {loop.time[bad[0]]:g}"
+    wall = time.perf_counter()
+    try:
+        with np.errstate(all="ignore"):  # a diverging loop is reported by the guard
+            execution.run()
+    except StopRun as stop:
+        status, error = stop.status, str(stop)
+    except KeyboardInterrupt:
+        status, error = INTERRUPTED, f"interrupted by the user at t = {recorder.last_time:g}"
+    finally:
+        wall = time.perf_counter() - wall
+        bar.close()
     settings = {"step": e.step, "stop_time": e.stop_time, "algorithm": e.algorithm, "mode": "monolithic",
                 "plant_variant": plant.params.heat_release}
-    return RunResult(spec.name, scenario.name, rows, status, error, wall, len(loop.time) - 1, settings,
+    return RunResult(spec.name, scenario.name, recorder.rows(), status, error, wall, execution.steps, settings,
                      dict(scenario.roles))

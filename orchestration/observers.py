@@ -8,6 +8,7 @@
 from __future__ import annotations
 
 import math
+from typing import Callable
 
 import numpy as np
 from tqdm import tqdm
@@ -20,33 +21,41 @@ RECORDED_TYPES = {"Real": np.float64, "Integer": np.int32, "Boolean": np.bool_}
 
 
 class Recorder:
-    """Records ``recorded`` ((column, component, variable) triples) at the start and
-    every ``interval`` steps, up to ``capacity`` rows.
+    """Records ``columns`` ((name, numpy type) pairs) at the start and every ``interval``
+    steps, up to ``capacity`` rows, into a preallocated float matrix. Each reader
+    ``(read, first, stop)`` fills the slice [first, stop) of a row with ``read()``.
+    ``fields`` orders the result's columns (default: as ``columns``)."""
 
-    Real outputs come from each component's output_values(), which the master's
-    connections share, so a step reads each component's outputs once; each read fills
-    a contiguous slice of a row (columns in read order)."""
-
-    def __init__(self, components: dict[str, FMUComponent], recorded: list[tuple[str, str, str]], capacity: int,
-                 interval: int = 1):
+    def __init__(self, columns: list[tuple[str, type]], readers: list[tuple[Callable, int, int]], capacity: int,
+                 interval: int = 1, fields: list[str] | None = None):
         self.interval = interval
-        self.recorded = recorded
-        self.columns: dict[str, int] = {}
-        self._readers = []
-        for comp in components.values():
-            for kind in RECORDED_TYPES:
-                mine = [(q, v) for q, c, v in recorded if c == comp.name and comp.variables[v].type == kind]
-                if mine:
-                    start = len(self.columns)
-                    self._readers.append((self._reader(comp, kind, [v for _, v in mine]), start, start + len(mine)))
-                    self.columns.update((q, start + i) for i, (q, _) in enumerate(mine))
-        self._types = {q: RECORDED_TYPES[components[c].variables[v].type] for q, c, v in recorded}
+        self.fields = fields or [name for name, _ in columns]
+        self._types = dict(columns)
+        self.columns = {name: i for i, (name, _) in enumerate(columns)}
+        self._readers = readers
         self.times = np.zeros(capacity)
-        self.data = np.zeros((capacity, len(recorded)))
+        self.data = np.zeros((capacity, len(columns)))
         self.n_rows = 0
 
+    @classmethod
+    def of_components(cls, components: dict[str, FMUComponent], recorded: list[tuple[str, str, str]],
+                      capacity: int, interval: int = 1) -> "Recorder":
+        """A recorder of FMU outputs, ``recorded`` as (column, component, variable).
+
+        One read per component and type: Real outputs come from output_values(), which
+        the master's connections share, so a step reads each component's outputs once."""
+        columns, readers = [], []
+        for comp in components.values():
+            for kind, dtype in RECORDED_TYPES.items():
+                mine = [(q, v) for q, c, v in recorded if c == comp.name and comp.variables[v].type == kind]
+                if mine:
+                    readers.append((cls._reader(comp, kind, [v for _, v in mine]), len(columns),
+                                    len(columns) + len(mine)))
+                    columns += [(q, dtype) for q, _ in mine]
+        return cls(columns, readers, capacity, interval, fields=[q for q, _, _ in recorded])
+
     @staticmethod
-    def _reader(comp: FMUComponent, kind: str, names: list[str]):
+    def _reader(comp: FMUComponent, kind: str, names: list[str]) -> Callable:
         if names == comp.real_outputs:
             return comp.output_values
         if kind == "Real" and set(names) <= set(comp.real_outputs):
@@ -70,7 +79,7 @@ class Recorder:
 
     def rows(self) -> np.ndarray:
         """The recorded rows as a structured array: "time" and one field per column."""
-        rows = np.zeros(self.n_rows, dtype=[("time", np.float64)] + [(q, self._types[q]) for q, _, _ in self.recorded])
+        rows = np.zeros(self.n_rows, dtype=[("time", np.float64)] + [(q, self._types[q]) for q in self.fields])
         rows["time"] = self.times[:self.n_rows]
         for q, i in self.columns.items():
             rows[q] = self.data[:self.n_rows, i]

@@ -71,7 +71,7 @@ def run_cosimulation(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: P
     components, master = _start(system)
     settings = _settings(system, components, master)
 
-    recorder = Recorder(components, system.recorded, e.n_steps // e.output_every + 1, e.output_every)
+    recorder = Recorder.of_components(components, system.recorded, e.n_steps // e.output_every + 1, e.output_every)
     observers: list = [recorder]
     plant = scenario.roles.get("plant")
     eta = [q for q, _, _ in system.recorded if plant and is_element_of(q, f"{plant}.eta")]
@@ -110,7 +110,7 @@ def run(scenario: Scenario, out_dir: Path | None = None, mode: str = "cosimulati
         if mode == "monolithic":
             from .monolithic import run_monolithic
 
-            result = run_monolithic(scenario, spec)
+            result = run_monolithic(scenario, spec, progress)
         else:
             result = run_cosimulation(scenario, spec, fmu_dir, progress)
         if out_dir is not None:

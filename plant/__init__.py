@@ -6,16 +6,7 @@ adapter over this package.
 from .delay import DelayHistory
 from .dynamics import DEFAULT_MAX_STEP, DuctSimulation, PlantModel, modal_acceleration, plant_model
 from .heat_release import heat_release, uses_true_delay
-from .modes import (
-    ModalMatrices,
-    acoustic_energy,
-    actuator_matrix,
-    heat_release_gain,
-    modal_matrices,
-    mode_numbers,
-    pressure_shapes,
-    velocity_shapes,
-)
+from .modes import ModalMatrices, acoustic_energy, heat_release_gain, modal_matrices
 from .parameters import (
     HEAT_RELEASE_VARIANTS,
     DuctParameters,
@@ -28,5 +19,6 @@ from .parameters import (
     validate,
 )
 from .sensors import sensor_matrices, sensor_noise
+from .shapes import actuator_matrix, mode_numbers, pressure_shapes, velocity_shapes
 
 __all__ = [name for name in dir() if not name.startswith("_")]

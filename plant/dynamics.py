@@ -32,7 +32,8 @@ from scipy.linalg import expm
 
 from .delay import DelayHistory
 from .heat_release import expanded_coefficients, heat_release, uses_true_delay
-from .modes import mode_numbers, modal_matrices
+from .modes import modal_matrices
+from .shapes import mode_numbers
 from .parameters import DUCT_VALUE_NAMES, DuctParameters, default_initial_eta, duct_parameters_from_values, validate
 from .sensors import sensor_matrices, sensor_noise
 

@@ -12,6 +12,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from .sensors import sensor_matrices
+from .shapes import actuator_matrix
+
 HEAT_RELEASE_VARIANTS = ("expanded", "linear_delay", "kings_law")
 """Heat-release models of spec §2: the paper's delay-expanded linear law, the
 linearised law with a true delay, and King's law with a true delay."""
@@ -255,9 +258,6 @@ def validate(p: DuctParameters) -> None:
     HEAT_RELEASE_VARIANTS; an actuator matrix sin(j pi x_ak) of full rank min(N, K);
     sensor matrices of full column rank N (so the modes can be reconstructed).
     """
-    from .sensors import sensor_matrices  # local: sensors imports this module
-    from .modes import actuator_matrix
-
     if p.n_modes < 1:
         raise ValueError(f"n_modes must be >= 1, got {p.n_modes!r}")
     p.constants.validate()

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .modes import pressure_shapes, velocity_shapes
+from .shapes import pressure_shapes, velocity_shapes
 
 
 def sensor_matrices(x_sensor, n_modes: int) -> tuple[np.ndarray, np.ndarray]:

@@ -70,7 +70,7 @@ def test_fmu_gives_the_library_commands(controller_fmu, mass_scale):
 def test_two_fmus_close_the_loop_in_one_process(plant_fmu, controller_fmu):
     """Plant and controller FMUs loaded together, stepped plant -> controller -> plant,
     reproduce the library closed loop."""
-    from rijke_cosim.orchestration.monolithic import closed_loop
+    from rijke_cosim.controller.closed_loop import closed_loop
     from rijke_cosim.plant import DuctSimulation, default_initial_eta
 
     plant, ctl = LoadedFMU(plant_fmu), LoadedFMU(controller_fmu)

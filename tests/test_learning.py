@@ -16,7 +16,7 @@ from rijke_cosim.controller import (
     target_error,
 )
 from rijke_cosim.orchestration.metrics import settling_time
-from rijke_cosim.orchestration.monolithic import closed_loop
+from rijke_cosim.controller.closed_loop import closed_loop
 from rijke_cosim.plant import DuctSimulation, default_initial_eta, duct_parameters, modal_acceleration, plant_model
 
 SETTINGS = LearningSettings()
