@@ -6,7 +6,6 @@ a run that stopped early is written all the same, marked incomplete.
 from __future__ import annotations
 
 import json
-import math
 import os
 import tempfile
 from dataclasses import dataclass, field
@@ -16,8 +15,8 @@ from typing import Any, Callable
 import numpy as np
 from fmpy.util import write_csv
 
+from ..controller.performance import controller_figures, modal_figures
 from ..fmi_adapter.names import expand
-from .metrics import settling_time
 
 COMPLETE, FAILED, DIVERGED, INTERRUPTED = "complete", "failed", "diverged", "interrupted"
 
@@ -69,13 +68,10 @@ class RunResult:
         return np.linalg.norm(self.matrix(f"{plant}.eta"), axis=1)
 
 
-def _finite_or_none(x: float) -> float | None:
-    return float(x) if x is not None and math.isfinite(x) else None
-
-
 def summarize(result: RunResult) -> dict[str, Any]:
-    """The JSON summary: status, settling times (1 % and 0.1 % of ||eta(0)||), peak
-    |actuator|, final gains and d_hat, the stability condition, wall time, steps/s."""
+    """The JSON summary: status, timing, and the closed loop's figures of merit (the
+    plant role's ||eta|| settling, the controller role's peak |actuator|, final gains and
+    d_hat, the stability condition; controller/performance.py computes them)."""
     rows = result.rows
     summary: dict[str, Any] = {
         "name": result.name,
@@ -89,30 +85,16 @@ def summarize(result: RunResult) -> dict[str, Any]:
         "wall_time_s": result.wall_time,
         "steps_per_second": result.steps / result.wall_time if result.wall_time > 0 else None,
     }
-    norm = result.state_norm()
-    if norm is not None and len(norm):
-        t = rows["time"]
-        # never settled within the run -> null (a run that stopped early has not settled)
-        summary["eta_norm_initial"] = float(norm[0])
-        summary["eta_norm_final"] = _finite_or_none(norm[-1])
-        summary["settling_time_1pct"] = _finite_or_none(settling_time(t, norm, 1e-2)) if result.complete else None
-        summary["settling_time_0.1pct"] = _finite_or_none(settling_time(t, norm, 1e-3)) if result.complete else None
-        summary["converged_0.1pct"] = bool(result.complete and norm[-1] < 1e-3 * norm[0])
-    controller = result.roles.get("controller")
+    plant, controller = result.roles.get("plant"), result.roles.get("controller")
+    if plant is not None and len(rows) and result.columns(f"{plant}.eta"):
+        summary.update(modal_figures(rows["time"], result.matrix(f"{plant}.eta"), result.complete))
     if controller is not None and len(rows):
-        u = result.matrix(f"{controller}.actuator")
-        if u.size:
-            summary["peak_abs_actuator"] = _finite_or_none(float(np.max(np.abs(u))))
-        for name in ("k1", "k2", "cost"):
-            col = f"{controller}.{name}"
-            if col in rows.dtype.names:
-                summary[f"final_{name}"] = _finite_or_none(rows[col][-1])
-        d_hat = result.matrix(f"{controller}.d_hat")
-        if d_hat.size:
-            summary["final_d_hat"] = [_finite_or_none(v) for v in d_hat[-1]]
-        col = f"{controller}.stability_condition_met"
-        if col in rows.dtype.names:
-            summary["stability_condition_met"] = bool(rows[col][0])
+        final = {n: float(rows[f"{controller}.{n}"][-1]) for n in ("k1", "k2", "cost")
+                 if f"{controller}.{n}" in rows.dtype.names}
+        stability = f"{controller}.stability_condition_met"
+        summary.update(controller_figures(result.matrix(f"{controller}.actuator"), final,
+                                          result.matrix(f"{controller}.d_hat"),
+                                          bool(rows[stability][0]) if stability in rows.dtype.names else None))
     return summary
 
 

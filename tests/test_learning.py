@@ -15,7 +15,7 @@ from rijke_cosim.controller import (
     stability_condition,
     target_error,
 )
-from rijke_cosim.orchestration.metrics import settling_time
+from rijke_cosim.controller.performance import settling_time
 from rijke_cosim.controller.closed_loop import closed_loop
 from rijke_cosim.plant import DuctSimulation, default_initial_eta, duct_parameters, modal_acceleration, plant_model
 
