@@ -16,6 +16,7 @@ import math
 import numpy as np
 from pythonfmu.default_experiment import DefaultExperiment
 
+from ..fmi_adapter.names import element_name
 from ..fmi_adapter.slave import GuardedSlave, SlaveError, build_sizes
 from .estimation import modal_estimator
 from .learning import CONTROLLER_VALUE_NAMES, LearningSettings, learning_controller_from_values
@@ -145,7 +146,7 @@ class LearningController(GuardedSlave):
         for name, values in used:
             bad = np.nonzero(~np.isfinite(values))[0]
             if bad.size:
-                raise SlaveError(f"input {name}[{bad[0] + 1}] = {values[bad[0]]!r} at t = {current_time:g} "
+                raise SlaveError(f"input {element_name(name, int(bad[0]) + 1)} = {values[bad[0]]!r} at t = {current_time:g} "
                                  "is not finite; step refused")
 
     def advance(self, current_time: float, step_size: float) -> None:

@@ -27,10 +27,12 @@ import io
 import json
 import math
 import os
+import re
 import signal
 import sys
 import threading
 import traceback
+import warnings
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 from xml.etree.ElementTree import Element, SubElement
@@ -140,6 +142,13 @@ class _DeferredInterrupt:
 
 
 DEFERRED_INTERRUPT = _DeferredInterrupt()
+
+# A model that diverges overflows in numpy, which warns on stderr; the step is refused by
+# the output check and reported through the FMI logger instead. np.errstate around every
+# step would cost 2 us a step, so numpy's RuntimeWarnings are silenced once, for the
+# model code shipped beside this module only.
+_MODEL_CODE = re.escape(__name__.rsplit(".", 2)[0]) + r"\.(plant|controller|fmi_adapter)(\.|$)"
+warnings.filterwarnings("ignore", category=RuntimeWarning, module=_MODEL_CODE)
 
 
 def _guarded(call: str, on_failure: Callable[..., Any] = lambda self, *args: None):
@@ -333,12 +342,17 @@ class GuardedSlave(Fmi2Slave):
                 if var.causality == Fmi2Causality.input:  # served from the block, read in advance
                     var.getter = lambda s=1 + slot: float(self._block[s])
                     var.setter = lambda value, s=1 + slot: self._block.__setitem__(s, value)
-        # what _check_finite looks at: Real ports, arrays by attribute and scalars by name
-        self._finite_checks = {
-            causality: ([(n, a) for n, (a, _, c) in self._arrays.items() if c == causality],
-                        [n for _, n in self._scalar_ports[causality] if n in self._units])
+        # what _check_finite looks at in the block: the Real ports' slots, by name, and
+        # merged into as few contiguous runs as the layout allows (one for these models)
+        self._finite_ports: dict[str, list[tuple[str, int, int, bool]]] = {
+            causality: sorted([(n, 1 + slots[vrs[0]], 1 + slots[vrs[0]] + len(vrs), True)
+                               for n, (_, vrs, c) in self._arrays.items() if c == causality and vrs[0] in slots]
+                              + [(n, slot, slot + 1, False) for slot, n in self._scalar_ports[causality]
+                                 if n in self._units], key=lambda port: port[1])
             for causality in ("input", "output")
         }
+        self._finite_runs = {causality: _merged_runs([(a, b) for _, a, b, _ in ports])
+                             for causality, ports in self._finite_ports.items()}
         self._by_name = {v.name: v for v in self.vars.values()}
         # what an FMU state saves (every variable with a setter), and its parameters
         self._saved_variables = {v.name: v for v in self.vars.values() if v.setter is not None}
@@ -395,25 +409,22 @@ class GuardedSlave(Fmi2Slave):
         self._check_finite("input", lambda: f"at t = {current_time:g} is not finite; step refused")
 
     def _check_finite(self, causality: str, suffix: Callable[[], str]) -> None:
-        """Raise SlaveError naming the first non-finite Real of this causality;
-        ``suffix()`` ends the message (built only for a failure, not every step)."""
-        arrays, scalars = self._finite_checks[causality]
-        # One sum over everything first (a few values: Python floats beat numpy here); a
-        # non-finite sum, or an overflow of the sum, sends us to the loops that name it.
-        values = [float(getattr(self, name)) for name in scalars]
-        for _, attribute in arrays:
-            values += getattr(self, attribute).tolist()
+        """Raise SlaveError naming the first non-finite Real port of this causality, as
+        the block holds it (outputs: after :meth:`_publish`); ``suffix()`` ends the
+        message (built only for a failure, not every step)."""
+        block = self._block
+        # One sum over the block's runs first (a few values: Python floats beat numpy
+        # here); a non-finite sum, or an overflow of it, sends us to the loop that names it.
+        values: list[float] = []
+        for start, stop in self._finite_runs[causality]:
+            values += block[start:stop].tolist()
         if math.isfinite(sum(values)):
             return
-        for name, attribute in arrays:
-            array = getattr(self, attribute)
-            if not np.isfinite(array).all():
-                i = int(np.argmin(np.isfinite(array)))
-                raise SlaveError(f"{causality} {element_name(name, i + 1)} = {float(array[i])!r} {suffix()}")
-        for name in scalars:
-            value = float(getattr(self, name))
-            if not math.isfinite(value):
-                raise SlaveError(f"{causality} {name} = {value!r} {suffix()}")
+        for name, start, stop, is_array in self._finite_ports[causality]:
+            for i, value in enumerate(block[start:stop].tolist()):
+                if not math.isfinite(value):
+                    label = element_name(name, i + 1) if is_array else name
+                    raise SlaveError(f"{causality} {label} = {value!r} {suffix()}")
 
     def checkpoint(self) -> Any:
         """A marker of the model's state for :meth:`rollback` (default: a full copy; a
@@ -547,9 +558,9 @@ class GuardedSlave(Fmi2Slave):
         self._in_initialization = False  # before initialize(): this run is the real one
         try:
             self.initialize()
+            self._publish()
             self._check_outputs(lambda: "initialization")
             self._initialized = True
-            self._publish()
         except BaseException:
             self._initialized = False
             self._in_initialization = True  # still in initialisation mode: parameters may be corrected
@@ -563,15 +574,14 @@ class GuardedSlave(Fmi2Slave):
         self.check_inputs(current_time)
         mark = self.checkpoint()
         try:
-            with np.errstate(all="ignore"):  # overflow is reported by _check_outputs instead
-                self.advance(current_time, step_size)
+            self.advance(current_time, step_size)  # numpy's overflow warnings: see _MODEL_CODE
+            self._publish()
             self._check_outputs(lambda: f"t = {current_time + step_size:g}")
             if DEFERRED_INTERRUPT.take():
                 raise KeyboardInterrupt
         except BaseException:
             self._undo(mark)  # a refused step changes nothing
             raise
-        self._publish()
         return True
 
     def _undo(self, mark: Any) -> None:
@@ -725,6 +735,17 @@ class GuardedSlave(Fmi2Slave):
             unit = self._units.get(scalar.get("name"))
             if unit is not None:
                 scalar.find("Real").set("unit", unit)
+
+
+def _merged_runs(runs: list[tuple[int, int]]) -> list[tuple[int, int]]:
+    """Adjacent [start, stop) runs joined: [(1, 5), (5, 9), (12, 13)] -> [(1, 9), (12, 13)]."""
+    merged: list[tuple[int, int]] = []
+    for start, stop in sorted(runs):
+        if merged and merged[-1][1] == start:
+            merged[-1] = (merged[-1][0], stop)
+        else:
+            merged.append((start, stop))
+    return merged
 
 
 def _require_same_names(expected, saved, what: str) -> None:

@@ -189,3 +189,20 @@ def test_fmpy_simulate_standalone(plant_fmu, tmp_path):
     result = simulate_fmu(str(plant_fmu), stop_time=50, output_interval=0.01)  # default kings_law
     energy = result["acoustic_energy"]
     assert np.isfinite(energy).all() and energy[-1000:].max() < 50 and energy[-1000:].mean() > 0.1
+
+
+def test_a_diverging_step_prints_no_numpy_warning(plant_fmu):
+    """The overflow of a diverging step is reported through the FMI logger only: no
+    RuntimeWarning from numpy reaches the host's stderr (in a fresh process, where
+    Python's default filters would print one)."""
+    from fmi_probe import run_probe
+
+    for variant in ("expanded", "kings_law"):
+        result = run_probe(f"""
+            probe.initialize({{"heat_release": "{variant}"}})
+            probe.set({{"actuator[1]": 1e308, "actuator[2]": -1e308}})
+            report(statuses=[probe.step(0.0, 0.01)])
+        """, {"plant": plant_fmu})
+        assert result["returncode"] == 0 and result["statuses"] == [3], result
+        assert any("diverged" in m for m in result["messages"]), result["messages"]
+        assert "Warning" not in result["stderr"], result["stderr"]
