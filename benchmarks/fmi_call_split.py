@@ -20,7 +20,7 @@ from pathlib import Path
 import rijke_cosim.orchestration.components as components
 from rijke_cosim.orchestration.run import run_cosimulation
 from rijke_cosim.orchestration.scenario import load_scenario
-from cosim_speed import floor_scenario
+from cosim_speed import floor_fmus, floor_scenario
 
 totals: dict[str, float] = collections.defaultdict(float)
 calls: collections.Counter = collections.Counter()
@@ -66,7 +66,7 @@ def main() -> None:
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        report("FMI floor (trivial FMUs)", floor_scenario(tmp, args.stop_time), tmp)
+        report("FMI floor (trivial FMUs)", floor_scenario(*floor_fmus(tmp), args.stop_time), tmp)
         case1 = load_scenario("case1").with_overrides(stop_time=args.stop_time, plant_variant=args.plant_variant)
         report(f"co-simulation case1 {args.plant_variant}", case1, tmp)
 

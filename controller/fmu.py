@@ -153,7 +153,7 @@ class LearningController(GuardedSlave):
         z1, z2 = self._feedback()
         # with on_bad_input = "error", check_inputs has already refused non-finite feedback
         if self.on_bad_input == "error" or (np.isfinite(z1).all() and np.isfinite(z2).all()):
-            self.actuator = self.controller.sample(current_time, z1, z2).copy()
+            self.actuator = self.controller.sample(current_time, z1, z2)  # a new array each sample
         else:  # on_bad_input == "hold"; check_inputs refused the step otherwise
             self.held_commands += 1
             self.warn(f"non-finite feedback at t = {current_time:g}: command held "
@@ -162,7 +162,8 @@ class LearningController(GuardedSlave):
 
     def _update_outputs(self) -> None:
         learning = self.controller.learning
-        self.k1, self.k2, self.d_hat = learning.k1, learning.k2, learning.d_hat.copy()
+        # the learning state is replaced at each update, never changed in place: no copies
+        self.k1, self.k2, self.d_hat = learning.k1, learning.k2, learning.d_hat
         self.cost = self.controller.last_cost
 
     def checkpoint(self):
