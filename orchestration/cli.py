@@ -9,6 +9,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from .. import __version__
+
 EXIT_FAILED, EXIT_USAGE = 1, 2
 
 
@@ -172,65 +174,79 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+_SCENARIO_OPTIONS = {
+    "step": dict(type=float, help="communication step h (nondimensional; default: the scenario's)"),
+    "stop-time": dict(type=float, help="stop time (nondimensional; default: the scenario's)"),
+    "algorithm": dict(choices=["gauss-seidel", "jacobi"], help="co-simulation algorithm (default: the scenario's)"),
+    "plant-variant": dict(choices=["expanded", "linear_delay", "kings_law"],
+                          help="heat-release model of the plant role (default: the scenario's)"),
+    "set": dict(action="append", default=[], metavar="COMPONENT.NAME=VALUE",
+                help="set a parameter or start value (TOML value; repeatable); shared.NAME for a shared value"),
+    "fmu-dir": dict(default=None, help="where the FMUs are built and found (default fmus/)"),
+}
+
+
+def _add_scenario_options(parser: argparse.ArgumentParser, *names: str) -> None:
+    """The scenario argument and the named overrides, with one help text each everywhere."""
+    parser.add_argument("scenario", help="a shipped scenario (see 'list') or a .toml file")
+    for name in names:
+        parser.add_argument(f"--{name}", **_SCENARIO_OPTIONS[name])
+
+
 def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="rijke-cosim",
         description="FMI co-simulation of a Rijke-tube thermoacoustic plant and a learning-enabled controller.",
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    b = sub.add_parser("build", help="build the FMUs into fmus/")
+    b = sub.add_parser("build", help="build the FMUs into fmus/", description="Build both FMUs.")
     _add_build_options(b)
     b.add_argument("--out", default="fmus", help="folder for the FMUs (default fmus/)")
     b.set_defaults(func=cmd_build)
 
-    r = sub.add_parser("run", help="co-simulate a scenario; write CSV, JSON and PNG results")
-    r.add_argument("scenario", help="a shipped scenario (see 'list') or a .toml file")
-    r.add_argument("--step", type=float, help="communication step h")
-    r.add_argument("--stop-time", type=float, help="stop time")
-    r.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], help="co-simulation algorithm")
-    r.add_argument("--plant-variant", choices=["expanded", "linear_delay", "kings_law"],
-                   help="heat-release model of the plant")
-    r.add_argument("--set", action="append", default=[], metavar="COMPONENT.NAME=VALUE",
-                   help="set a parameter or start value (repeatable); shared.NAME for a shared value")
+    r = sub.add_parser("run", help="co-simulate a scenario; write CSV, JSON and PNG results",
+                       description="Co-simulate every run of a scenario; write CSV, JSON and PNG results.")
+    _add_scenario_options(r, "step", "stop-time", "algorithm", "plant-variant", "set")
     r.add_argument("--out", help="output folder (default results/<scenario>)")
     r.add_argument("--monolithic", action="store_true",
                    help="run the library code in one loop without FMI (the coupling-error reference)")
-    r.add_argument("--fmu-dir", default=None, help="where the FMUs are built (default fmus/)")
+    r.add_argument("--fmu-dir", **_SCENARIO_OPTIONS["fmu-dir"])
     r.set_defaults(func=cmd_run)
 
-    m = sub.add_parser("max-step", help="find by bisection the largest communication step that still converges")
-    m.add_argument("scenario")
-    m.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"])
-    m.add_argument("--plant-variant", choices=["expanded", "linear_delay", "kings_law"])
-    m.add_argument("--set", action="append", default=[], metavar="COMPONENT.NAME=VALUE")
-    m.add_argument("--fmu-dir", default=None)
+    m = sub.add_parser("max-step", help="find the largest communication step that still converges",
+                       description="Scan the communication step h = horizon/n up from the scenario's step, then "
+                                   "bisect: the largest h below which every step tried converges.")
+    _add_scenario_options(m, "algorithm", "plant-variant", "set", "fmu-dir")
     m.set_defaults(func=cmd_max_step)
 
-    x = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 package (.ssp) with its FMUs")
-    x.add_argument("scenario")
+    x = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 package (.ssp) with its FMUs",
+                       description="Write a scenario (its first run) as an SSP 1.0 package with its FMUs.")
+    _add_scenario_options(x, "step", "stop-time", "plant-variant", "set")
     x.add_argument("-o", "--output", required=True, help="the .ssp file to write")
-    x.add_argument("--step", type=float)
-    x.add_argument("--stop-time", type=float)
-    x.add_argument("--plant-variant", choices=["expanded", "linear_delay", "kings_law"])
-    x.add_argument("--set", action="append", default=[], metavar="COMPONENT.NAME=VALUE")
     x.set_defaults(func=cmd_export_ssp)
 
-    w = sub.add_parser("sweep", help="run a parameter study (grid or Monte Carlo) on Dask")
+    w = sub.add_parser("sweep", help="run a parameter study (grid or Monte Carlo) on Dask",
+                       description="Run a grid or seeded Monte Carlo study on a Dask cluster; append each run's "
+                                   "row to the study's table as it finishes.")
     w.add_argument("study", help="a shipped study (see 'list') or a .toml file")
     w.add_argument("--workers", type=_positive_int, default=2, help="local worker processes (default 2)")
     w.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://127.0.0.1:8786")
     w.add_argument("--out", help="output folder (default results/<study>)")
     w.add_argument("--resume", action="store_true", help="skip the runs already in the table")
-    w.add_argument("--fmu-dir", default=None, help="where the FMUs are built (default fmus/)")
+    w.add_argument("--fmu-dir", **_SCENARIO_OPTIONS["fmu-dir"])
     w.set_defaults(func=cmd_sweep)
 
-    ls = sub.add_parser("list", help="list the shipped scenarios")
+    ls = sub.add_parser("list", help="list the shipped scenarios and studies",
+                        description="List the shipped scenarios and studies with their descriptions.")
     ls.set_defaults(func=cmd_list)
 
-    p = sub.add_parser("paper", help="run the paper's open loop and Cases 1-4; write the figure set")
+    p = sub.add_parser("paper", help="run the paper's open loop and Cases 1-4; write the figure set",
+                       description="Run the paper's open loop (expanded and King's law) and Cases 1-4; write "
+                                   "every figure, comparison.png and paper_summary.json.")
     p.add_argument("--out", default="results/paper", help="output folder (default results/paper)")
-    p.add_argument("--fmu-dir", default=None, help="where the FMUs are built (default fmus/)")
+    p.add_argument("--fmu-dir", **_SCENARIO_OPTIONS["fmu-dir"])
     p.set_defaults(func=cmd_paper)
     return parser
 

@@ -112,6 +112,13 @@ def atomic_write(path: Path, write: Callable[[Path], None]) -> Path:
     return path
 
 
+def numeric(rows: np.ndarray) -> np.ndarray:
+    """``rows`` with Boolean fields as 0/1: fmpy's write_csv writes True/False, which its
+    own read_csv (and most CSV readers of simulation results) cannot read back."""
+    dtype = [(name, np.int8 if rows.dtype[name] == np.bool_ else rows.dtype[name]) for name in rows.dtype.names]
+    return rows.astype(dtype)
+
+
 def write_results(result: RunResult, out_dir: Path, plots: bool = True) -> list[Path]:
     """Write <name>.csv, <name>.json and (optionally) the PNG figures; return the paths."""
     from .plots import plot_run
@@ -119,7 +126,7 @@ def write_results(result: RunResult, out_dir: Path, plots: bool = True) -> list[
     out_dir = Path(out_dir)
     summary = summarize(result)
     files = [
-        atomic_write(out_dir / f"{result.name}.csv", lambda p: write_csv(str(p), result.rows)),
+        atomic_write(out_dir / f"{result.name}.csv", lambda p: write_csv(str(p), numeric(result.rows))),
         atomic_write(out_dir / f"{result.name}.json",
                 lambda p: p.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")),
     ]

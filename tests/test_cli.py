@@ -151,3 +151,19 @@ def test_ctrl_c_during_a_run_keeps_its_partial_results_every_time(tmp_path):
         assert summary["complete"] is False and summary["status"] == "interrupted"
         rows = (out / "case1.csv").read_text().splitlines()
         assert len(rows) > 10
+
+
+def test_version_and_a_help_text_for_every_option(capsys):
+    from importlib.metadata import version
+
+    from rijke_cosim.orchestration.cli import make_parser
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--version"])
+    assert exit_info.value.code == 0 and capsys.readouterr().out.strip() == f"rijke-cosim {version('rijke-cosim')}"
+    parser = make_parser()
+    commands = next(a for a in parser._actions if a.dest == "command").choices
+    for name, command in commands.items():
+        assert command.description, f"{name} has no description"
+        for action in command._actions:
+            assert action.help, f"{name} {action.option_strings or action.dest} has no help text"
