@@ -63,16 +63,17 @@ def _print_result(result, out_dir: Path) -> None:
     summary = summarize(result)
     line = f"{result.name}: {result.status}"
     if "settling_time_0.1pct" in summary:
-        t1, t01 = summary.get("settling_time_1pct"), summary.get("settling_time_0.1pct")
-        fmt = lambda t: "not reached" if t is None else f"{t:.2f}"  # noqa: E731
-        line += f", settles to 1 % at t = {fmt(t1)}, to 0.1 % at t = {fmt(t01)}"
+        end = summary["time_reached"]
+        for label, key in (("1 %", "settling_time_1pct"), ("0.1 %", "settling_time_0.1pct")):
+            t = summary.get(key)
+            line += f", settles to {label} at t = {t:.2f}" if t is not None else f", not settled to {label} by t = {end:g}"
     if "peak_abs_actuator" in summary:
         line += f", peak |u| = {summary['peak_abs_actuator']:.4g}"
     if "final_k1" in summary:
         line += f", k1 = {summary['final_k1']:.4g}, k2 = {summary['final_k2']:.4g}"
     print(line)
-    if result.error:
-        print(f"  {result.error}")
+    if result.error:  # also on stderr, where errors go
+        print(f"rijke-cosim: {result.name}: {result.error}", file=sys.stderr)
     print(f"  results in {out_dir}/{result.name}.{{csv,json}} and {result.name}_*.png")
 
 

@@ -98,6 +98,7 @@ def test_fmu_error_mid_run_exits_1_and_writes_partial_results(capsys, tmp_path, 
     assert code == 1 and summary["complete"] is False
     assert summary["status"] in ("failed", "diverged") and summary["error"]
     assert (out / "case1.csv").exists() and "case1: " in stdout
+    assert err.strip() == f"rijke-cosim: case1: {summary['error']}"  # one line, on stderr
 
 
 def test_run_writes_csv_json_and_figures(capsys, tmp_path, fmu_dir):

@@ -1,0 +1,68 @@
+"""The README's examples work as printed: its Python blocks run, in order, in a fresh
+folder (after the `rijke-cosim build` and `export-ssp` they rely on), and so do its fmpy
+and fmusim command lines, with `.venv/bin/` standing for this environment."""
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from fmpy.util import read_csv
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+BIN = Path(sys.executable).parent
+
+
+def blocks(language: str) -> list[str]:
+    return re.findall(rf"```{language}\n(.*?)```", README.read_text(), re.S)
+
+
+def commands(block: str) -> list[str]:
+    """The commands of a shell block: continuation lines joined, comments dropped."""
+    text = re.sub(r"\\\n\s*", " ", block)
+    return [line.split("  #")[0].strip() for line in text.splitlines() if line.strip() and not line.startswith("#")]
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory):
+    """A fresh working folder with the FMUs built and case1 exported, as the README says."""
+    here = tmp_path_factory.mktemp("readme")
+    for args in (["build"], ["export-ssp", "case1", "-o", "case1.ssp"]):
+        subprocess.run([str(BIN / "rijke-cosim"), *args], cwd=here, check=True, capture_output=True)
+    return here
+
+
+def test_the_python_blocks_run_as_printed(folder, monkeypatch, capsys):
+    monkeypatch.chdir(folder)
+    python = blocks("python")
+    assert len(python) >= 3
+    for block in python:
+        exec(compile(block, "README.md", "exec"), {"__name__": "__readme__"})
+    out = capsys.readouterr().out
+    assert "libcosim: eta[1](50) =" in out and "fmpy: eta[1](50) =" in out
+    assert (folder / "results" / "case2_kings" / "case2.csv").is_file()
+
+
+def test_the_fmpy_command_lines_write_what_they_say(folder):
+    [block] = [b for b in blocks("sh") if "fmpy simulate" in b]
+    for command in commands(block):
+        subprocess.run(command.replace(".venv/bin/", f"{BIN}/"), shell=True, cwd=folder, check=True,
+                       capture_output=True)
+    kings, expanded = read_csv(str(folder / "plant.csv")), read_csv(str(folder / "expanded.csv"))
+    assert len(kings) == len(expanded) == 5001  # the DefaultExperiment: 0 to 50 at 0.01
+    assert expanded["acoustic_energy"][-1] > 1e6 * expanded["acoustic_energy"][0]
+    assert kings["acoustic_energy"][-1000:].max() < 50
+
+
+def test_the_fmusim_command_line_runs_in_an_empty_environment(folder):
+    fmusim = os.environ.get("FMUSIM")
+    if not fmusim:
+        pytest.skip("FMUSIM is not set (tests/test_fmusim.py builds fmusim; CI sets FMUSIM)")
+    [block] = [b for b in blocks("sh") if "fmusim" in b]
+    for command in commands(block):
+        subprocess.run(command.replace(" fmusim ", f" {fmusim} "), shell=True, cwd=folder, check=True,
+                       capture_output=True)
+    assert len(read_csv(str(folder / "plant.csv"))) == 5001
