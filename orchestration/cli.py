@@ -154,7 +154,7 @@ def cmd_export_ssp(args) -> int:
 
     scenario = load_scenario(args.scenario).with_overrides(
         step=args.step, stop_time=args.stop_time, plant_variant=args.plant_variant, sets=_parse_sets(args.set))
-    print(f"wrote {export_ssp(scenario, Path(args.output))}")
+    print(f"wrote {export_ssp(scenario, Path(args.output), args.run)}")
     return 0
 
 
@@ -223,9 +223,10 @@ def make_parser() -> argparse.ArgumentParser:
     m.set_defaults(func=cmd_max_step)
 
     x = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 package (.ssp) with its FMUs",
-                       description="Write a scenario (its first run) as an SSP 1.0 package with its FMUs.")
+                       description="Write one run of a scenario as an SSP 1.0 package with its FMUs.")
     _add_scenario_options(x, "step", "stop-time", "plant-variant", "set")
     x.add_argument("-o", "--output", required=True, help="the .ssp file to write")
+    x.add_argument("--run", help="the run to export, for a scenario with several (e.g. case3's case3_s1.25)")
     x.set_defaults(func=cmd_export_ssp)
 
     w = sub.add_parser("sweep", help="run a parameter study (grid or Monte Carlo) on Dask",

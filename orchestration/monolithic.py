@@ -23,7 +23,7 @@ from .manipulators import EventSchedule
 from .observers import DivergenceGuard, Progress, Recorder
 from .results import COMPLETE, INTERRUPTED, RunResult
 from .scenario import RunSpec, Scenario
-from .system import Action, event_step
+from .system import Action, event_step, event_timing
 
 
 def _library_values(scenario: Scenario, role: str, names: tuple[str, ...], ignore: tuple[str, ...] = ()) -> dict:
@@ -121,6 +121,6 @@ def run_monolithic(scenario: Scenario, spec: RunSpec | None = None, progress: bo
         wall = time.perf_counter() - wall
         bar.close()
     settings = {"step": e.step, "stop_time": e.stop_time, "algorithm": e.algorithm, "mode": "monolithic",
-                "plant_variant": plant.params.heat_release}
+                "plant_variant": plant.params.heat_release, "events": event_timing(scenario)}
     return RunResult(spec.name, scenario.name, recorder.rows(), status, error, wall, execution.steps, settings,
                      dict(scenario.roles))

@@ -5,12 +5,14 @@ a run that stopped early is written all the same, marked incomplete.
 """
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 import tempfile
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 import numpy as np
 from fmpy.util import write_csv
@@ -98,13 +100,45 @@ def summarize(result: RunResult) -> dict[str, Any]:
     return summary
 
 
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+@contextmanager
+def output_lock(out_dir: Path) -> Iterator[None]:
+    """Hold ``out_dir`` for one run: a second run that targets it meanwhile is refused
+    (an advisory lock on ``out_dir/.rijke-cosim.lock``, released when the run ends)."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with open(out_dir / ".rijke-cosim.lock", "a") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise OutputBusy(f"{out_dir} is in use by another rijke-cosim run; wait for it or choose another "
+                             "--out") from None
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+class OutputBusy(RuntimeError):
+    """Another run writes to the same output folder."""
+
+
 def atomic_write(path: Path, write: Callable[[Path], None]) -> Path:
-    """Call ``write`` on a temporary file beside ``path``, then rename it into place."""
+    """Call ``write`` on a temporary file beside ``path``, then rename it into place: the
+    file is whole or absent, never half-written, and gets the mode the user's umask
+    gives a new file (0644 under 022; mkstemp's own is 0600)."""
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     os.close(fd)
     try:
         write(Path(tmp))
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -124,6 +158,8 @@ def write_results(result: RunResult, out_dir: Path, plots: bool = True) -> list[
     from .plots import plot_run
 
     out_dir = Path(out_dir)
+    if Path(result.name).name != result.name or result.name in ("", ".", ".."):
+        raise ValueError(f"run name {result.name!r} is not a plain file name; it would write outside {out_dir}")
     summary = summarize(result)
     files = [
         atomic_write(out_dir / f"{result.name}.csv", lambda p: write_csv(str(p), numeric(result.rows))),

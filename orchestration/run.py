@@ -20,7 +20,7 @@ from .engine import Execution, StopRun
 from .manipulators import EventSchedule
 from .master import Master, MasterError
 from .observers import DivergenceGuard, Progress, Recorder
-from .results import COMPLETE, FAILED, INTERRUPTED, RunResult, write_results
+from .results import COMPLETE, FAILED, INTERRUPTED, OutputBusy, RunResult, output_lock, write_results
 from .scenario import RunSpec, Scenario
 from .system import RunError, System, resolve
 
@@ -57,6 +57,7 @@ def _settings(system: System, components: dict[str, FMUComponent], master: Maste
                           if plant and "heat_release" in components[plant].variables else None),
         "parameters": {n: dict(s.parameters) for n, s in scenario.components.items()},
         "shared": scenario.shared,
+        "events": system.event_timing,
     }
 
 
@@ -105,6 +106,17 @@ def run(scenario: Scenario, out_dir: Path | None = None, mode: str = "cosimulati
     "monolithic" (the same library code in one loop, no FMI)."""
     if mode not in ("cosimulation", "monolithic"):
         raise ValueError(f"mode must be cosimulation or monolithic, got {mode!r}")
+    if out_dir is None:
+        return _runs(scenario, None, mode, fmu_dir, progress, plots)
+    try:
+        with output_lock(Path(out_dir)):
+            return _runs(scenario, Path(out_dir), mode, fmu_dir, progress, plots)
+    except OutputBusy as exc:
+        raise RunError(str(exc)) from None
+
+
+def _runs(scenario: Scenario, out_dir: Path | None, mode: str, fmu_dir: Path | None, progress: bool,
+          plots: bool) -> list[RunResult]:
     results = []
     for spec in scenario.run_specs():
         if mode == "monolithic":
@@ -114,7 +126,7 @@ def run(scenario: Scenario, out_dir: Path | None = None, mode: str = "cosimulati
         else:
             result = run_cosimulation(scenario, spec, fmu_dir, progress)
         if out_dir is not None:
-            write_results(result, Path(out_dir), plots)
+            write_results(result, out_dir, plots)
         results.append(result)
         if result.status == INTERRUPTED:
             raise KeyboardInterrupt(result.error)

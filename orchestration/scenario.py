@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from .algorithms import ALGORITHMS
+from .schema import SchemaError, check
 
 BUILD_KEYS = ("modes", "actuators", "sensors")
 BUILTIN_MODELS = ("RijkePlant", "LearningController")
@@ -59,6 +60,7 @@ class Experiment:
     order: tuple[str, ...] | None = None
     max_state_norm: float = 1e6  # divergence guard on ||eta|| of the plant role
     initial_exchange: bool = True  # False: inputs keep start values until the first step (fmpy's SSP runner)
+    event_alignment: str = "next"  # an event between communication points acts at the next one (warned), or "exact": refused
 
     @property
     def n_steps(self) -> int:
@@ -165,6 +167,12 @@ def _positive_finite(name: str, value: Any) -> float:
     return value
 
 
+def on_grid(t: float, start_time: float, step: float) -> bool:
+    """True if t is a communication point start_time + n step (to rounding)."""
+    n = (t - start_time) / step
+    return abs(n - round(n)) <= 1e-9 * max(1.0, abs(n))
+
+
 def validate(s: Scenario) -> None:
     """Raise ScenarioError for anything that cannot run (checked before any FMU loads)."""
     e = s.experiment
@@ -180,6 +188,9 @@ def validate(s: Scenario) -> None:
         raise ScenarioError(f"step = {step} does not divide the horizon {horizon} into whole steps")
     if e.output_interval is not None:
         interval = _positive_finite("output_interval", e.output_interval)
+        if interval > horizon:
+            raise ScenarioError(f"experiment.output_interval = {interval} is longer than the horizon {horizon}: "
+                                "the run would record its start only")
         ratio = interval / step
         if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
             raise ScenarioError(f"output_interval = {interval} must be a whole multiple of step = {step}")
@@ -201,11 +212,22 @@ def validate(s: Scenario) -> None:
     for role, comp in s.roles.items():
         if comp not in s.components:
             raise ScenarioError(f"role {role} = {comp!r} is not a component")
-    for ev in s.events:
+    for i, ev in enumerate(s.events):
+        where = f"events[{i}] ({ev.target})"
         if ev.target.partition(".")[0] not in s.components:
-            raise ScenarioError(f"event at t = {ev.time}: unknown component in {ev.target!r}")
-        if ev.until is not None and not ev.until > ev.time:
-            raise ScenarioError(f"event {ev.target}: until = {ev.until} must be after time = {ev.time}")
+            raise ScenarioError(f"events[{i}].set: unknown component in {ev.target!r}")
+        if not e.start_time <= ev.time < e.stop_time:
+            raise ScenarioError(f"{where}: time = {ev.time} lies outside the run [{e.start_time}, {e.stop_time})")
+        if ev.until is not None and not ev.time < ev.until <= e.stop_time:
+            raise ScenarioError(f"{where}: until = {ev.until} must lie after time = {ev.time} and "
+                                f"no later than stop_time = {e.stop_time}")
+        if e.event_alignment == "exact":
+            for label, t in (("time", ev.time), ("until", ev.until)):
+                if t is not None and not on_grid(t, e.start_time, step):
+                    raise ScenarioError(f"{where}: {label} = {t} is no communication point of step = {step} "
+                                        "(event_alignment = \"exact\"; use \"next\" to act at the next one)")
+    if e.event_alignment not in ("next", "exact"):
+        raise ScenarioError(f"experiment.event_alignment must be next or exact, got {e.event_alignment!r}")
     for c in s.connections:
         for end in ("from", "to"):
             if end in c and c[end].partition(".")[0] not in s.components:
@@ -216,58 +238,47 @@ def validate(s: Scenario) -> None:
 
 
 def parse_scenario(data: dict[str, Any], source: Path | None = None) -> Scenario:
-    """A validated Scenario from TOML-like data (what a scenario file holds)."""
-    data = copy.deepcopy(data)
+    """A validated Scenario from TOML-like data (what a scenario file holds; the schema
+    is orchestration/schema.py)."""
     try:
-        name = data.pop("name")
-    except KeyError:
-        raise ScenarioError(f"{source}: a scenario needs a name") from None
-    experiment_data = data.pop("experiment", {})
-    if "order" in experiment_data:
-        experiment_data["order"] = tuple(experiment_data["order"])
-    try:
-        experiment = Experiment(**experiment_data)
-    except TypeError as exc:
-        raise ScenarioError(f"{source}: [experiment]: {exc}") from None
+        f = check(data, source)
+    except SchemaError as exc:
+        raise ScenarioError(str(exc)) from None
+    experiment = f.experiment.model_dump()
+    if experiment["order"] is not None:
+        experiment["order"] = tuple(experiment["order"])
     components = {}
-    for comp_name, spec in data.pop("components", {}).items():
-        spec = dict(spec)
-        fmu = spec.pop("fmu", None)
-        if fmu is not None:
-            fmu = Path(fmu)
-            if not fmu.is_absolute() and source is not None:
-                fmu = source.parent / fmu
-        try:
-            components[comp_name] = ComponentSpec(
-                comp_name, spec.pop("model", None), fmu, dict(spec.pop("parameters", {})),
-                tuple(spec.pop("free_inputs", ())),
-            )
-        except TypeError as exc:
-            raise ScenarioError(f"{source}: component {comp_name}: {exc}") from None
-        if spec:
-            raise ScenarioError(f"{source}: component {comp_name}: unknown keys {', '.join(spec)}")
-    events = tuple(
-        Event(float(ev["time"]), ev["set"], ev["value"], None if "until" not in ev else float(ev["until"]))
-        for ev in data.pop("events", [])
-    )
-    runs = tuple(RunSpec(r["name"], dict(r.get("set", {}))) for r in data.pop("runs", []))
-    outputs = data.pop("outputs", None)
+    for comp_name, spec in f.components.items():
+        fmu = None if spec.fmu is None else Path(spec.fmu)
+        if fmu is not None and not fmu.is_absolute() and source is not None:
+            fmu = source.parent / fmu
+        components[comp_name] = ComponentSpec(comp_name, spec.model, fmu, dict(spec.parameters),
+                                              tuple(spec.free_inputs))
+    connections = []
+    for i, c in enumerate(f.connections):
+        if c.by_name is not None and c.from_ is None and c.to is None:
+            connections.append({"by_name": list(c.by_name)})
+        elif c.by_name is None and c.from_ is not None and c.to is not None:
+            connections.append({"from": c.from_, "to": c.to})
+        else:
+            raise ScenarioError(f"{source}: connections[{i}] needs by_name = [a, b], or from and to")
     scenario = Scenario(
-        name=name,
-        description=data.pop("description", ""),
-        experiment=experiment,
-        shared=dict(data.pop("shared", {})),
+        name=f.name,
+        description=f.description,
+        experiment=Experiment(**experiment),
+        shared=dict(f.shared),
         components=components,
-        connections=tuple(data.pop("connections", [])),
-        events=events,
-        roles=dict(data.pop("roles", {})),
-        runs=runs,
-        outputs=None if outputs is None else tuple(outputs),
+        connections=tuple(connections),
+        events=tuple(Event(ev.time, ev.set, ev.value, ev.until) for ev in f.events),
+        roles=dict(f.roles),
+        runs=tuple(RunSpec(r.name, dict(r.set)) for r in f.runs),
+        outputs=None if f.outputs is None else tuple(f.outputs),
         source=source,
     )
-    if data:
-        raise ScenarioError(f"{source}: unknown top-level keys {', '.join(data)}")
-    validate(scenario)
+    try:
+        validate(scenario)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{source}: {exc}" if source else str(exc)) from None
     return scenario
 
 
@@ -290,8 +301,9 @@ def _merge(base: dict, override: dict) -> dict:
 
 def _read(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
     """The TOML data of ``path`` with its ``extends = "other"`` chain merged in."""
+    path = path.resolve()
     if path in seen:
-        raise ScenarioError(f"{path}: 'extends' loops back to itself")
+        raise ScenarioError(f"{path}: 'extends' loops back to {seen[0].name}")
     try:
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
@@ -299,6 +311,8 @@ def _read(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
     base = data.pop("extends", None)
     if base is None:
         return data
+    if not isinstance(base, str):
+        raise ScenarioError(f"{path}: extends must be a scenario name or a .toml path, got {base!r}")
     base_path = _locate(base, path.parent)
     base_data = _read(base_path, seen + (path,))
     base_data.pop("runs", None)  # runs and events belong to the scenario that names them

@@ -21,6 +21,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from .build import BuildOptions, build_fmu
+from .results import atomic_write
 from .scenario import Scenario, ScenarioError
 from .system import System, resolve
 
@@ -51,13 +52,23 @@ def _literal(kind: str, value) -> str:
     return str(value)
 
 
-def export_ssp(scenario: Scenario, path: Path) -> Path:
-    """Write ``scenario`` (its first run) as an .ssp at ``path``; return the path."""
+def export_ssp(scenario: Scenario, path: Path, run: str | None = None) -> Path:
+    """Write one run of ``scenario`` (``run``: its name; needed when the scenario has
+    several) as an .ssp at ``path``; return the path."""
     if scenario.events:
         raise ScenarioError(f"scenario {scenario.name} has timed events, which SSP 1.0 cannot express")
+    specs = {spec.name: spec for spec in scenario.run_specs()}
+    if run is None and len(specs) > 1:
+        raise ScenarioError(f"scenario {scenario.name} has {len(specs)} runs ({', '.join(specs)}); "
+                            "export one with --run NAME")
+    if run is not None and run not in specs:
+        raise ScenarioError(f"scenario {scenario.name} has no run {run!r}; its runs: {', '.join(specs)}")
     path = Path(path)
+    if path.is_dir():
+        raise ScenarioError(f"{path} is a folder; give the .ssp file to write")
     with tempfile.TemporaryDirectory(prefix="rijke_ssp_") as tmp:
-        system = resolve(scenario, fmu_dir=Path(tmp))  # FMUs built plain, to learn their variables
+        # FMUs built plain, to learn their variables
+        system = resolve(scenario, specs[run] if run else None, fmu_dir=Path(tmp))
         fmus = dict(system.fmus)
         for name, comp in system.scenario.components.items():
             if comp.model is not None:  # built again with the values baked in
@@ -65,13 +76,17 @@ def export_ssp(scenario: Scenario, path: Path) -> Path:
                 fmus[name] = build_fmu(comp.model, BuildOptions(**system.scenario.build_options, defaults=defaults),
                                        Path(tmp) / f"{name}.fmu")
         root = _ssd(system)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        partial = path.with_name(f".{path.name}.partial")
-        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as z:
-            z.writestr("SystemStructure.ssd", ET.tostring(root, encoding="UTF-8", xml_declaration=True))
-            for name, fmu in fmus.items():
-                z.write(fmu, f"resources/{name}.fmu")
-        partial.replace(path)
+
+        def write(target: Path) -> None:
+            with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as z:
+                z.writestr("SystemStructure.ssd", ET.tostring(root, encoding="UTF-8", xml_declaration=True))
+                for name, fmu in fmus.items():
+                    entry = f"resources/{name}.fmu"
+                    if Path(name).name != name:  # component names are checked names; never a path
+                        raise ScenarioError(f"component {name!r} would be the archive entry {entry}")
+                    z.write(fmu, entry)
+
+        atomic_write(path, write)
     return path
 
 

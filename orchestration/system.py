@@ -5,6 +5,7 @@ one :class:`System`; nothing here instantiates an FMU.
 """
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -13,7 +14,9 @@ from typing import Any
 from .build import BuildOptions, default_fmu_dir, ensure_fmu
 from .components import ComponentError, ModelVariables
 from .master import Connection, MasterError, connect, connect_by_name
-from .scenario import RunSpec, Scenario, ScenarioError
+from .scenario import RunSpec, Scenario, ScenarioError, on_grid
+
+log = logging.getLogger("rijke_cosim.events")
 
 RECORDED_TYPES = ("Real", "Integer", "Boolean")
 
@@ -46,6 +49,7 @@ class System:
         values: component -> {scalar variable: start value}.
         actions: the event schedule, in step order.
         recorded: (column "component.variable", component, variable) of every recorded output.
+        event_timing: per event, asked and actual times (see :func:`event_timing`).
     """
 
     scenario: Scenario
@@ -55,6 +59,7 @@ class System:
     values: dict[str, dict[str, Any]]
     actions: list[Action]
     recorded: list[tuple[str, str, str]]
+    event_timing: list[dict[str, Any]]
 
 
 def fmu_paths(scenario: Scenario, fmu_dir: Path | None = None) -> dict[str, Path]:
@@ -85,7 +90,7 @@ def resolve(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: Path | Non
         recorded = recorded_outputs(scenario, models)
     except (ComponentError, MasterError, ScenarioError) as exc:
         raise RunError(str(exc)) from exc
-    return System(scenario, fmus, models, connections, values, actions, recorded)
+    return System(scenario, fmus, models, connections, values, actions, recorded, event_timing(scenario))
 
 
 def component_values(scenario: Scenario, models: dict[str, ModelVariables]) -> dict[str, dict[str, Any]]:
@@ -126,6 +131,24 @@ def event_step(time: float, start_time: float, step: float) -> int:
     """The communication step from which an event at ``time`` acts: the first
     communication point at or after it."""
     return math.ceil((time - start_time) / step - 1e-9)
+
+
+def event_timing(scenario: Scenario) -> list[dict[str, Any]]:
+    """Per event, the times it was asked for and the communication points at which it
+    acts (``acts_at``, ``ends_at``): they differ when the step does not divide them, and
+    each such event is logged as a warning once (the run's JSON summary lists them all)."""
+    e = scenario.experiment
+    timing = []
+    for ev in scenario.events:
+        acts_at = e.start_time + event_step(ev.time, e.start_time, e.step) * e.step
+        ends_at = None if ev.until is None else e.start_time + event_step(ev.until, e.start_time, e.step) * e.step
+        timing.append({"set": ev.target, "time": ev.time, "acts_at": acts_at, "until": ev.until, "ends_at": ends_at})
+        if not on_grid(ev.time, e.start_time, e.step) or (ev.until is not None and not on_grid(ev.until, e.start_time, e.step)):
+            asked = f"[{ev.time:g}, {ev.until:g})" if ev.until is not None else f"at t = {ev.time:g}"
+            actual = f"[{acts_at:g}, {ends_at:g})" if ends_at is not None else f"at t = {acts_at:g}"
+            log.warning("event on %s asked for %s acts %s, at communication points of step = %g "
+                        "(event_alignment = \"exact\" refuses such a step)", ev.target, asked, actual, e.step)
+    return timing
 
 
 def event_actions(scenario: Scenario, models: dict[str, ModelVariables]) -> list[Action]:

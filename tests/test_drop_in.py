@@ -106,7 +106,7 @@ def test_fmpy_runs_the_exported_ssp(tmp_path, fmu_dir):
     matches our Jacobi master with initial_exchange off (the one remaining difference).
     Case 3's first run (s = 1.25) carries a numeric parameter in its bindings."""
     case3 = load_scenario("case3")
-    ssp = export_ssp(case3, tmp_path / "case3.ssp")
+    ssp = export_ssp(case3, tmp_path / "case3.ssp", run="case3_s1.25")
     ssd = read_ssd(str(ssp))
     # fmpy applies no SSD bindings itself and cannot set Strings (those are baked into the
     # exported FMUs as start values): pass the numeric ones with their component paths

@@ -1,0 +1,146 @@
+"""The schema of scenario files (pydantic v2): every key, its type and its range, checked
+strictly before anything runs. Unknown keys are errors, numbers are numbers (``"0.01"``
+is not), and names are names, not paths.
+
+:func:`check` turns the data of a scenario file (its ``extends`` chain merged) into a
+:class:`ScenarioFile`, or raises :class:`SchemaError` naming the file, the key path
+(``experiment.step``, ``events[2].value``) and what is allowed.
+"""
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, ValidationError
+
+NAME_PATTERN = r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$"
+"""Scenario, run and component names: letters, digits, _ - . (not first), no separators."""
+
+
+class SchemaError(ValueError):
+    """A scenario file that does not fit the schema; the message names file and key."""
+
+
+def _safe_name(value: str) -> str:
+    if value in (".", "..") or not re.fullmatch(NAME_PATTERN, value):
+        raise ValueError(f"must be a name matching {NAME_PATTERN} (letters, digits, _ - .; no path), got {value!r}")
+    return value
+
+
+def _number(value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"must be a number, got {value!r}")
+    return float(value)
+
+
+def _finite(value: float) -> float:
+    if not math.isfinite(value):
+        raise ValueError(f"must be finite, got {value!r}")
+    return value
+
+
+def _positive(value: float) -> float:
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"must be finite and > 0, got {value!r}")
+    return value
+
+
+Name = Annotated[str, Field(strict=True), AfterValidator(_safe_name)]
+Number = Annotated[float, BeforeValidator(_number), AfterValidator(_finite)]
+PositiveNumber = Annotated[float, BeforeValidator(_number), AfterValidator(_positive)]
+Text = Annotated[str, Field(strict=True)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+
+
+class ExperimentFile(_Strict):
+    start_time: Number = 0.0
+    stop_time: Number = 50.0
+    step: PositiveNumber = 0.01
+    output_interval: PositiveNumber | None = None
+    algorithm: Literal["gauss-seidel", "jacobi"] = "gauss-seidel"
+    order: list[Name] | None = None
+    max_state_norm: PositiveNumber = 1e6
+    initial_exchange: bool = True
+    event_alignment: Literal["next", "exact"] = "next"
+
+
+class ComponentFile(_Strict):
+    model: Literal["RijkePlant", "LearningController"] | None = None
+    fmu: Text | None = None
+    parameters: dict[Text, Any] = {}
+    free_inputs: list[Text] = []
+
+
+class ConnectionFile(_Strict):
+    by_name: Annotated[list[Name], Field(min_length=2, max_length=2)] | None = None
+    from_: Text | None = Field(None, alias="from")
+    to: Text | None = None
+
+
+class EventFile(_Strict):
+    time: Number
+    set: Text
+    value: Any
+    until: Number | None = None
+
+
+class RunFile(_Strict):
+    name: Name
+    set: dict[Text, Any] = {}
+
+
+class ScenarioFile(_Strict):
+    name: Name
+    description: Text = ""
+    experiment: ExperimentFile = ExperimentFile()
+    shared: dict[Text, Any] = {}
+    components: dict[Name, ComponentFile] = {}
+    connections: list[ConnectionFile] = []
+    events: list[EventFile] = []
+    roles: dict[Literal["plant", "controller"], Name] = {}
+    runs: list[RunFile] = []
+    outputs: list[Text] | None = None
+
+
+def _key_path(location: tuple) -> str:
+    """('events', 2, 'value') -> 'events[2].value'; a bad table key -> 'components key '../x''."""
+    path = ""
+    for i, part in enumerate(location):
+        if isinstance(part, int):
+            path += f"[{part}]"
+        elif part == "[key]":
+            path = path[: -len(str(location[i - 1])) - 1] + f" key {location[i - 1]!r}"
+        else:
+            part = "from" if part == "from_" else part
+            path += f".{part}" if path else str(part)
+    return path
+
+
+def _message(error: dict) -> str:
+    """What is allowed, in one phrase ending with what was given."""
+    kind, given = error["type"], error.get("input")
+    if kind == "extra_forbidden":
+        return "is not a known key"
+    if kind == "missing":
+        return "is required"
+    if kind in ("dict_type", "model_type", "model_attributes_type"):
+        return f"must be a table (a [section] or {{ key = value }}), got {given!r}"
+    text = error["msg"].removeprefix("Value error, ").replace("Input should be", "must be")
+    text = text[0].lower() + text[1:]
+    return text if "got " in text else f"{text}, got {given!r}"
+
+
+def check(data: dict[str, Any], source: Path | str | None) -> ScenarioFile:
+    """The data of one scenario file, checked against the schema (see the module docstring)."""
+    try:
+        return ScenarioFile.model_validate(data)
+    except ValidationError as exc:
+        errors = exc.errors()
+        first = errors[0]
+        more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
+        raise SchemaError(f"{source or '<scenario>'}: {_key_path(first['loc'])} {_message(first)}{more}") from None
