@@ -17,8 +17,10 @@ from __future__ import annotations
 
 import csv
 import itertools
+import logging
 import math
 import os
+import signal
 import tomllib
 from dataclasses import dataclass, field, replace
 from importlib import resources
@@ -30,6 +32,10 @@ import numpy as np
 from .scenario import Scenario, ScenarioError, load_scenario
 
 RUN_KEYS = ("step", "stop_time", "algorithm", "plant_variant")
+RETRIES = 2
+"""How often a run is started again when its worker dies before it finishes."""
+
+log = logging.getLogger("rijke_cosim.sweep")
 METRICS = (
     "status", "error", "time_reached", "converged_0.1pct", "settling_time_1pct", "settling_time_0.1pct",
     "peak_abs_actuator", "final_k1", "final_k2", "eta_norm_final", "stability_condition_met", "wall_time_s",
@@ -174,26 +180,58 @@ def run_one(scenario: Scenario, run_id: str, values: dict[str, Any], fmu_dir: st
     return row
 
 
-def _finished(table: Path) -> set[str]:
+def _finished(table: Path, columns: list[str]) -> tuple[set[str], int]:
+    """The run ids of the table's whole rows, and how many rows were dropped: a last row
+    without its newline (torn by a crash or a full disk) or with the wrong number of
+    fields. The file is cut back to its whole rows, so that the sweep appends to them."""
     if not table.exists():
-        return set()
-    with open(table, newline="") as f:
-        return {row["run_id"] for row in csv.DictReader(f)}
+        return set(), 0
+    data = table.read_bytes()
+    whole = data[: data.rfind(b"\n") + 1]
+    lines = whole.decode("utf-8", errors="replace").splitlines(keepends=True)
+    if not lines or next(csv.reader([lines[0]])) != columns:
+        raise StudyError(f"{table}: its header is not this study's ({', '.join(columns)}); "
+                         "move it away or run without --resume")
+    kept, done = [lines[0]], set()
+    for line in lines[1:]:
+        row = next(csv.reader([line]), [])
+        if len(row) == len(columns):
+            kept.append(line)
+            done.add(row[0])
+    dropped = (len(lines) - len(kept)) + (len(whole) < len(data))
+    if dropped:
+        table.write_text("".join(kept))
+    return done, dropped
 
 
 def _prepare(study: Study, fmu_dir: Path) -> Scenario:
-    """The base scenario with the study's fixed values; FMUs built for every size used."""
-    from .system import fmu_paths
+    """The base scenario with the study's fixed values; FMUs built for every size used.
+    Every run's values are checked first (a value the scenario refuses, a variable no
+    component has): a study that cannot run a row does not start."""
+    from .system import RunError, resolve
 
     base = load_scenario(study.scenario)
     if len(base.run_specs()) > 1:
         base = replace(base.with_values(base.run_specs()[0].sets), runs=())
     base = apply(base, study.overrides) if study.overrides else base
-    sizes = {(r.get("shared.modes"), r.get("shared.actuators"), r.get("shared.sensors")) for _, r in study.runs}
-    for size in sizes:  # build once, here, not in every worker at once
-        sets = {k: v for k, v in zip(("shared.modes", "shared.actuators", "shared.sensors"), size) if v is not None}
-        fmu_paths(base.with_values(sets), fmu_dir)
+    checked: dict[tuple, Scenario] = {}
+    for run_id, values in study.runs:
+        try:
+            scenario = apply(base, values)
+        except ScenarioError as exc:
+            raise StudyError(f"{study.source or study.name}: run {run_id} ({_describe(values)}): {exc}") from None
+        size = tuple(scenario.build_options.values())
+        if size not in checked:  # FMUs built once per size, here, not in every worker at once
+            try:
+                resolve(scenario, fmu_dir=fmu_dir)
+            except RunError as exc:
+                raise StudyError(f"{study.source or study.name}: run {run_id} ({_describe(values)}): {exc}") from None
+            checked[size] = scenario
     return base
+
+
+def _describe(values: dict[str, Any]) -> str:
+    return ", ".join(f"{k} = {v!r}" for k, v in values.items())
 
 
 def run_study(
@@ -214,34 +252,43 @@ def run_study(
     if workers < 1:
         raise StudyError(f"--workers must be >= 1, got {workers}")
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     table = out_dir / f"{study.name}.csv"
-    done = _finished(table) if resume else set()
-    if not resume and table.exists():
-        table.unlink()
+    columns = ["run_id", *study.keys, *METRICS]
     fmu_dir = Path(fmu_dir or default_fmu_dir()).resolve()
     base = _prepare(study, fmu_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    done, dropped = _finished(table, columns) if resume else (set(), 0)
+    if not resume and table.exists():
+        table.unlink()
     todo = [(run_id, values) for run_id, values in study.runs if run_id not in done]
-    columns = ["run_id", *study.keys, *METRICS]
+    if resume:
+        torn = f"; dropped {dropped} torn row{'s' if dropped != 1 else ''}, run again" if dropped else ""
+        log.warning("resume: %d of %d runs are in %s, %d to run%s", len(study.runs) - len(todo), len(study.runs),
+                    table, len(todo), torn)
 
     if scheduler:
         client = Client(scheduler)
         cluster = None
     else:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=40)
+        # the workers ignore Ctrl-C (it is inherited): the sweep ends in this process, once
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, silence_logs=40)
+        finally:
+            signal.signal(signal.SIGINT, previous)
         client = Client(cluster)
     try:
         with open(table, "a", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
             if f.tell() == 0:
                 writer.writeheader()
-            futures = [client.submit(run_one, base, run_id, values, str(fmu_dir), key=f"{study.name}-{run_id}",
-                                     pure=False) for run_id, values in todo]
+            futures = {client.submit(run_one, base, run_id, values, str(fmu_dir), key=f"{study.name}-{run_id}",
+                                     pure=False, retries=RETRIES): (run_id, values) for run_id, values in todo}
             bar = tqdm(total=len(study.runs), initial=len(study.runs) - len(todo), desc=study.name, unit="run",
                        disable=not progress)
             for future in as_completed(futures):
-                writer.writerow(future.result())
+                writer.writerow(_row(future, *futures[future]))
                 f.flush()
                 os.fsync(f.fileno())  # a finished run survives an interrupted sweep
                 bar.update()
@@ -251,6 +298,16 @@ def run_study(
         if cluster is not None:
             cluster.close()
     return table
+
+
+def _row(future, run_id: str, values: dict[str, Any]) -> dict[str, Any]:
+    """A finished task's row; a task that failed even after its retries (its worker died
+    each time) is an error row, never the end of the sweep."""
+    try:
+        return future.result()
+    except Exception as exc:  # noqa: BLE001 - e.g. distributed.KilledWorker
+        return {"run_id": run_id, **values, **{k: None for k in METRICS}, "status": "error",
+                "error": f"{type(exc).__name__}: {exc} (after {RETRIES} retries)"}
 
 
 def read_table(table: Path) -> list[dict[str, Any]]:

@@ -138,3 +138,88 @@ def test_sweep_on_an_existing_dask_cluster(tmp_path, fmu_dir, dask_cluster):
     assert all(r["status"] == "complete" for r in rows.values())
     with open(table, newline="") as f:
         assert next(csv.reader(f))[:3] == ["run_id", "controller.mass_scale", "status"]
+
+
+def test_a_study_over_an_unknown_variable_or_value_does_not_start(tmp_path, fmu_dir):
+    from rijke_cosim.orchestration.sweep import StudyError
+
+    for grid, message in (({"plant.no_such_thing": [1.0]}, "plant has no variable 'no_such_thing'"),
+                          ({"step": [0.01, -1.0]}, "step must be finite and > 0"),
+                          ({"nobody.x_f": [0.7]}, "unknown component 'nobody'")):
+        with pytest.raises(StudyError, match=message):
+            run_study(parse_study({**SMALL, "grid": grid}), tmp_path, workers=1, fmu_dir=fmu_dir)
+        assert not (tmp_path / "small.csv").exists()
+
+
+def test_resume_drops_a_torn_last_row_and_runs_it_again(tmp_path, fmu_dir, caplog):
+    study = parse_study(SMALL)
+    table = run_study(study, tmp_path, workers=1, fmu_dir=fmu_dir)
+    whole = table.read_text()
+    last = whole.splitlines()[-1]
+    table.write_text(whole[: len(whole) - len(last) // 2 - 1])  # the last row half written, no newline
+    before = {k: v for k, v in rows_by_id_whole(table).items()}
+    with caplog.at_level("WARNING", logger="rijke_cosim.sweep"):
+        run_study(study, tmp_path, workers=1, resume=True, fmu_dir=fmu_dir)
+    assert "resume: 3 of 4 runs are in" in caplog.text and "1 to run; dropped 1 torn row, run again" in caplog.text
+    after = rows_by_id(table)
+    assert sorted(after) == [f"grid-{i:05d}" for i in range(4)]
+    assert all(after[k]["wall_time_s"] == before[k]["wall_time_s"] for k in before)  # whole rows kept
+    assert all(r["status"] == "complete" for r in after.values())
+
+
+def rows_by_id_whole(table: Path) -> dict[str, dict]:
+    """The table's whole rows only (what a resume keeps)."""
+    text = table.read_text()
+    path = table.with_name("whole.csv")
+    path.write_text(text[: text.rfind("\n") + 1])
+    return rows_by_id(path)
+
+
+def test_a_dead_worker_is_retried_not_the_end_of_the_sweep(tmp_path, fmu_dir, dask_cluster):
+    import os
+    import signal as signals
+    import threading
+
+    import psutil
+    from dask.distributed import Client
+
+    study = parse_study({**SMALL, "set": {"stop_time": 50.0}, "grid": {"controller.mass_scale": [1.0, 1.1, 1.2, 1.3]}})
+    outcome = {}
+    sweep = threading.Thread(target=lambda: outcome.update(
+        table=run_study(study, tmp_path / "out", scheduler=dask_cluster, fmu_dir=fmu_dir)))
+    sweep.start()
+    with Client(dask_cluster) as client:
+        deadline = time.time() + 120
+        while not client.processing() or not any(client.processing().values()):
+            assert time.time() < deadline, "no task started"
+            time.sleep(0.1)
+        [pid] = client.run(os.getpid).values()
+    psutil.Process(pid).send_signal(signals.SIGKILL)  # the worker process dies mid-run; its nanny restarts it
+    sweep.join(timeout=600)
+    assert not sweep.is_alive() and "table" in outcome
+    rows = rows_by_id(outcome["table"])
+    assert sorted(rows) == [f"grid-{i:05d}" for i in range(4)]
+    assert all(r["status"] == "complete" for r in rows.values()), rows
+
+
+def test_ctrl_c_ends_a_sweep_with_one_line_and_the_table_intact(tmp_path, fmu_dir):
+    import signal as signals
+
+    study = tmp_path / "long.toml"
+    study.write_text('name = "long"\nscenario = "case1"\nset = { stop_time = 50.0 }\n'
+                     '[grid]\n"controller.mass_scale" = [1.0, 1.05, 1.1, 1.15, 1.2, 1.25, 1.3, 1.35]\n')
+    exe = Path(sys.executable).with_name("rijke-cosim")
+    proc = subprocess.Popen([str(exe), "sweep", str(study), "--workers", "1", "--out", str(tmp_path / "out"),
+                             "--fmu-dir", str(fmu_dir)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    table = tmp_path / "out" / "long.csv"
+    deadline = time.time() + 300
+    while not (table.exists() and len(table.read_text().splitlines()) >= 2):
+        assert time.time() < deadline and proc.poll() is None, "no run finished"
+        time.sleep(0.2)
+    proc.send_signal(signals.SIGINT)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    assert stderr.strip().splitlines() == ["rijke-cosim: interrupted"], stderr
+    rows = read_table(table)
+    assert 1 <= len(rows) < 8 and all(r["status"] == "complete" for r in rows)
+    assert table.read_text().endswith("\n")
