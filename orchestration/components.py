@@ -56,6 +56,9 @@ def extracted(path: Path) -> str:
     return _extracted[key]
 
 
+_VALUE_TYPES = {"Real": (int, float), "Integer": (int,), "Enumeration": (int,), "Boolean": (bool,), "String": (str,)}
+
+
 class ComponentError(RuntimeError):
     """An FMU could not be loaded, or an FMI call failed; the message says why."""
 
@@ -289,8 +292,15 @@ class FMUComponent:
         return self.model.expand(name)
 
     def set_value(self, name: str, value) -> None:
+        """Set one variable; a value of another type (a string for a Real, a number for
+        a String, ...) is refused with ComponentError, never converted."""
         var = self.variable(name)
         vr = [var.value_reference]
+        allowed = _VALUE_TYPES.get(var.type, (str,))
+        if not isinstance(value, allowed) or (isinstance(value, bool) and bool not in allowed):
+            kind = {"Real": "a number", "Integer": "an integer", "Enumeration": "an integer",
+                    "Boolean": "true or false"}.get(var.type, "a string")
+            raise ComponentError(f"{self.name}.{name} ({var.type} {var.causality}) takes {kind}, not {value!r}")
         if var.type == "Real":
             self._call(f"setting {name}", self.fmu.setReal, vr, [float(value)])
         elif var.type in ("Integer", "Enumeration"):

@@ -1,4 +1,4 @@
-"""The schema of scenario files (pydantic v2): every key, its type and its range, checked
+"""The schema of scenario and study files (pydantic v2): every key, its type and its range, checked
 strictly before anything runs. Unknown keys are errors, numbers are numbers (``"0.01"``
 is not), and names are names, not paths.
 
@@ -13,7 +13,7 @@ import re
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, ValidationError
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
 
 NAME_PATTERN = r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$"
 """Scenario, run and component names: letters, digits, _ - . (not first), no separators."""
@@ -107,6 +107,61 @@ class ScenarioFile(_Strict):
     outputs: list[Text] | None = None
 
 
+class DistributionFile(_Strict):
+    """Exactly one law per drawn variable."""
+
+    uniform: Annotated[list[Number], Field(min_length=2, max_length=2)] | None = None
+    normal: Annotated[list[Number], Field(min_length=2, max_length=2)] | None = None
+    choice: Annotated[list[Any], Field(min_length=1)] | None = None
+
+    @model_validator(mode="after")
+    def _one_law(self) -> "DistributionFile":
+        laws = [name for name in ("uniform", "normal", "choice") if getattr(self, name) is not None]
+        if len(laws) != 1:
+            raise ValueError("needs exactly one of uniform = [low, high], normal = [mean, std], choice = [...]")
+        if self.uniform is not None and not self.uniform[0] <= self.uniform[1]:
+            raise ValueError(f"uniform = {self.uniform} needs low <= high")
+        if self.normal is not None and not self.normal[1] >= 0:
+            raise ValueError(f"normal = {self.normal} needs std >= 0")
+        return self
+
+
+class MonteCarloFile(_Strict):
+    samples: Annotated[int, Field(ge=1)]
+    seed: int
+    parameters: Annotated[dict[Text, DistributionFile], Field(min_length=1)]
+
+
+class PlotFile(_Strict):
+    kind: Literal["map", "histogram"]
+    value: Text
+    x: Text | None = None
+    y: Text | None = None
+    facet: Text | None = None
+
+    @model_validator(mode="after")
+    def _axes(self) -> "PlotFile":
+        if self.kind == "map" and (self.x is None or self.y is None):
+            raise ValueError("a map needs x and y")
+        return self
+
+
+class StudyFile(_Strict):
+    name: Name
+    description: Text = ""
+    scenario: Text
+    set: dict[Text, Any] = {}
+    grid: dict[Text, Annotated[list[Any], Field(min_length=1)]] | None = None
+    monte_carlo: MonteCarloFile | None = None
+    plots: list[PlotFile] = []
+
+    @model_validator(mode="after")
+    def _one_design(self) -> "StudyFile":
+        if (self.grid is None) == (self.monte_carlo is None):
+            raise ValueError("give exactly one of [grid] or [monte_carlo]")
+        return self
+
+
 def _key_path(location: tuple) -> str:
     """('events', 2, 'value') -> 'events[2].value'; a bad table key -> 'components key '../x''."""
     path = ""
@@ -135,12 +190,14 @@ def _message(error: dict) -> str:
     return text if "got " in text else f"{text}, got {given!r}"
 
 
-def check(data: dict[str, Any], source: Path | str | None) -> ScenarioFile:
-    """The data of one scenario file, checked against the schema (see the module docstring)."""
+def check(data: dict[str, Any], source: Path | str | None, model: type[BaseModel] = None) -> Any:
+    """The data of one scenario file (or, with ``model=StudyFile``, a study file),
+    checked against the schema (see the module docstring)."""
     try:
-        return ScenarioFile.model_validate(data)
+        return (model or ScenarioFile).model_validate(data)
     except ValidationError as exc:
         errors = exc.errors()
         first = errors[0]
         more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
-        raise SchemaError(f"{source or '<scenario>'}: {_key_path(first['loc'])} {_message(first)}{more}") from None
+        where = " ".join(part for part in (_key_path(first["loc"]), _message(first)) if part)
+        raise SchemaError(f"{source or '<file>'}: {where}{more}") from None

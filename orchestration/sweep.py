@@ -30,6 +30,7 @@ from typing import Any, Iterable
 import numpy as np
 
 from .scenario import Scenario, ScenarioError, load_scenario
+from .schema import SchemaError, StudyFile, check
 
 RUN_KEYS = ("step", "stop_time", "algorithm", "plant_variant")
 RETRIES = 2
@@ -107,28 +108,26 @@ def _monte_carlo(spec: dict[str, Any]) -> list[dict[str, Any]]:
 
 
 def parse_study(data: dict[str, Any], source: Path | None = None) -> Study:
-    data = dict(data)
+    """A Study from TOML-like data, checked against the schema (orchestration/schema.py)."""
     try:
-        name, scenario = data.pop("name"), data.pop("scenario")
-    except KeyError as exc:
-        raise StudyError(f"{source}: a study needs name and scenario; missing {exc}") from None
-    grid, mc = data.pop("grid", None), data.pop("monte_carlo", None)
-    if (grid is None) == (mc is None):
-        raise StudyError(f"{source}: give exactly one of [grid] or [monte_carlo]")
-    points = _grid(grid) if grid is not None else _monte_carlo(mc)
-    prefix = "grid" if grid is not None else "mc"
-    overrides = dict(data.pop("set", {}))
-    for key in overrides:
+        f = check(data, source, StudyFile)
+    except SchemaError as exc:
+        raise StudyError(str(exc)) from None
+    if f.grid is not None:
+        points, prefix = _grid(f.grid), "grid"
+    else:
+        mc = f.monte_carlo
+        points, prefix = _monte_carlo({"samples": mc.samples, "seed": mc.seed, "parameters": {
+            key: {law: getattr(dist, law) for law in ("uniform", "normal", "choice") if getattr(dist, law) is not None}
+            for key, dist in mc.parameters.items()}}), "mc"
+    for key in f.set:
         _check_key(key, "set")
-    study = Study(
-        name=name, description=data.pop("description", ""), scenario=scenario,
+    return Study(
+        name=f.name, description=f.description, scenario=f.scenario,
         runs=tuple((f"{prefix}-{i:05d}", p) for i, p in enumerate(points)),
-        keys=tuple(points[0]) if points else (), overrides=overrides,
-        plots=tuple(data.pop("plots", [])), source=source,
+        keys=tuple(points[0]) if points else (), overrides=dict(f.set),
+        plots=tuple(plot.model_dump(exclude_none=True) for plot in f.plots), source=source,
     )
-    if data:
-        raise StudyError(f"{source}: unknown keys {', '.join(data)}")
-    return study
 
 
 def study_dir() -> Path:

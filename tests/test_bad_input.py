@@ -150,3 +150,29 @@ def test_extends_loops_are_named_shortly(sandbox):
     proc = cli("run", str(sandbox / "a" / "one.toml"), "--out", "out", cwd=sandbox)
     refused(proc, "'extends' loops back to one.toml")
     assert len(proc.stderr) < 400
+
+
+@pytest.mark.parametrize("setting, expected", [
+    ("controller.mass_scale=abc", "controller.mass_scale (Real parameter) takes a number, not 'abc'"),
+    ("plant.heat_release=3", "plant.heat_release (String parameter) takes a string, not 3"),
+    ("plant.noise_seed=1.5", "plant.noise_seed (Integer parameter) takes an integer, not 1.5"),
+    ("controller.nope=1", "controller has no variable 'nope'"),
+    ("nobody.x=1", "unknown component 'nobody'"),
+])
+def test_set_overrides_of_the_wrong_type_are_named(sandbox, setting, expected):
+    refused(cli("run", "case1", "--stop-time", "1", "--set", setting, "--out", "out", cwd=sandbox), expected)
+
+
+@pytest.mark.parametrize("text, expected", [
+    ('name = "s"\nscenario = "case1"\n[grid]\n"plant.nope" = [1.0]', ["run grid-00000", "plant has no variable 'nope'"]),
+    ('name = "s"\nscenario = "case1"\n[grid]\nstep = []', ["grid.step", "at least 1 item"]),
+    ('name = "s"\nscenario = "case1"\n[monte_carlo]\nsamples = "10"\nseed = 1\n[monte_carlo.parameters]\n'
+     'step = { uniform = [0.01, 0.02] }', ["monte_carlo.samples must be a valid integer, got '10'"]),
+    ('name = "../s"\nscenario = "case1"\n[grid]\nstep = [0.01]', ["name must be a name matching"]),
+    ('name = "s"\nscenario = "case1"\n[grid]\nstep = [0.01, -1.0]', ["step must be finite and > 0"]),
+])
+def test_bad_studies_do_not_start(sandbox, text, expected):
+    study = sandbox / "study.toml"
+    study.write_text(text + "\n")
+    refused(cli("sweep", str(study), "--out", "out", cwd=sandbox), *expected)
+    assert not (sandbox / "out").exists()
