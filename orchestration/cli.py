@@ -194,6 +194,31 @@ def _add_scenario_options(parser: argparse.ArgumentParser, *names: str) -> None:
         parser.add_argument(f"--{name}", **_SCENARIO_OPTIONS[name])
 
 
+def cmd_plot(args) -> int:
+    from fmpy.util import read_csv
+
+    from ..fmi_adapter.names import expand
+    from .plots import plot_csv
+    from .results import atomic_write
+
+    source = Path(args.csv)
+    try:
+        rows = read_csv(str(source))
+    except (OSError, ValueError, IndexError) as exc:
+        raise CommandError(f"{source}: cannot read it as a result CSV ({exc})") from None
+    names = [n for n in rows.dtype.names if n != "time"]
+    wanted = []
+    for name in args.variables or names:
+        found = expand(name, names)
+        if not found:
+            raise CommandError(f"{source} has no column {name!r}; it has {', '.join(names[:12])}"
+                               f"{' ...' if len(names) > 12 else ''}")
+        wanted += found
+    out = Path(args.output) if args.output else source.with_suffix(f".{args.format}")
+    print(f"wrote {plot_csv(rows, wanted, out, source.name, args.format, args.dpi, atomic_write)}")
+    return 0
+
+
 def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="rijke-cosim",
@@ -239,6 +264,17 @@ def make_parser() -> argparse.ArgumentParser:
     w.add_argument("--resume", action="store_true", help="skip the runs already in the table")
     w.add_argument("--fmu-dir", **_SCENARIO_OPTIONS["fmu-dir"])
     w.set_defaults(func=cmd_sweep)
+
+    pl = sub.add_parser("plot", help="plot variables of a result CSV from any FMI tool",
+                        description="Plot variables of a result CSV (this project's, fmpy's, libcosim's, fmusim's) "
+                                    "over time, one panel per variable (array elements share one).")
+    pl.add_argument("csv", help="the result file (a 'time' column and one column per variable)")
+    pl.add_argument("--variables", nargs="+", metavar="NAME",
+                    help="the columns to plot; a name without [i] takes all its elements (default: every column)")
+    pl.add_argument("-o", "--output", help="the figure to write (default: the CSV's name with the format's suffix)")
+    pl.add_argument("--format", choices=["png", "pdf", "svg"], default="png", help="figure format (default png)")
+    pl.add_argument("--dpi", type=_positive_int, default=150, help="resolution of a PNG (default 150)")
+    pl.set_defaults(func=cmd_plot)
 
     ls = sub.add_parser("list", help="list the shipped scenarios and studies",
                         description="List the shipped scenarios and studies with their descriptions.")

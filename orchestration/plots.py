@@ -12,9 +12,12 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
-def _save(fig, path: Path, atomic: Callable | None) -> Path:
+FORMATS = ("png", "pdf", "svg")
+
+
+def _save(fig, path: Path, atomic: Callable | None, fmt: str = "png", dpi: int = 120) -> Path:
     def write(target: Path) -> None:
-        fig.savefig(target, dpi=120, format="png")
+        fig.savefig(target, dpi=dpi, format=fmt)
 
     if atomic is None:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -133,3 +136,31 @@ def plot_study_histogram(rows: list[dict], value: str, path: Path, atomic: Calla
     ax.set_title(f"{len(values)} runs" + (f"; {failed} did not converge or failed" if failed else ""))
     ax.grid(True, alpha=0.3)
     return _save(fig, path, atomic)
+
+
+def plot_csv(rows: np.ndarray, variables: Sequence[str], path: Path, title: str, fmt: str = "png", dpi: int = 120,
+             atomic: Callable | None = None) -> Path:
+    """Variables of any result (fmpy's, libcosim's, fmusim's, this project's) over time,
+    one panel per variable name (arrays ``x[i]`` share the panel of ``x``).
+
+    ``rows``: a structured array with a ``time`` field (fmpy.util.read_csv's result)."""
+    from ..fmi_adapter.names import element_index
+
+    def base(name: str) -> str:
+        return name[: name.rindex("[")] if element_index(name) else name
+
+    panels: dict[str, list[str]] = {}
+    for name in variables:
+        panels.setdefault(base(name), []).append(name)
+    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.2 + 1.8 * len(panels)), sharex=True, squeeze=False,
+                             constrained_layout=True)
+    for ax, (panel, names) in zip(axes[:, 0], panels.items()):
+        for name in names:
+            ax.plot(rows["time"], rows[name].astype(float), lw=1.0, label=name)
+        ax.set_ylabel(panel)
+        ax.grid(True, alpha=0.3)
+        if len(names) > 1:
+            ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False)
+    axes[-1, 0].set_xlabel("time")
+    axes[0, 0].set_title(title)
+    return _save(fig, path, atomic, fmt, dpi)
