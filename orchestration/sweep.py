@@ -287,7 +287,7 @@ def run_study(
             bar = tqdm(total=len(study.runs), initial=len(study.runs) - len(todo), desc=study.name, unit="run",
                        disable=not progress)
             for future in as_completed(futures):
-                writer.writerow(_row(future, *futures[future]))
+                writer.writerow({k: _tidy(v) for k, v in _row(future, *futures[future]).items()})
                 f.flush()
                 os.fsync(f.fileno())  # a finished run survives an interrupted sweep
                 bar.update()
@@ -297,6 +297,11 @@ def run_study(
         if cluster is not None:
             cluster.close()
     return table
+
+
+def _tidy(value: Any) -> Any:
+    """Floats with 12 significant digits: 17.9, not 17.900000000000002 (a time n h)."""
+    return f"{value:.12g}" if isinstance(value, float) else value
 
 
 def _row(future, run_id: str, values: dict[str, Any]) -> dict[str, Any]:

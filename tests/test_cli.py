@@ -4,7 +4,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
+from fmpy.util import read_csv
 
 from rijke_cosim.orchestration.cli import main
 
@@ -139,6 +141,9 @@ def test_ctrl_c_during_a_run_keeps_its_partial_results_every_time(tmp_path):
     exe = Path(sys.executable).with_name("rijke-cosim")
     subprocess.run([str(exe), "build", "--out", str(tmp_path / "fmus")], cwd=tmp_path, check=True,
                    capture_output=True)
+    subprocess.run([str(exe), "run", "case1", "--stop-time", "10", "--out", str(tmp_path / "reference")],
+                   cwd=tmp_path, check=True, capture_output=True)
+    reference = read_csv(str(tmp_path / "reference" / "case1.csv"))
     for attempt in range(5):
         out = tmp_path / f"out{attempt}"
         proc = subprocess.Popen([str(exe), "run", "case1", "--stop-time", "5000", "--out", str(out)], cwd=tmp_path,
@@ -150,8 +155,12 @@ def test_ctrl_c_during_a_run_keeps_its_partial_results_every_time(tmp_path):
         assert "Traceback" not in stderr and stderr.strip().startswith("rijke-cosim: interrupted")
         summary = json.loads((out / "case1.json").read_text())
         assert summary["complete"] is False and summary["status"] == "interrupted"
-        rows = (out / "case1.csv").read_text().splitlines()
-        assert len(rows) > 10
+        rows = read_csv(str(out / "case1.csv"))
+        assert len(rows) > 10 and rows["time"][-1] == pytest.approx(summary["time_reached"])
+        # row by row what an undisturbed run computes (the first 10 time units of it)
+        n = min(len(rows), len(reference))
+        for name in reference.dtype.names:
+            np.testing.assert_array_equal(rows[name][:n].astype(float), reference[name][:n].astype(float), name)
 
 
 def test_version_and_a_help_text_for_every_option(capsys):
