@@ -8,7 +8,6 @@ See ``orchestration/scenarios/*.toml`` and the README.
 """
 from __future__ import annotations
 
-import copy
 import math
 import tomllib
 from dataclasses import dataclass, field, replace

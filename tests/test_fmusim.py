@@ -66,7 +66,7 @@ def test_printf_directives_in_a_logged_value_are_harmless(fmusim, fmu, tmp_path)
     proc = run_fmusim(fmusim, fmu, tmp_path / "out.csv", "--logging-on", "--stop-time", "1",
                       "--start-value", name, "%s%s%n")
     assert proc.returncode > 0, f"killed by signal {-proc.returncode}"
-    assert f"got '%s%s%n'" in proc.stdout + proc.stderr
+    assert "got '%s%s%n'" in proc.stdout + proc.stderr
 
 
 def moved_copy(fmu: Path, dest: Path, library: str | None = None, executable: str | None = None) -> Path:
