@@ -17,6 +17,7 @@ from pathlib import Path
 from ..fmi_adapter.names import is_element_of
 from .components import ComponentError, FMUComponent
 from .engine import Execution, StopRun
+from .interrupts import deferred_interrupt
 from .manipulators import EventSchedule
 from .master import Master, MasterError
 from .observers import DivergenceGuard, Progress, Recorder
@@ -33,11 +34,14 @@ def _start(system: System) -> tuple[dict[str, FMUComponent], Master]:
     e = system.scenario.experiment
     components: dict[str, FMUComponent] = {}
     try:
-        for name, path in system.fmus.items():
-            components[name] = FMUComponent(name, path, system.models[name])
-        master = Master(components, system.connections, e.algorithm, list(e.order) if e.order else None,
-                        e.initial_exchange)
-        master.initialize(e.start_time, e.stop_time, system.values)
+        with deferred_interrupt() as interrupt:  # Ctrl-C must not land in the FMUs' Python code
+            for name, path in system.fmus.items():
+                components[name] = FMUComponent(name, path, system.models[name])
+            master = Master(components, system.connections, e.algorithm, list(e.order) if e.order else None,
+                            e.initial_exchange)
+            master.initialize(e.start_time, e.stop_time, system.values)
+        if interrupt.requested:
+            raise KeyboardInterrupt
         return components, master
     except BaseException as exc:
         for comp in components.values():

@@ -177,3 +177,23 @@ def test_version_and_a_help_text_for_every_option(capsys):
         assert command.description, f"{name} has no description"
         for action in command._actions:
             assert action.help, f"{name} {action.option_strings or action.dest} has no help text"
+
+
+def test_ctrl_c_while_the_fmus_load_ends_the_run_cleanly(tmp_path):
+    """SIGINT before the first step (Python starting, the FMUs loading): exit 130 and one
+    line, never an FMU error (a KeyboardInterrupt in an FMU's code would be one)."""
+    import signal
+    import time
+
+    exe = Path(sys.executable).with_name("rijke-cosim")
+    subprocess.run([str(exe), "build", "--out", str(tmp_path / "fmus")], cwd=tmp_path, check=True,
+                   capture_output=True)
+    for delay in (0.2, 0.5, 0.8, 1.1):
+        proc = subprocess.Popen([str(exe), "run", "case1", "--stop-time", "500", "--out", str(tmp_path / "out")],
+                                cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        time.sleep(delay)
+        proc.send_signal(signal.SIGINT)
+        _, stderr = proc.communicate(timeout=120)
+        assert proc.returncode == 130, f"after {delay} s: exit {proc.returncode}\n{stderr}"
+        lines = stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("rijke-cosim: interrupted"), stderr
