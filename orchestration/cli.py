@@ -57,7 +57,7 @@ def cmd_build(args) -> int:
     return 0
 
 
-def _print_result(result, out_dir: Path) -> None:
+def _print_result(result, out_dir: Path, figure_format: str = "png") -> None:
     from .results import summarize
 
     summary = summarize(result)
@@ -74,7 +74,7 @@ def _print_result(result, out_dir: Path) -> None:
     print(line)
     if result.error:  # also on stderr, where errors go
         print(f"rijke-cosim: {result.name}: {result.error}", file=sys.stderr)
-    print(f"  results in {out_dir}/{result.name}.{{csv,json}} and {result.name}_*.png")
+    print(f"  results in {out_dir}/{result.name}.{{csv,json}} and {result.name}_*.{figure_format}")
 
 
 def _parse_sets(pairs: list[str]) -> dict:
@@ -99,9 +99,9 @@ def cmd_run(args) -> int:
     )
     out_dir = Path(args.out) if args.out else Path("results") / scenario.name
     results = run(scenario, out_dir, mode="monolithic" if args.monolithic else "cosimulation",
-                  fmu_dir=args.fmu_dir, progress=sys.stderr.isatty())
+                  fmu_dir=args.fmu_dir, progress=sys.stderr.isatty(), figure_format=args.format, dpi=args.dpi)
     for result in results:
-        _print_result(result, out_dir)
+        _print_result(result, out_dir, args.format)
     return 0 if all(r.complete for r in results) else EXIT_FAILED
 
 
@@ -236,6 +236,8 @@ def make_parser() -> argparse.ArgumentParser:
                        description="Co-simulate every run of a scenario; write CSV, JSON and PNG results.")
     _add_scenario_options(r, "step", "stop-time", "algorithm", "plant-variant", "set")
     r.add_argument("--out", help="output folder (default results/<scenario>)")
+    r.add_argument("--format", choices=["png", "pdf", "svg"], default="png", help="format of the figures (default png)")
+    r.add_argument("--dpi", type=_positive_int, default=120, help="resolution of PNG figures (default 120)")
     r.add_argument("--monolithic", action="store_true",
                    help="run the library code in one loop without FMI (the coupling-error reference)")
     r.add_argument("--fmu-dir", **_SCENARIO_OPTIONS["fmu-dir"])

@@ -8,6 +8,7 @@ from typing import Callable, Sequence
 import matplotlib
 
 matplotlib.use("Agg")  # files only; no display needed
+matplotlib.rcParams["svg.fonttype"] = "none"  # SVG text stays text: editable, searchable
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
@@ -28,45 +29,139 @@ def _save(fig, path: Path, atomic: Callable | None, fmt: str = "png", dpi: int =
     return path
 
 
+_SYMBOLS = {"eta": r"\eta", "eta_dot": r"\dot{\eta}", "d_hat": r"\hat{d}", "actuator": "u", "disturbance": "d",
+            "k1": "k_1", "k2": "k_2"}
+
+
+def math_label(name: str) -> str:
+    """'eta[2]' -> '$\\eta_{2}$', 'd_hat[1]' -> '$\\hat{d}_{1}$', 'k1' -> '$k_1$' (matplotlib mathtext)."""
+    from ..fmi_adapter.names import element_index
+
+    index = element_index(name)
+    base = name[: name.rindex("[")] if index else name
+    symbol = _SYMBOLS.get(base)
+    if symbol is None:
+        return name
+    return f"${symbol}_{{{index}}}$" if index else f"${symbol}$"
+
+
+def _caption(result) -> str:
+    """What a reader needs to place a figure: scenario, run, step, plant variant, algorithm."""
+    s = result.settings
+    parts = [f"scenario {result.scenario}" + (f", run {result.name}" if result.name != result.scenario else "")]
+    if s.get("step") is not None:
+        parts.append(f"$h$ = {s['step']:g}")
+    if s.get("plant_variant"):
+        parts.append(f"plant {s['plant_variant']}")
+    if s.get("algorithm"):
+        parts.append(f"{s['algorithm']}" + (" (monolithic, no FMI)" if s.get("mode") == "monolithic" else ""))
+    status = "" if result.complete else f"; {result.status} at $t$ = {result.rows['time'][-1]:g}"
+    return ", ".join(parts) + status
+
+
 def _lines(ax, t, columns: dict[str, np.ndarray], ylabel: str, title: str) -> None:
     for label, values in columns.items():
-        ax.plot(t, values, label=label, lw=1.0)
-    ax.set_xlabel("time t [-]")
+        ax.plot(t, values, label=math_label(label), lw=1.0)
+    ax.set_xlabel("time $t$ [-]")
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
     if columns:
-        ax.legend(loc="best", fontsize="small")
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False)
 
 
-def plot_run(result, out_dir: Path, atomic: Callable | None = None) -> list[Path]:
-    """<name>_modes.png, and with a controller <name>_actuators.png, <name>_gains.png,
-    <name>_d_hat.png."""
+def _event_windows(ax, result) -> None:
+    """Shade the intervals on which the scenario's timed events act."""
+    for i, ev in enumerate(result.settings.get("events") or []):
+        end = ev["ends_at"] if ev.get("ends_at") is not None else result.rows["time"][-1]
+        ax.axvspan(ev["acts_at"], end, color="tab:red", alpha=0.12, lw=0,
+                   label=f"event on {ev['set']}" if i == 0 else None)
+
+
+def _figure(result):
+    fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
+    fig.suptitle(_caption(result), fontsize="small", color="0.3")
+    return fig, ax
+
+
+def _modes(result, plant: str, out_dir: Path, atomic, fmt: str, dpi: int) -> Path:
+    """The modes over time, and ||eta|| on a log scale: the settling times marked (a
+    controlled run) or the fitted growth rate (a run without controller)."""
+    from ..controller.performance import settling_time
+
     rows, t = result.rows, result.rows["time"]
-    status = "" if result.complete else f" ({result.status} at t = {t[-1]:g})"
-    title = f"{result.name}{status}"
+    fig, (ax, axn) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True, constrained_layout=True,
+                                  gridspec_kw={"height_ratios": [3, 2]})
+    fig.suptitle(_caption(result), fontsize="small", color="0.3")
+    _lines(ax, t, {c.split(".", 1)[1]: rows[c] for c in result.columns(f"{plant}.eta")},
+           r"modal amplitude $\eta_j$ [-]", "modes")
+    ax.set_xlabel("")
+    _event_windows(ax, result)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False)
+    norm = result.state_norm()
+    axn.semilogy(t, norm, color="k", lw=1.0, label=r"$\|\eta\|$")
+    if result.roles.get("controller") is not None and result.complete:
+        for fraction, text, style in ((1e-2, "1 %", "--"), (1e-3, "0.1 %", ":")):
+            settled = settling_time(t, norm, fraction)
+            axn.axhline(fraction * norm[0], color="0.5", lw=0.6, ls=style)
+            if np.isfinite(settled):
+                axn.axvline(settled, color="tab:blue", lw=0.8, ls=style,
+                            label=f"settled to {text} at $t$ = {settled:.2f}")
+    elif result.roles.get("controller") is None and len(t) > 2 and np.all(norm > 0):
+        rate, offset = np.polyfit(t, np.log(norm), 1)
+        axn.semilogy(t, np.exp(offset + rate * t), color="tab:orange", lw=0.8, ls="--",
+                     label=rf"fit $e^{{\sigma t}}$, $\sigma$ = {rate:.3f}")
+    axn.set_xlabel("time $t$ [-]")
+    axn.set_ylabel(r"$\|\eta\|$ [-]")
+    axn.grid(True, which="both", alpha=0.3)
+    axn.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False)
+    return _save(fig, out_dir / f"{result.name}_modes.{fmt}", atomic, fmt, dpi)
+
+
+def plot_run(result, out_dir: Path, atomic: Callable | None = None, fmt: str = "png", dpi: int = 120) -> list[Path]:
+    """<name>_modes, and with a controller <name>_actuators, <name>_gains, <name>_d_hat
+    (in ``fmt``: png, pdf or svg), each captioned with the run's scenario, step, plant
+    variant and algorithm."""
+    rows, t = result.rows, result.rows["time"]
     files = []
-    plant = result.roles.get("plant")
-    if plant is not None:
-        fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
-        _lines(ax, t, {c.split(".", 1)[1]: rows[c] for c in result.columns(f"{plant}.eta")},
-               "modal amplitude eta_j [-]", f"{title}: modes")
-        files.append(_save(fig, out_dir / f"{result.name}_modes.png", atomic))
-    controller = result.roles.get("controller")
-    if controller is not None:
-        panels = (
-            ("actuators", {c.split(".", 1)[1]: rows[c] for c in result.columns(f"{controller}.actuator")},
-             "actuator command u_k [-]", "actuator commands"),
-            ("gains", {k: rows[f"{controller}.{k}"] for k in ("k1", "k2") if f"{controller}.{k}" in rows.dtype.names},
-             "gain [-]", "learnt gains"),
-            ("d_hat", {c.split(".", 1)[1]: rows[c] for c in result.columns(f"{controller}.d_hat")},
-             "disturbance estimate [-]", "disturbance estimates"),
-        )
-        for suffix, columns, ylabel, what in panels:
-            fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
-            _lines(ax, t, columns, ylabel, f"{title}: {what}")
-            files.append(_save(fig, out_dir / f"{result.name}_{suffix}.png", atomic))
+    plant, controller = result.roles.get("plant"), result.roles.get("controller")
+    if plant is not None and result.columns(f"{plant}.eta"):
+        files.append(_modes(result, plant, out_dir, atomic, fmt, dpi))
+    if controller is None:
+        return files
+    panels = (
+        ("actuators", {c.split(".", 1)[1]: rows[c] for c in result.columns(f"{controller}.actuator")},
+         "actuator command $u_k$ [-]", "actuator commands (held over each step)"),
+        ("gains", {k: rows[f"{controller}.{k}"] for k in ("k1", "k2") if f"{controller}.{k}" in rows.dtype.names},
+         "gain [-]", "learnt gains"),
+        ("d_hat", {c.split(".", 1)[1]: rows[c] for c in result.columns(f"{controller}.d_hat")},
+         r"disturbance $d_j$, estimate $\hat{d}_j$ [-]", "disturbance estimates"),
+    )
+    for suffix, columns, ylabel, what in panels:
+        fig, ax = _figure(result)
+        _lines(ax, t, columns, ylabel, what)
+        _event_windows(ax, result)
+        if suffix == "d_hat":
+            _true_disturbance(ax, result, t)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False)
+        files.append(_save(fig, out_dir / f"{result.name}_{suffix}.{fmt}", atomic, fmt, dpi))
     return files
+
+
+def _true_disturbance(ax, result, t: np.ndarray) -> None:
+    """The disturbance the plant received (the scenario's events on it), against d_hat."""
+    plant = result.roles.get("plant")
+    events = [ev for ev in result.settings.get("events") or [] if plant and ev["set"] == f"{plant}.disturbance"]
+    if not events:
+        return
+    d = np.zeros_like(t)
+    for ev in events:  # a value for every mode (lists: one per mode, drawn as the first)
+        end = ev["ends_at"] if ev.get("ends_at") is not None else np.inf
+        value = ev["value"][0] if isinstance(ev["value"], list) else ev["value"]
+        if isinstance(value, (int, float)):  # "nan"/"inf" (as the JSON holds them) are not drawn
+            d = np.where((t >= ev["acts_at"]) & (t < end), float(value), d)
+    ax.step(t, d, where="post", color="k", lw=1.0, ls="--", label="$d_j$ (applied)")
 
 
 def plot_comparison(results: Sequence, path: Path, atomic: Callable | None = None) -> Path:

@@ -153,8 +153,9 @@ def numeric(rows: np.ndarray) -> np.ndarray:
     return rows.astype(dtype)
 
 
-def write_results(result: RunResult, out_dir: Path, plots: bool = True) -> list[Path]:
-    """Write <name>.csv, <name>.json and (optionally) the PNG figures; return the paths."""
+def write_results(result: RunResult, out_dir: Path, plots: bool = True, fmt: str = "png", dpi: int = 120) -> list[Path]:
+    """Write <name>.csv, <name>.json and (optionally) the figures (``fmt``: png, pdf,
+    svg; ``dpi`` for png); return the paths."""
     from .plots import plot_run
 
     out_dir = Path(out_dir)
@@ -167,5 +168,5 @@ def write_results(result: RunResult, out_dir: Path, plots: bool = True) -> list[
                 lambda p: p.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")),
     ]
     if plots and len(result.rows) > 1:
-        files += plot_run(result, out_dir, atomic_write)
+        files += plot_run(result, out_dir, atomic_write, fmt, dpi)
     return files

@@ -104,23 +104,24 @@ def run_cosimulation(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: P
 
 
 def run(scenario: Scenario, out_dir: Path | None = None, mode: str = "cosimulation", fmu_dir: Path | None = None,
-        progress: bool = False, plots: bool = True) -> list[RunResult]:
+        progress: bool = False, plots: bool = True, figure_format: str = "png", dpi: int = 120) -> list[RunResult]:
     """Every run of ``scenario`` (one, or the scenario's [[runs]]); with ``out_dir``, write
     each run's CSV, JSON and PNGs there. ``mode`` is "cosimulation" (FMI) or
     "monolithic" (the same library code in one loop, no FMI)."""
     if mode not in ("cosimulation", "monolithic"):
         raise ValueError(f"mode must be cosimulation or monolithic, got {mode!r}")
+    figures = (figure_format, dpi) if plots else None
     if out_dir is None:
-        return _runs(scenario, None, mode, fmu_dir, progress, plots)
+        return _runs(scenario, None, mode, fmu_dir, progress, figures)
     try:
         with output_lock(Path(out_dir)):
-            return _runs(scenario, Path(out_dir), mode, fmu_dir, progress, plots)
+            return _runs(scenario, Path(out_dir), mode, fmu_dir, progress, figures)
     except OutputBusy as exc:
         raise RunError(str(exc)) from None
 
 
 def _runs(scenario: Scenario, out_dir: Path | None, mode: str, fmu_dir: Path | None, progress: bool,
-          plots: bool) -> list[RunResult]:
+          figures: tuple[str, int] | None) -> list[RunResult]:
     results = []
     for spec in scenario.run_specs():
         if mode == "monolithic":
@@ -130,7 +131,7 @@ def _runs(scenario: Scenario, out_dir: Path | None, mode: str, fmu_dir: Path | N
         else:
             result = run_cosimulation(scenario, spec, fmu_dir, progress)
         if out_dir is not None:
-            write_results(result, out_dir, plots)
+            write_results(result, out_dir, figures is not None, *(figures or ()))
         results.append(result)
         if result.status == INTERRUPTED:
             raise KeyboardInterrupt(result.error)

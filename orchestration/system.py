@@ -142,13 +142,21 @@ def event_timing(scenario: Scenario) -> list[dict[str, Any]]:
     for ev in scenario.events:
         acts_at = e.start_time + event_step(ev.time, e.start_time, e.step) * e.step
         ends_at = None if ev.until is None else e.start_time + event_step(ev.until, e.start_time, e.step) * e.step
-        timing.append({"set": ev.target, "time": ev.time, "acts_at": acts_at, "until": ev.until, "ends_at": ends_at})
+        timing.append({"set": ev.target, "value": _json_safe(ev.value), "time": ev.time, "acts_at": acts_at,
+                       "until": ev.until, "ends_at": ends_at})
         if not on_grid(ev.time, e.start_time, e.step) or (ev.until is not None and not on_grid(ev.until, e.start_time, e.step)):
             asked = f"[{ev.time:g}, {ev.until:g})" if ev.until is not None else f"at t = {ev.time:g}"
             actual = f"[{acts_at:g}, {ends_at:g})" if ends_at is not None else f"at t = {acts_at:g}"
             log.warning("event on %s asked for %s acts %s, at communication points of step = %g "
                         "(event_alignment = \"exact\" refuses such a step)", ev.target, asked, actual, e.step)
     return timing
+
+
+def _json_safe(value: Any) -> Any:
+    """A value for the JSON summary: a non-finite float as its text ("nan", "inf")."""
+    if isinstance(value, list):
+        return [_json_safe(v) for v in value]
+    return repr(value) if isinstance(value, float) and not math.isfinite(value) else value
 
 
 def event_actions(scenario: Scenario, models: dict[str, ModelVariables]) -> list[Action]:

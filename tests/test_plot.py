@@ -40,3 +40,24 @@ def test_plot_names_a_missing_column_or_an_unreadable_file(tmp_path):
     assert proc.returncode == 2 and "cannot read it as a result CSV" in proc.stderr and "Traceback" not in proc.stderr
     proc = plot("r.csv", cwd=tmp_path)  # every column by default
     assert proc.returncode == 0 and (tmp_path / "r.png").is_file()
+
+
+def test_run_figures_are_captioned_and_mark_what_a_reader_needs(tmp_path, fmu_dir):
+    """case2's figures say scenario, step, variant and algorithm, mark the settling times
+    and show the applied disturbance against d_hat; the open loop's show the growth rate
+    fitted to ||eta||, close to the eigenvalue's real part 0.2119 (tests/test_growth_rates.py)."""
+    import re
+
+    exe = str(EXE)
+    for scenario in ("case2", "open_loop"):
+        proc = subprocess.run([exe, "run", scenario, "--format", "svg", "--out", str(tmp_path / scenario),
+                               "--fmu-dir", str(fmu_dir)], capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 0, proc.stderr
+    modes = (tmp_path / "case2" / "case2_modes.svg").read_text()
+    assert "scenario case2" in modes and "plant expanded" in modes and "gauss-seidel" in modes
+    assert "settled to 1 % at" in modes and "28.89" in modes and "event on plant.disturbance" in modes
+    d_hat = (tmp_path / "case2" / "case2_d_hat.svg").read_text()
+    assert "(applied)" in d_hat
+    growth = (tmp_path / "open_loop" / "open_loop_modes.svg").read_text()
+    sigma = float(re.search(r"= (0\.\d+)", growth[growth.index("fit"):]).group(1))
+    assert abs(sigma - 0.2119) < 0.01
