@@ -7,6 +7,7 @@ Instances are created with logging on and a logger callback, so the FMU's messag
 from __future__ import annotations
 
 import atexit
+import ctypes
 import logging
 import shutil
 
@@ -149,6 +150,12 @@ class ModelVariables:
         return out
 
 
+def _unchecked(function) -> ctypes._CFuncPtr:
+    """The same C function without fmpy's argument types: it takes ctypes objects as they
+    are, with no per-call conversion (0.3 us a call instead of 0.7 us)."""
+    return ctypes.CFUNCTYPE(ctypes.c_int)(ctypes.cast(function, ctypes.c_void_p).value)
+
+
 class Channel:
     """Preallocated value references and values for reading (or, for Reals, writing) the
     same variables every step, without fmpy's per-call conversions (the hot loop's path).
@@ -168,22 +175,24 @@ class Channel:
         c_type = fmi2Real if kind == "Real" else fmi2Integer  # fmi2Boolean is an int too
         self.values = (c_type * self.size)()
         self.array = np.frombuffer(self.values, dtype=np.float64 if kind == "Real" else np.intc)
-        self._get = getattr(component.fmu.dll, f"fmi2Get{kind}")
-        self._set = getattr(component.fmu.dll, "fmi2SetReal") if kind == "Real" else None
+        dll = component.fmu.dll
+        self._get = _unchecked(getattr(dll, f"fmi2Get{kind}"))
+        self._set = _unchecked(dll.fmi2SetReal) if kind == "Real" else None
+        self._arguments = (component.handle, self.references, ctypes.c_size_t(self.size))
 
     def read(self) -> np.ndarray:
         """Get the variables from the FMU into ``values``; returns the numpy view."""
-        c = self.component
-        status = self._get(c.fmu.component, self.references, self.size, self.values)
+        status = self._get(*self._arguments, self.values)
         if status > 1:
-            c._raise(f"get{self.kind}", status)
+            self.component._raise(f"get{self.kind}", status)
         return self.array
 
     def write(self, values) -> None:
-        """Set Real variables from a ctypes array of the same size (e.g. another channel's)."""
+        """Set Real variables from a ctypes array of the same size (e.g. another channel's)
+        or a pointer to ``size`` doubles (see :meth:`FMUComponent.output_pointer`)."""
         c = self.component
         c.changes += 1
-        status = self._set(c.fmu.component, self.references, self.size, values)
+        status = self._set(*self._arguments, values)
         if status > 1:
             c._raise("setReal", status)
 
@@ -212,8 +221,9 @@ class FMUComponent:
             self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
         except Exception as exc:
             raise ComponentError(f"{name}: cannot instantiate {self.path.name}: {self.last_error() or exc}") from exc
-        # the raw function (argument types set by fmpy) for the hot loop; see Channel
-        self._raw_do_step = getattr(self.fmu.dll, "fmi2DoStep")
+        # the instance as a ctypes object and the raw function for the hot loop (see Channel)
+        self.handle = ctypes.c_void_p(self.fmu.component)
+        self._raw_do_step = self.fmu.dll.fmi2DoStep
         self.real_outputs = self.model.real_outputs
         self._outputs = Channel(self, self.real_outputs)
         # counts the calls that may change an output (see _call); output_values() reads
@@ -260,6 +270,15 @@ class FMUComponent:
     def output_indices(self, names: list[str]) -> np.ndarray:
         """Positions of these Real outputs in :meth:`output_values`."""
         return np.array([self.real_outputs.index(n) for n in names], dtype=int)
+
+    def output_pointer(self, names: list[str]):
+        """A pointer to these Real outputs inside the buffer :meth:`output_values` fills,
+        if they lie there contiguously and in this order (None otherwise): a connection
+        then sets its target's inputs straight from the source's buffer, with no copy."""
+        indices = self.output_indices(names).tolist()
+        if indices != list(range(indices[0], indices[0] + len(indices))):
+            return None
+        return ctypes.byref(self._outputs.values, indices[0] * ctypes.sizeof(fmi2Real))
 
     def _raise(self, what: str, status: int):
         label = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)
@@ -339,7 +358,7 @@ class FMUComponent:
 
     def do_step(self, t: float, h: float) -> None:
         self.changes += 1
-        status = self._raw_do_step(self.fmu.component, t, h, fmi2True)
+        status = self._raw_do_step(self.handle, t, h, fmi2True)
         if status > 1:
             self._raise(f"doStep at t = {t:g}", status)
 

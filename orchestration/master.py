@@ -12,8 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from graphlib import CycleError, TopologicalSorter
 
-import numpy as np
-
 from .algorithms import ALGORITHMS, Algorithm
 from .components import ComponentError, FMUComponent
 
@@ -91,6 +89,27 @@ def initialization_order(components: dict, order: list[str]) -> list[str]:
     return sorted(order, key=feeds_through)
 
 
+class Link:
+    """The connections from one source to one target: the source's outputs ``outputs``
+    to the target's inputs behind ``destination`` (a Real channel).
+
+    ``values`` is what a setReal of the destination takes: a pointer into the source's
+    output buffer when the outputs lie there contiguously in order, else the channel's
+    own values, filled by :meth:`gather`."""
+
+    def __init__(self, source: FMUComponent, outputs: list[str], destination):
+        self.source, self.destination = source, destination
+        self.indices = source.output_indices(outputs)
+        self.pointer = source.output_pointer(outputs)
+        self.values = self.pointer if self.pointer is not None else destination.values
+
+    def gather(self) -> None:
+        """Bring the source's outputs up to date (and into the channel, if not contiguous)."""
+        outputs = self.source.output_values()
+        if self.pointer is None:
+            outputs.take(self.indices, out=self.destination.array)
+
+
 class Master:
     """Co-simulates ``components`` joined by ``connections``.
 
@@ -119,16 +138,16 @@ class Master:
         self.order = self._check_order(order) if order is not None else self.derived_order()
         self.stepping = [components[name] for name in self.order]
         # connections grouped per (source, target) pair: the source's outputs come from
-        # its output_values() (one getReal per change, shared with the recorder), the
-        # target's inputs go in one setReal through a preallocated channel
-        self._links_into: dict[str, list[tuple]] = {name: [] for name in components}
+        # its output_values() (one getReal per change, shared with the recorder) and go
+        # to the target in one setReal, straight from the source's buffer where they lie
+        # there in order (the usual case), else gathered into the target's channel
+        self._links_into: dict[str, list[Link]] = {name: [] for name in components}
         for src in components:
             for dst in components:
                 conns = [c for c in self.connections if c.source == src and c.target == dst]
                 if conns:
-                    source = components[src]
-                    self._links_into[dst].append((source, source.output_indices([c.output for c in conns]),
-                                                  components[dst].channel([c.input for c in conns])))
+                    self._links_into[dst].append(Link(components[src], [c.output for c in conns],
+                                                      components[dst].channel([c.input for c in conns])))
         self._links = [link for name in components for link in self._links_into[name]]
 
     def _check_connections(self) -> None:
@@ -162,17 +181,18 @@ class Master:
 
     def transfer_into(self, target: str) -> None:
         """Set the connected inputs of ``target`` from its sources' current outputs."""
-        for source, indices, destination in self._links_into[target]:
-            np.take(source.output_values(), indices, out=destination.array)
-            destination.write(destination.values)
+        for link in self._links_into[target]:
+            link.gather()
+            link.destination.write(link.values)
 
     def transfer(self) -> None:
         """Every connected input from the current outputs: all read before any is set,
         so no output read reflects an input set in the same exchange."""
-        for source, indices, destination in self._links:
-            np.take(source.output_values(), indices, out=destination.array)
-        for _, _, destination in self._links:
-            destination.write(destination.values)
+        for link in self._links:
+            link.gather()
+        # a source's buffer is only refilled by its next output_values(), after this
+        for link in self._links:
+            link.destination.write(link.values)
 
     def initialize(self, start_time: float, stop_time: float, values: dict[str, dict[str, object]]) -> None:
         """Set up, set parameters and start values, and leave initialisation mode.

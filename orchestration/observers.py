@@ -93,15 +93,18 @@ class DivergenceGuard:
     def __init__(self, recorder: Recorder, columns: list[str], bound: float, label: str):
         self.recorder, self.bound, self.label = recorder, bound, label
         self.interval = recorder.interval
-        self._indices = np.array([recorder.columns[c] for c in columns], dtype=int)
+        indices = [recorder.columns[c] for c in columns]
+        contiguous = indices == list(range(indices[0], indices[0] + len(indices)))
+        # a slice of the row where the columns lie together (a view), else an index array
+        self._where = slice(indices[0], indices[-1] + 1) if contiguous else np.array(indices, dtype=int)
 
     def start(self, t: float) -> None:
         pass
 
     def observe(self, steps: int, t: float) -> None:
         r = self.recorder
-        values = r.data[r.n_rows - 1, self._indices]
-        norm = math.sqrt(values @ values)  # not np.linalg.norm: a few values, every step
+        values = r.data[r.n_rows - 1][self._where]
+        norm = math.sqrt(values.dot(values))  # not np.linalg.norm: a few values, every step
         if not norm <= self.bound:
             raise StopRun(DIVERGED, f"diverged: ||{self.label}|| = {norm:.3g} exceeds max_state_norm = "
                                       f"{self.bound:g} at t = {r.times[r.n_rows - 1]:g}")

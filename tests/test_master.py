@@ -128,3 +128,28 @@ def test_fmu_messages_reach_the_master(plant_fmu):
     with pytest.raises(ComponentError, match=r"plant: exitInitializationMode: x_f must lie"):
         comp.exit_initialization()
     comp.free()
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_connections_in_any_order_carry_the_right_values(build, algorithm):
+    # in order and contiguous (pressure), reversed (velocity) and scattered (eta): the
+    # first goes straight from the plant's buffer, the others are gathered first
+    comps = {"plant": FMUComponent("plant", build("RijkePlant")),
+             "controller": FMUComponent("controller", build("LearningController"))}
+    conns = (connect("plant.pressure", "controller.pressure", comps)
+             + [c for i in range(4) for c in connect(f"plant.velocity[{4 - i}]", f"controller.velocity[{i + 1}]", comps)]
+             + connect("plant.eta[2]", "controller.eta[1]", comps) + connect("plant.velocity[1]", "controller.eta[2]", comps)
+             + connect("controller.actuator", "plant.actuator", comps))
+    master = Master(comps, conns, algorithm)
+    master.initialize(0.0, 1.0, {"plant": {"heat_release": "expanded", "eta_dot_start[1]": 0.3, "eta_dot_start[2]": -0.2}})
+    into_controller = [c for c in conns if c.target == "controller"]
+    for n in range(3):
+        before = {c.output: comps["plant"].get_value(c.output) for c in into_controller}
+        master.step(n * 0.01, 0.01)
+        # Gauss-Seidel: the controller stepped first, from the plant's outputs at t_n;
+        # Jacobi: the exchange after the steps brought those at t_n+1
+        source = before if algorithm == "gauss-seidel" else {
+            c.output: comps["plant"].get_value(c.output) for c in into_controller}
+        for c in into_controller:
+            assert comps["controller"].get_value(c.input) == source[c.output] != 0.0, str(c)
+    master.free()
