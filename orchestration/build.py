@@ -8,20 +8,26 @@ FMUs built from different sources can never pick up each other's code, and FMUs 
 from the same sources share identical modules. N, K and S go into
 ``resources/rijke_build.json``, read by the slave at instantiation.
 
-FMUs are rebuilt when missing or stale (other sources or other options).
+FMUs are rebuilt when missing or stale (other sources or other options), under a lock
+on their folder, so that runs started together neither build twice nor read an FMU
+another run is replacing.
 """
 from __future__ import annotations
 
 import ast
+import fcntl
 import hashlib
 import importlib
 import json
+import os
 import shutil
 import sys
 import tempfile
 import zipfile
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Iterator
 
 import pythonfmu
 from pythonfmu.builder import FmuBuilder
@@ -194,8 +200,8 @@ def build_fmu(model: str, options: BuildOptions = BuildOptions(), dest: Path | N
     """Build one FMU (``model`` is a key of RECIPES) and return its path.
 
     ``dest`` is the .fmu file to write (default ``fmus/<model>.fmu``). Written to a
-    temporary file first and moved into place, so a failed build never leaves a
-    half-written FMU.
+    temporary file beside it first and renamed into place, so a failed build never
+    leaves a half-written FMU and a reader sees the old file or the new one.
     """
     if model not in RECIPES:
         raise BuildError(f"unknown model {model!r}; known: {', '.join(RECIPES)}")
@@ -229,13 +235,33 @@ def build_fmu(model: str, options: BuildOptions = BuildOptions(), dest: Path | N
                     del sys.modules[name]
             sys.path[:] = path_before
         install_binary(tmp_fmu, recipe.model_identifier)
-        shutil.move(tmp_fmu, dest)
+        beside = dest.with_name(f".{dest.name}.{os.getpid()}.tmp")
+        try:
+            shutil.copyfile(tmp_fmu, beside)
+            os.replace(beside, dest)  # atomic within one folder
+        finally:
+            beside.unlink(missing_ok=True)
     return dest
 
 
+@contextmanager
+def build_lock(folder: Path) -> Iterator[None]:
+    """Hold the FMU folder's build lock (a lock file in it; released on exit, also when
+    the process dies)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    with open(folder / ".rijke-build.lock", "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
 def ensure_fmu(model: str, options: BuildOptions = BuildOptions(), dest: Path | None = None) -> Path:
-    """Build ``model`` unless an up-to-date FMU is already at ``dest``."""
+    """Build ``model`` unless an up-to-date FMU is already at ``dest`` (under the
+    folder's build lock: of runs started together, one builds and the others wait)."""
     dest = Path(dest) if dest is not None else default_fmu_dir() / f"{model}.fmu"
-    if is_current(dest, model, options):
-        return dest
-    return build_fmu(model, options, dest)
+    with build_lock(dest.parent):
+        if not is_current(dest, model, options):
+            build_fmu(model, options, dest)
+    return dest

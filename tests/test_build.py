@@ -86,3 +86,19 @@ def test_fmus_from_different_sources_do_not_collide(plant_fmu, tmp_path):
     assert not np.allclose(modified_result[1:], original_first[1:])
     start = {v.name: v.start for v in read_model_description(str(modified)).modelVariables}
     assert float(start["zeta[1]"]) == pytest.approx(0.084)
+
+
+def test_runs_started_together_build_the_fmus_once(tmp_path):
+    # without the folder's build lock, a run could read the model description of one
+    # build and the binary of another (the GUIDs then differ) or a half-copied file
+    exe = Path(sys.executable).with_name("rijke-cosim")
+    fmus = tmp_path / "fmus"
+    procs = [subprocess.Popen([str(exe), "run", "case1", "--stop-time", "0.1", "--fmu-dir", str(fmus),
+                               "--out", str(tmp_path / f"out{i}")], cwd=tmp_path,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for i in range(4)]
+    for proc in procs:
+        _, stderr = proc.communicate(timeout=600)
+        assert proc.returncode == 0, stderr
+    built = {p.name: fmu_build_info(p) for p in fmus.glob("*.fmu")}
+    assert sorted(built) == ["LearningController.fmu", "RijkePlant.fmu"]
+    assert [p.name for p in fmus.iterdir() if p.name.endswith(".tmp")] == []
