@@ -35,6 +35,9 @@ def deferred_interrupt() -> Iterator[InterruptFlag]:
     def handler(signum, frame):
         flag.requested = True
 
+    # it raises nothing, so the FMUs' slaves need not defer it when it lands in their code
+    # (fmi_adapter/slave.py): the run learns of the signal at once, not at a later doStep
+    handler.raises_nothing = True
     signal.signal(signal.SIGINT, handler)
     try:
         yield flag
