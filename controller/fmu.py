@@ -130,18 +130,18 @@ class LearningController(GuardedSlave):
             return self.eta.copy(), self.eta_dot.copy()
         return self.estimator.estimate(self.pressure, self.velocity)
 
-    def _used_inputs(self) -> list[tuple[str, np.ndarray]]:
+    def _used_inputs(self) -> tuple[tuple[str, np.ndarray], tuple[str, np.ndarray]]:
         if self.feedback == "modal":
-            return [("eta", self.eta), ("eta_dot", self.eta_dot)]
-        return [("pressure", self.pressure), ("velocity", self.velocity)]
+            return ("eta", self.eta), ("eta_dot", self.eta_dot)
+        return ("pressure", self.pressure), ("velocity", self.velocity)
 
     def check_inputs(self, current_time: float) -> None:
         """Only the feedback in use must be finite; with on_bad_input = 'hold' a bad
         reading holds the command instead (see advance)."""
         if self.on_bad_input == "hold":
             return
-        used = self._used_inputs()
-        if math.isfinite(sum(sum(values.tolist()) for _, values in used)):
+        (_, first), (_, second) = used = self._used_inputs()
+        if math.isfinite(sum(first.tolist()) + sum(second.tolist())):  # Python floats: cheaper on a few values
             return
         for name, values in used:
             bad = np.nonzero(~np.isfinite(values))[0]

@@ -24,6 +24,9 @@
  *     get/set calls never enter Python; doStep, parameters, states and strings do.
  *  7. FMU states wrapped with this model's GUID, mode and time; serialised with a header
  *     (magic, GUID, size, CRC-32), so a foreign or damaged state is refused as a whole.
+ *  8. A short way into doStep: the slave hands this binary its step function, which is
+ *     called directly (one Python call, no per-call name look-ups or log polling);
+ *     queued log messages still go out through pythonfmu, right after the step.
  */
 #define _GNU_SOURCE
 #include <Python.h> /* types and layouts only: every function is looked up with dlsym */
@@ -100,6 +103,7 @@ typedef struct {
     double time;     /* where the last step ended (the start time before the first) */
     double *block;   /* [0]: the slave's status of the last call; [1..N_SLOTS]: ports */
     int attached;    /* the Python slave uses the block (else every call goes to Python) */
+    PyObject *step;  /* the slave's step function (borrowed: the slave keeps it), or NULL */
 } Instance;
 
 /* The instance whose Python slave is being created on this thread (see fmi_adapter_block). */
@@ -199,7 +203,9 @@ static int same_version(const char *running, const char *recorded) {
 
 #define PYTHON_FUNCTIONS(X) \
     X(Py_IsInitialized) X(Py_GetVersion) X(PyConfig_InitPythonConfig) X(PyConfig_SetBytesString) \
-    X(Py_InitializeFromConfig) X(PyConfig_Clear) X(PyStatus_Exception) X(PyEval_SaveThread)
+    X(Py_InitializeFromConfig) X(PyConfig_Clear) X(PyStatus_Exception) X(PyEval_SaveThread) \
+    X(PyGILState_Ensure) X(PyGILState_Release) X(PyFloat_FromDouble) X(PyObject_CallFunctionObjArgs) \
+    X(PyLong_AsLong) X(Py_DecRef) X(PyErr_Clear)
 
 typedef struct {
 #define DECLARE_PY(name) __typeof__(name) *name;
@@ -234,6 +240,7 @@ static int start_python(const PythonApi *py, const EnvironmentRecord *record, co
 }
 
 static int python_ready = 0;
+static PythonApi python; /* resolved once Python is ready */
 
 /* Make sure an interpreter runs in this process (once; under load_lock). */
 static int ensure_python(const char *resources, char *error, size_t size) {
@@ -265,6 +272,7 @@ static int ensure_python(const char *resources, char *error, size_t size) {
         return 0;
     }
     if (!py.Py_IsInitialized() && !start_python(&py, &record, path, error, size)) return 0;
+    python = py;
     python_ready = 1;
     return 1;
 }
@@ -330,6 +338,13 @@ double *fmi_adapter_block(size_t slots) {
     if (!inst || slots != N_SLOTS) return NULL;
     inst->attached = 1;
     return inst->block;
+}
+
+/* The slave of the instance being created hands over its step function (see 8. above):
+ * step(t, h) -> int, bit 0 set if the step was refused, bit 1 if log messages wait. */
+void fmi_adapter_step_function(PyObject *step) {
+    Instance *inst = instance_being_created;
+    if (inst && inst->attached) inst->step = step;
 }
 
 static void free_instance(Instance *inst) {
@@ -489,6 +504,36 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     return then_mode(inst, FORWARD(inst, real.fmi2ExitInitializationMode(inst->inner)), MODE_STEP_COMPLETE);
 }
 
+#define STEP_REFUSED 1
+#define STEP_LOGGED 2
+
+/* doStep through the slave's step function (see 8. above). A Python exception cannot
+ * escape the slave's guard; were one to, it is cleared here and the step refused. */
+static fmi2Status step_directly(Instance *inst, double t, double h) {
+    inst->block[0] = 0;
+    PyGILState_STATE gil = python.PyGILState_Ensure();
+    PyObject *t_object = python.PyFloat_FromDouble(t), *h_object = python.PyFloat_FromDouble(h);
+    PyObject *result = t_object && h_object ? python.PyObject_CallFunctionObjArgs(inst->step, t_object, h_object, NULL)
+                                            : NULL;
+    long outcome = result ? python.PyLong_AsLong(result) : -1;
+    if (outcome < 0) python.PyErr_Clear();
+    if (result) python.Py_DecRef(result);
+    if (t_object) python.Py_DecRef(t_object);
+    if (h_object) python.Py_DecRef(h_object);
+    python.PyGILState_Release(gil);
+    fmi2Status status = outcome < 0 ? refuse(inst, "fmi2DoStep", "the slave's step function failed unexpectedly")
+                        : with_slave_status(inst, (outcome & STEP_REFUSED) ? fmi2Discard : fmi2OK);
+    if (outcome > 0 && (outcome & STEP_LOGGED)) {
+        /* pythonfmu sends the slave's queued messages after every call it forwards: a get
+         * of no variables is the cheapest one */
+        fmi2ValueReference no_reference = 0;
+        fmi2Real no_value = 0.0;
+        real.fmi2GetReal(inst->inner, &no_reference, 0, &no_value);
+        inst->block[0] = 0;
+    }
+    return status;
+}
+
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     INSTANCE(c);
@@ -502,7 +547,8 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     if (!isfinite(t) || fabs(t - inst->time) > 1e-9 * fmax(1.0, fabs(inst->time)))
         return refuse(inst, "fmi2DoStep", "communication point %.17g is not where the last step ended (%.17g)", t,
                       inst->time);
-    fmi2Status status = FORWARD(inst, real.fmi2DoStep(inst->inner, t, h, noSetFMUStatePriorToCurrentPoint));
+    fmi2Status status = inst->step ? step_directly(inst, t, h)
+                                   : FORWARD(inst, real.fmi2DoStep(inst->inner, t, h, noSetFMUStatePriorToCurrentPoint));
     if (status <= fmi2Warning) inst->time = t + h;
     return status;
 }
@@ -519,6 +565,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
     INSTANCE(c);
     instance_being_created = inst; /* pythonfmu creates the Python slave anew */
     inst->attached = 0;
+    inst->step = NULL;
     fmi2Status status = FORWARD(inst, real.fmi2Reset(inst->inner));
     instance_being_created = NULL;
     if (status <= fmi2Warning) inst->mode = MODE_INSTANTIATED, inst->time = 0.0;

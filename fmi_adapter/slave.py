@@ -106,7 +106,9 @@ class _DeferredInterrupt:
     So in a Python host the slave wraps the host's SIGINT handler (main thread only):
     a signal that arrives while a frame of slave code (any file under an FMU's
     resources folder) is running only sets ``pending``; doStep then refuses the step
-    as interrupted and rolls it back. Elsewhere the host's handler runs as before."""
+    as interrupted and rolls it back. Elsewhere the host's handler runs as before.
+    A handler marked ``raises_nothing`` (one that only records the signal, as this
+    project's master does) is left as it is."""
 
     def __init__(self) -> None:
         self.pending = False
@@ -117,8 +119,8 @@ class _DeferredInterrupt:
         if threading.current_thread() is not threading.main_thread():
             return
         current = signal.getsignal(signal.SIGINT)
-        if not callable(current) or getattr(current, "defers_slave_code", False):
-            return  # ignored, or a C-level default: nothing is raised in Python
+        if not callable(current) or any(getattr(current, mark, False) for mark in ("defers_slave_code", "raises_nothing")):
+            return  # ignored, a C-level default or a handler that only records it: nothing raised in Python
 
         def handler(signum, frame, previous=current):
             if self._in_slave_code(frame):
@@ -351,7 +353,7 @@ class GuardedSlave(Fmi2Slave):
                                  if n in self._units], key=lambda port: port[1])
             for causality in ("input", "output")
         }
-        self._finite_runs = {causality: _merged_runs([(a, b) for _, a, b, _ in ports])
+        self._finite_runs = {causality: [slice(a, b) for a, b in _merged_runs([(a, b) for _, a, b, _ in ports])]
                              for causality, ports in self._finite_ports.items()}
         self._by_name = {v.name: v for v in self.vars.values()}
         # what an FMU state saves (every variable with a setter), and its parameters
@@ -360,18 +362,32 @@ class GuardedSlave(Fmi2Slave):
 
     def _binary_block(self, slots: int) -> np.ndarray | None:
         """The block of the FMU binary instance creating this slave, or None (no such
-        binary in this process: pythonfmu's own binary, a build, a test)."""
+        binary in this process: pythonfmu's own binary, a build, a test). The binary
+        also gets :meth:`_step_for_binary`, which it then calls for doStep."""
         if self.resources is None:
             return None
         binary = Path(self.resources).parent / "binaries" / "linux64" / f"{type(self).__name__}.so"
         try:
-            function = ctypes.CDLL(str(binary)).fmi_adapter_block
+            library = ctypes.CDLL(str(binary))
+            get_block, take_step_function = library.fmi_adapter_block, library.fmi_adapter_step_function
         except (OSError, AttributeError):
             return None
-        function.restype = ctypes.POINTER(ctypes.c_double)
-        function.argtypes = [ctypes.c_size_t]
-        pointer = function(slots)
-        return np.ctypeslib.as_array(pointer, shape=(slots + 1,)) if pointer else None
+        get_block.restype = ctypes.POINTER(ctypes.c_double)
+        get_block.argtypes = [ctypes.c_size_t]
+        pointer = get_block(slots)
+        if not pointer:
+            return None
+        take_step_function.restype = None
+        take_step_function.argtypes = [ctypes.py_object]
+        self._step_function = self._step_for_binary  # the binary's reference is borrowed: keep it alive
+        take_step_function(self._step_function)
+        return np.ctypeslib.as_array(pointer, shape=(slots + 1,))
+
+    def _step_for_binary(self, current_time: float, step_size: float) -> int:
+        """doStep as the FMU binary calls it: bit 0 set if the step was refused, bit 1 if
+        log messages wait (the binary then has pythonfmu send them)."""
+        refused = 0 if self.do_step(current_time, step_size) else 1
+        return refused | (2 if self.log_queue else 0)
 
     def _publish(self) -> None:
         """Copy the outputs into the block (after every change of the model's state)."""
@@ -413,12 +429,12 @@ class GuardedSlave(Fmi2Slave):
         the block holds it (outputs: after :meth:`_publish`); ``suffix()`` ends the
         message (built only for a failure, not every step)."""
         block = self._block
-        # One sum over the block's runs first (a few values: Python floats beat numpy
+        # One sum per run of the block first (a few values: Python floats beat numpy
         # here); a non-finite sum, or an overflow of it, sends us to the loop that names it.
-        values: list[float] = []
-        for start, stop in self._finite_runs[causality]:
-            values += block[start:stop].tolist()
-        if math.isfinite(sum(values)):
+        for run in self._finite_runs[causality]:
+            if not math.isfinite(sum(block[run].tolist())):
+                break
+        else:
             return
         for name, start, stop, is_array in self._finite_ports[causality]:
             for i, value in enumerate(block[start:stop].tolist()):
@@ -570,14 +586,15 @@ class GuardedSlave(Fmi2Slave):
     def do_step(self, current_time: float, step_size: float) -> bool:
         if not self._initialized:
             raise SlaveError("the FMU was not initialised successfully; no step is possible")
-        self._pull_scalar_inputs()
+        if self._scalar_ports["input"]:
+            self._pull_scalar_inputs()
         self.check_inputs(current_time)
         mark = self.checkpoint()
         try:
             self.advance(current_time, step_size)  # numpy's overflow warnings: see _MODEL_CODE
             self._publish()
             self._check_outputs(lambda: f"t = {current_time + step_size:g}")
-            if DEFERRED_INTERRUPT.take():
+            if DEFERRED_INTERRUPT.pending and DEFERRED_INTERRUPT.take():
                 raise KeyboardInterrupt
         except BaseException:
             self._undo(mark)  # a refused step changes nothing
