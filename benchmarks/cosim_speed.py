@@ -12,7 +12,8 @@ Measures, at a communication step h = 0.01 and recording every step:
   4. the co-simulation's cost per macro step as N grows (N = K, S = N + 2).
 It reports microseconds per macro step, the real-time factor (wall time / physical time;
 one time unit is L0/c0 = 2.907 ms) and the ratios to the floor and to the monolithic run.
-Medians of --repeats runs; compare rows of one run, not runs on different days.
+Medians of --repeats rounds, each round running every row once (a burst of load falls
+on all rows alike); compare rows of one run, not runs on different days.
 """
 from __future__ import annotations
 
@@ -85,51 +86,65 @@ def floor_scenario(plant: Path, controller: Path, stop_time: float):
     })
 
 
-def us_per_step(results) -> float:
-    return statistics.median(r.wall_time / r.steps * 1e6 for r in results)
+def run_us(run) -> float:
+    """µs per macro step of one RunResult."""
+    return run.wall_time / run.steps * 1e6
+
+
+def round_robin(measurements: dict, repeats: int) -> dict[str, float]:
+    """Median µs per step of each measurement, taken in turns: every round runs each one
+    once, so a burst of load on the machine falls on all of them alike, not on one row."""
+    samples: dict[str, list[float]] = {name: [] for name in measurements}
+    for _ in range(repeats):
+        for name, measure in measurements.items():
+            samples[name].append(measure())
+    return {name: statistics.median(values) for name, values in samples.items()}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--stop-time", type=float, default=100.0)
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--modes", type=int, nargs="+", default=[2, 5, 10, 20])
     args = parser.parse_args()
     realtime_us = H * TIME_UNIT_S * 1e6
     print(f"# {platform.machine()}, {platform.python_implementation()} {platform.python_version()}, "
-          f"h = {H}, {args.stop_time:g} time units, median of {args.repeats}; real time = {realtime_us:.1f} us/step")
+          f"h = {H}, {args.stop_time:g} time units, median of {args.repeats} rounds; "
+          f"real time = {realtime_us:.1f} us/step")
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         plant, controller = floor_fmus(tmp)
-        minimal_us = statistics.median(minimal_floor_us(plant, controller, args.stop_time)
-                                       for _ in range(args.repeats))
         floor = floor_scenario(plant, controller, args.stop_time)
-        rows = {"FMI floor (trivial FMUs)": [run_cosimulation(floor, fmu_dir=tmp) for _ in range(args.repeats)]}
+        minimal = "minimal floor (fmpy loop, trivial FMUs)"
+        measurements = {minimal: lambda: minimal_floor_us(plant, controller, args.stop_time),
+                        "FMI floor (trivial FMUs)": lambda: run_us(run_cosimulation(floor, fmu_dir=tmp))}
         for variant in ("expanded", "kings_law"):
             case1 = load_scenario("case1").with_overrides(stop_time=args.stop_time, plant_variant=variant)
-            rows[f"co-simulation case1 {variant}"] = [run_cosimulation(case1, fmu_dir=tmp) for _ in range(args.repeats)]
-            rows[f"monolithic case1 {variant}"] = [run_monolithic(case1) for _ in range(args.repeats)]
+            measurements[f"co-simulation case1 {variant}"] = lambda s=case1: run_us(run_cosimulation(s, fmu_dir=tmp))
+            measurements[f"monolithic case1 {variant}"] = lambda s=case1: run_us(run_monolithic(s))
+        for measure in measurements.values():  # warm-up: builds and loads the FMUs once
+            measure()
+        us = round_robin(measurements, args.repeats)
         print(f"{'run':<38} {'us/step':>9} {'real-time factor':>17} {'/ minimal floor':>16} {'/ monolithic':>13}")
-        print(f"{'minimal floor (fmpy loop, trivial FMUs)':<38} {minimal_us:9.1f} {minimal_us / realtime_us:17.2f} "
-              f"{1.0:16.2f}")
-        for name, results in rows.items():
-            us = us_per_step(results)
+        for name, value in us.items():
             mono = ""
             if name.startswith("co-simulation"):
-                mono_us = us_per_step(rows[name.replace("co-simulation", "monolithic")])
-                mono = f"{us / mono_us:13.1f}"
-            print(f"{name:<38} {us:9.1f} {us / realtime_us:17.2f} {us / minimal_us:16.2f} {mono}")
+                mono = f"{value / us[name.replace('co-simulation', 'monolithic')]:13.1f}"
+            print(f"{name:<38} {value:9.1f} {value / realtime_us:17.2f} {value / us[minimal]:16.2f} {mono}")
 
-        print(f"\n{'N':>3} {'S':>3} {'us/step':>9} {'/ N=2':>7} {'/ minimal floor':>16}")
-        base = None
+        print(f"\n{'N':>3} {'S':>3} {'us/step':>9} {'/ N=' + str(args.modes[0]):>7} {'/ minimal floor':>16}")
+        by_modes = {}
         for n in args.modes:
             scenario = load_scenario("case1").with_overrides(
                 stop_time=min(args.stop_time, 20.0),
                 sets={"shared.modes": n, "shared.actuators": n, "shared.sensors": n + 2})
-            us = us_per_step([run_cosimulation(scenario, fmu_dir=tmp) for _ in range(args.repeats)])
-            base = base or us
-            print(f"{n:>3} {n + 2:>3} {us:9.1f} {us / base:7.2f} {us / minimal_us:16.2f}")
+            by_modes[n] = lambda s=scenario: run_us(run_cosimulation(s, fmu_dir=tmp))
+            by_modes[n]()  # warm-up
+        modes_us = round_robin(by_modes, args.repeats)
+        base = modes_us[args.modes[0]]
+        for n, value in modes_us.items():
+            print(f"{n:>3} {n + 2:>3} {value:9.1f} {value / base:7.2f} {value / us[minimal]:16.2f}")
 
 
 if __name__ == "__main__":
