@@ -148,12 +148,15 @@ def cost_gradient(c: np.ndarray, z1: np.ndarray, z2: np.ndarray) -> tuple[float,
 def learning_update(
     state: LearningState, c: np.ndarray, z1: np.ndarray, z2: np.ndarray, h: float, settings: LearningSettings
 ) -> LearningState:
-    """One explicit-Euler step of gradient descent over h: theta <- theta - h alpha dC/dtheta."""
-    g1, g2, gd = cost_gradient(c, z1, z2)
+    """One explicit-Euler step of gradient descent over h: theta <- theta - h alpha dC/dtheta.
+
+    With dC/dtheta = -(c^T z1, c^T z2, c) (:func:`cost_gradient`) written out as
+    theta + h alpha (c^T z1, c^T z2, c): the same numbers to the last bit (negation is
+    exact), one array operation fewer per sample."""
     return LearningState(
-        k1=state.k1 - h * settings.alpha1 * g1,
-        k2=state.k2 - h * settings.alpha2 * g2,
-        d_hat=state.d_hat - h * settings.alpha_d * gd,
+        k1=state.k1 + h * settings.alpha1 * float(c.dot(z1)),
+        k2=state.k2 + h * settings.alpha2 * float(c.dot(z2)),
+        d_hat=state.d_hat + h * settings.alpha_d * c,
     )
 
 

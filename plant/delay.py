@@ -53,7 +53,8 @@ class DelayHistory:
 
     def discard_before(self, t: float) -> None:
         """Forget samples no longer needed for queries at times >= t."""
-        while self._end - self._first >= 2 and self._t[self._first + 1] <= t:
+        times = self._t
+        while self._end - self._first >= 2 and times.item(self._first + 1) <= t:
             self._first += 1
 
     def value(self, s: float) -> float:

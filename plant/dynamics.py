@@ -31,7 +31,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from .delay import DelayHistory
-from .heat_release import expanded_coefficients, heat_release, uses_true_delay
+from .heat_release import delayed_heat_release, expanded_coefficients, heat_release, uses_true_delay
 from .modes import modal_matrices
 from .shapes import mode_numbers
 from .parameters import DUCT_VALUE_NAMES, DuctParameters, default_initial_eta, duct_parameters_from_values, validate
@@ -44,6 +44,17 @@ _MAX_CACHED_STEPS = 16
 _MAX_KINK_HALVINGS = 3  # a step whose delayed window holds King's law's kink is halved, up to 3 times
 
 DEFAULT_MAX_STEP = 0.01
+
+
+def _vector(values, size: int, name: str, symbol: str) -> np.ndarray:
+    """``values`` as a float array of shape (size,): as it is if it already is one (the
+    co-simulation's case, every step), else converted; ValueError for another size."""
+    if type(values) is np.ndarray and values.shape == (size,) and values.dtype == np.float64:
+        return values
+    array = np.asarray(values, dtype=float).reshape(-1)
+    if array.shape != (size,):
+        raise ValueError(f"{name} must have {symbol} = {size} entries, got {array.size}")
+    return array
 
 
 def _remember(cache: dict, key: float, value):
@@ -173,6 +184,9 @@ class DuctSimulation:
         self.steps = 0
         self.model = plant_model(params)
         n = params.n_modes
+        self._n_modes, self._n_actuators, self._n_sensors = n, params.n_actuators, params.n_sensors
+        self._no_disturbance = np.zeros(n)
+        self._no_disturbance.flags.writeable = False
         self.max_step = float(max_step)
         delayed = uses_true_delay(params.heat_release)
         if params.tau > 0 and delayed:
@@ -186,6 +200,9 @@ class DuctSimulation:
         self.history: DelayHistory | None = None
         if self._forcing:
             self.history = DelayHistory(self.time, *self._heater_velocity())
+            self._delayed_q = delayed_heat_release(params.heat_release, self.model.kings_constant)
+        # after the last breakpoint (t0 + 2 tau) no step needs to look for one
+        self._last_breakpoint = self.time + 2 * params.tau if self._forcing else -math.inf
         self._pending: float | None = None  # delayed v_f at the next step's start
         self._discretisations: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._linear_steps: dict[float, np.ndarray] = {}
@@ -214,18 +231,18 @@ class DuctSimulation:
     @property
     def eta(self) -> np.ndarray:
         """Modal amplitudes, shape (N,) (a view of the state; do not modify)."""
-        return self.z[: self.params.n_modes]
+        return self.z[: self._n_modes]
 
     @property
     def eta_dot(self) -> np.ndarray:
         """Modal rates, shape (N,) (a view of the state; do not modify)."""
-        return self.z[self.params.n_modes:]
+        return self.z[self._n_modes:]
 
     def _heater_velocity(self) -> tuple[float, float]:
         return float(self.model.psi_f.dot(self.eta)), float(self.model.psi_f.dot(self.eta_dot))
 
     def _breakpoints(self, t_end: float) -> list[float]:
-        if self.history is None:
+        if self.time >= self._last_breakpoint:
             return []
         tau = self.params.tau
         return [b for b in (self.start_time + tau, self.start_time + 2 * tau) if self.time < b < t_end]
@@ -263,13 +280,8 @@ class DuctSimulation:
         accelerations d (shape (N,)) held constant."""
         if not (math.isfinite(h) and h > 0):
             raise ValueError(f"step size must be finite and > 0, got {h!r}")
-        p = self.params
-        u = np.asarray(actuator, dtype=float).reshape(-1)
-        d = np.zeros(p.n_modes) if disturbance is None else np.asarray(disturbance, dtype=float).reshape(-1)
-        if u.shape != (p.n_actuators,):
-            raise ValueError(f"actuator must have K = {p.n_actuators} entries, got {u.size}")
-        if d.shape != (p.n_modes,):
-            raise ValueError(f"disturbance must have N = {p.n_modes} entries, got {d.size}")
+        u = _vector(actuator, self._n_actuators, "actuator", "K")
+        d = self._no_disturbance if disturbance is None else _vector(disturbance, self._n_modes, "disturbance", "N")
         t_end = self.time + h
         if not (self._forcing or self._rk4_only):  # linear: exact in one step
             self.z = self._linear_step(h).dot(np.concatenate((self.z, u, d)))
@@ -306,8 +318,7 @@ class DuctSimulation:
                 self.time = middle
                 self._exponential_step(t_next, held, depth + 1)
                 return
-        k = self.model.kings_constant
-        q = [heat_release(p.heat_release, k, tau, 0.0, 0.0, vk) for vk in v]
+        q = [self._delayed_q(vk) for vk in v]
         phi, gamma, w = self._discretisation(dt)
         self.z = phi.dot(self.z) + gamma.dot(held) + w.dot(q)
         self._pending = v[3]  # where the next step starts
@@ -340,7 +351,7 @@ class DuctSimulation:
 
     def measure(self) -> tuple[np.ndarray, np.ndarray]:
         """(pressure, velocity) at the sensors with the configured noise, each shape (S,)."""
-        s = self.params.n_sensors
+        s = self._n_sensors
         readings = self.model.output_matrix.dot(self.z)
         if self.noise_std != 0.0:
             noise_p, noise_v = sensor_noise(self.noise_seed, self.steps, s, self.noise_std)

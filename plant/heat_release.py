@@ -5,8 +5,10 @@ v_f is the acoustic velocity at the heater, v_f = psi_f^T eta. All values nondim
 from __future__ import annotations
 
 import math
+from typing import Callable
 
 SQRT_THIRD = math.sqrt(1.0 / 3.0)
+ONE_THIRD = SQRT_THIRD**2  # as King's law is written (it rounds to 1/3 exactly)
 
 
 def heat_release(
@@ -28,14 +30,26 @@ def heat_release(
         v_f, v_f_dot: velocity at the heater and its time derivative at t.
         v_f_delayed: v_f(t - tau).
     """
-    if variant == "kings_law":
-        return kings_constant * (math.sqrt(abs(SQRT_THIRD**2 + v_f_delayed)) - SQRT_THIRD)
-    slope = math.sqrt(3.0) * kings_constant / 2.0  # dQ/dv_f at v_f = 0
-    if variant == "linear_delay":
-        return slope * v_f_delayed
     if variant == "expanded":
-        return slope * (v_f - tau * v_f_dot)
+        return _slope(kings_constant) * (v_f - tau * v_f_dot)
+    return delayed_heat_release(variant, kings_constant)(v_f_delayed)
+
+
+def delayed_heat_release(variant: str, kings_constant: float) -> Callable[[float], float]:
+    """Q as a function of v_f(t - tau) alone for the true-delay variants ("linear_delay",
+    "kings_law"; spec §2), the variant resolved once: the delayed plant evaluates Q four
+    times per internal step."""
+    if variant == "kings_law":
+        return lambda v_f_delayed: kings_constant * (math.sqrt(abs(ONE_THIRD + v_f_delayed)) - SQRT_THIRD)
+    if variant == "linear_delay":
+        slope = _slope(kings_constant)
+        return lambda v_f_delayed: slope * v_f_delayed
     raise ValueError(f"heat_release must be expanded, linear_delay or kings_law; got {variant!r}")
+
+
+def _slope(kings_constant: float) -> float:
+    """dQ/dv_f at v_f = 0: the linearised law's gain."""
+    return math.sqrt(3.0) * kings_constant / 2.0
 
 
 def uses_true_delay(variant: str) -> bool:
@@ -45,5 +59,5 @@ def uses_true_delay(variant: str) -> bool:
 
 def expanded_coefficients(kings_constant: float, tau: float) -> tuple[float, float]:
     """(c_v, c_vdot) of the expanded law Q = c_v v_f + c_vdot dv_f/dt (paper eq. 11)."""
-    slope = math.sqrt(3.0) * kings_constant / 2.0
+    slope = _slope(kings_constant)
     return slope, -tau * slope
