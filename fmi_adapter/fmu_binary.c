@@ -205,7 +205,7 @@ static int same_version(const char *running, const char *recorded) {
     X(Py_IsInitialized) X(Py_GetVersion) X(PyConfig_InitPythonConfig) X(PyConfig_SetBytesString) \
     X(Py_InitializeFromConfig) X(PyConfig_Clear) X(PyStatus_Exception) X(PyEval_SaveThread) \
     X(PyGILState_Ensure) X(PyGILState_Release) X(PyFloat_FromDouble) X(PyObject_CallFunctionObjArgs) \
-    X(PyLong_AsLong) X(Py_DecRef) X(PyErr_Clear)
+    X(PyLong_AsLong) X(PyLong_FromLong) X(Py_DecRef) X(PyErr_Clear)
 
 typedef struct {
 #define DECLARE_PY(name) __typeof__(name) *name;
@@ -340,8 +340,29 @@ double *fmi_adapter_block(size_t slots) {
     return inst->block;
 }
 
+/* The Real inputs' slots (the same for every instance; found once, under load_lock). */
+static int real_input_slots[N_SLOTS > 0 ? N_SLOTS : 1];
+static int n_real_input_slots = -1;
+
+static void find_real_inputs(void) {
+    if (n_real_input_slots >= 0) return;
+    int n = 0;
+    for (int i = 0; i < N_VARIABLES; i++)
+        if (VARIABLES[i].type == TYPE_REAL && VARIABLES[i].causality == CAUSALITY_INPUT && VARIABLES[i].slot >= 0)
+            real_input_slots[n++] = VARIABLES[i].slot;
+    n_real_input_slots = n;
+}
+
+static int real_inputs_finite(const Instance *inst) {
+    for (int i = 0; i < n_real_input_slots; i++)
+        if (!isfinite(inst->block[1 + real_input_slots[i]])) return 0;
+    return 1;
+}
+
 /* The slave of the instance being created hands over its step function (see 8. above):
- * step(t, h) -> int, bit 0 set if the step was refused, bit 1 if log messages wait. */
+ * step(t, h, inputs_finite) -> int, bit 0 set if the step was refused, bit 1 if log
+ * messages wait. inputs_finite = 1 tells the slave that every Real input is finite (a
+ * loop in C here), so its own input check can only pass and is skipped. */
 void fmi_adapter_step_function(PyObject *step) {
     Instance *inst = instance_being_created;
     if (inst && inst->attached) inst->step = step;
@@ -383,6 +404,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     if (ok) {
         pthread_mutex_lock(&load_lock);
         ok = ensure_python(resources, error, sizeof error) && load_real_library(error, sizeof error);
+        find_real_inputs();
         pthread_mutex_unlock(&load_lock);
     }
     if (ok) {
@@ -513,13 +535,16 @@ static fmi2Status step_directly(Instance *inst, double t, double h) {
     inst->block[0] = 0;
     PyGILState_STATE gil = python.PyGILState_Ensure();
     PyObject *t_object = python.PyFloat_FromDouble(t), *h_object = python.PyFloat_FromDouble(h);
-    PyObject *result = t_object && h_object ? python.PyObject_CallFunctionObjArgs(inst->step, t_object, h_object, NULL)
-                                            : NULL;
+    PyObject *finite_object = python.PyLong_FromLong(real_inputs_finite(inst));
+    PyObject *result = t_object && h_object && finite_object
+                           ? python.PyObject_CallFunctionObjArgs(inst->step, t_object, h_object, finite_object, NULL)
+                           : NULL;
     long outcome = result ? python.PyLong_AsLong(result) : -1;
     if (outcome < 0) python.PyErr_Clear();
     if (result) python.Py_DecRef(result);
     if (t_object) python.Py_DecRef(t_object);
     if (h_object) python.Py_DecRef(h_object);
+    if (finite_object) python.Py_DecRef(finite_object);
     python.PyGILState_Release(gil);
     fmi2Status status = outcome < 0 ? refuse(inst, "fmi2DoStep", "the slave's step function failed unexpectedly")
                         : with_slave_status(inst, (outcome & STEP_REFUSED) ? fmi2Discard : fmi2OK);

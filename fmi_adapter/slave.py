@@ -328,7 +328,8 @@ class GuardedSlave(Fmi2Slave):
             self._block = np.zeros(1 + len(slots))
         self._block[1:] = [float(self.vars[vr].getter()) for vr in slots]
         in_arrays = {vr for _, vrs, _ in self._arrays.values() for vr in vrs}
-        self._published: list[tuple[int, int, str]] = []  # output arrays: (first slot, last + 1, attribute)
+        # the outputs to copy into the block: (slice, attribute) for arrays, (slot, attribute) for scalars
+        self._published: list[tuple[slice | int, str]] = []
         self._scalar_ports: dict[str, list[tuple[int, str]]] = {"input": [], "output": []}  # (slot, name)
         for name, (attribute, vrs, causality) in self._arrays.items():
             if vrs and vrs[0] in slots:
@@ -336,11 +337,13 @@ class GuardedSlave(Fmi2Slave):
                 if causality == "input":  # the model reads these where the binary writes them
                     setattr(self, attribute, self._block[start:start + len(vrs)])
                 else:
-                    self._published.append((start, start + len(vrs), attribute))
+                    self._published.append((slice(start, start + len(vrs)), attribute))
         for vr, slot in slots.items():
             var = self.vars[vr]
             if vr not in in_arrays:
                 self._scalar_ports[var.causality.name].append((1 + slot, var.name))
+                if var.causality == Fmi2Causality.output:
+                    self._published.append((1 + slot, var.name))
                 if var.causality == Fmi2Causality.input:  # served from the block, read in advance
                     var.getter = lambda s=1 + slot: float(self._block[s])
                     var.setter = lambda value, s=1 + slot: self._block.__setitem__(s, value)
@@ -383,19 +386,18 @@ class GuardedSlave(Fmi2Slave):
         take_step_function(self._step_function)
         return np.ctypeslib.as_array(pointer, shape=(slots + 1,))
 
-    def _step_for_binary(self, current_time: float, step_size: float) -> int:
-        """doStep as the FMU binary calls it: bit 0 set if the step was refused, bit 1 if
-        log messages wait (the binary then has pythonfmu send them)."""
-        refused = 0 if self.do_step(current_time, step_size) else 1
+    def _step_for_binary(self, current_time: float, step_size: float, inputs_finite: int) -> int:
+        """doStep as the FMU binary calls it, having checked that every Real input is
+        finite (``inputs_finite``): bit 0 set if the step was refused, bit 1 if log
+        messages wait (the binary then has pythonfmu send them)."""
+        refused = 0 if self.do_step(current_time, step_size, inputs_finite == 1) else 1
         return refused | (2 if self.log_queue else 0)
 
     def _publish(self) -> None:
         """Copy the outputs into the block (after every change of the model's state)."""
         block = self._block
-        for start, stop, attribute in self._published:
-            block[start:stop] = getattr(self, attribute)
-        for slot, name in self._scalar_ports["output"]:
-            block[slot] = getattr(self, name)
+        for where, attribute in self._published:
+            block[where] = getattr(self, attribute)
 
     def _pull_scalar_inputs(self) -> None:
         for slot, name in self._scalar_ports["input"]:
@@ -421,7 +423,9 @@ class GuardedSlave(Fmi2Slave):
         raise NotImplementedError
 
     def check_inputs(self, current_time: float) -> None:
-        """Refuse a step whose real inputs are not finite; a model may override."""
+        """Refuse a step whose real inputs are not finite. A model may override it to
+        refuse fewer (only the inputs it uses), never more: it is skipped when every Real
+        input is known to be finite."""
         self._check_finite("input", lambda: f"at t = {current_time:g} is not finite; step refused")
 
     def _check_finite(self, causality: str, suffix: Callable[[], str]) -> None:
@@ -583,12 +587,16 @@ class GuardedSlave(Fmi2Slave):
             raise
 
     @_guarded("doStep", lambda self, *args: False)
-    def do_step(self, current_time: float, step_size: float) -> bool:
+    def do_step(self, current_time: float, step_size: float, inputs_finite: bool = False) -> bool:
+        """One step (pythonfmu calls it with two arguments). ``inputs_finite``: every Real
+        input is known to be finite, so :meth:`check_inputs`, which refuses only
+        non-finite ones, would pass and is skipped."""
         if not self._initialized:
             raise SlaveError("the FMU was not initialised successfully; no step is possible")
         if self._scalar_ports["input"]:
             self._pull_scalar_inputs()
-        self.check_inputs(current_time)
+        if not inputs_finite:
+            self.check_inputs(current_time)
         mark = self.checkpoint()
         try:
             self.advance(current_time, step_size)  # numpy's overflow warnings: see _MODEL_CODE
