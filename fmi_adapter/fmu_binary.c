@@ -26,7 +26,9 @@
  *     (magic, GUID, size, CRC-32), so a foreign or damaged state is refused as a whole.
  *  8. A short way into doStep: the slave hands this binary its step function, which is
  *     called directly (one Python call, no per-call name look-ups or log polling);
- *     queued log messages still go out through pythonfmu, right after the step.
+ *     queued log messages still go out through pythonfmu, right after the step. The
+ *     binary checks that the Real inputs and outputs are finite (a C loop over their
+ *     slots) and has the slave undo a step whose outputs are not.
  */
 #define _GNU_SOURCE
 #include <Python.h> /* types and layouts only: every function is looked up with dlsym */
@@ -104,6 +106,7 @@ typedef struct {
     double *block;   /* [0]: the slave's status of the last call; [1..N_SLOTS]: ports */
     int attached;    /* the Python slave uses the block (else every call goes to Python) */
     PyObject *step;  /* the slave's step function (borrowed: the slave keeps it), or NULL */
+    PyObject *refuse_step; /* the slave's function undoing the last step (borrowed) */
 } Instance;
 
 /* The instance whose Python slave is being created on this thread (see fmi_adapter_block). */
@@ -340,32 +343,39 @@ double *fmi_adapter_block(size_t slots) {
     return inst->block;
 }
 
-/* The Real inputs' slots (the same for every instance; found once, under load_lock). */
-static int real_input_slots[N_SLOTS > 0 ? N_SLOTS : 1];
-static int n_real_input_slots = -1;
+/* The slots of the Real inputs and of the Real outputs (the same for every instance;
+ * found once, under load_lock). */
+typedef struct {
+    int slots[N_SLOTS > 0 ? N_SLOTS : 1];
+    int n;
+} SlotList;
+static SlotList real_inputs = {{0}, -1}, real_outputs = {{0}, -1};
 
-static void find_real_inputs(void) {
-    if (n_real_input_slots >= 0) return;
-    int n = 0;
-    for (int i = 0; i < N_VARIABLES; i++)
-        if (VARIABLES[i].type == TYPE_REAL && VARIABLES[i].causality == CAUSALITY_INPUT && VARIABLES[i].slot >= 0)
-            real_input_slots[n++] = VARIABLES[i].slot;
-    n_real_input_slots = n;
+static void find_real_ports(void) {
+    if (real_inputs.n >= 0) return;
+    real_inputs.n = real_outputs.n = 0;
+    for (int i = 0; i < N_VARIABLES; i++) {
+        const VariableInfo *v = &VARIABLES[i];
+        if (v->type != TYPE_REAL || v->slot < 0) continue;
+        if (v->causality == CAUSALITY_INPUT) real_inputs.slots[real_inputs.n++] = v->slot;
+        if (v->causality == CAUSALITY_OUTPUT) real_outputs.slots[real_outputs.n++] = v->slot;
+    }
 }
 
-static int real_inputs_finite(const Instance *inst) {
-    for (int i = 0; i < n_real_input_slots; i++)
-        if (!isfinite(inst->block[1 + real_input_slots[i]])) return 0;
+static int all_finite(const Instance *inst, const SlotList *ports) {
+    for (int i = 0; i < ports->n; i++)
+        if (!isfinite(inst->block[1 + ports->slots[i]])) return 0;
     return 1;
 }
 
-/* The slave of the instance being created hands over its step function (see 8. above):
+/* The slave of the instance being created hands over two functions (see 8. above):
  * step(t, h, inputs_finite) -> int, bit 0 set if the step was refused, bit 1 if log
- * messages wait. inputs_finite = 1 tells the slave that every Real input is finite (a
- * loop in C here), so its own input check can only pass and is skipped. */
-void fmi_adapter_step_function(PyObject *step) {
+ * messages wait; inputs_finite = 1 tells the slave that every Real input is finite, so
+ * its own input check can only pass and is skipped. The Real outputs are checked here
+ * after the step; if one is not finite, refuse_step() undoes the step and says which. */
+void fmi_adapter_step_function(PyObject *step, PyObject *refuse_step) {
     Instance *inst = instance_being_created;
-    if (inst && inst->attached) inst->step = step;
+    if (inst && inst->attached) inst->step = step, inst->refuse_step = refuse_step;
 }
 
 static void free_instance(Instance *inst) {
@@ -404,7 +414,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     if (ok) {
         pthread_mutex_lock(&load_lock);
         ok = ensure_python(resources, error, sizeof error) && load_real_library(error, sizeof error);
-        find_real_inputs();
+        find_real_ports();
         pthread_mutex_unlock(&load_lock);
     }
     if (ok) {
@@ -535,13 +545,20 @@ static fmi2Status step_directly(Instance *inst, double t, double h) {
     inst->block[0] = 0;
     PyGILState_STATE gil = python.PyGILState_Ensure();
     PyObject *t_object = python.PyFloat_FromDouble(t), *h_object = python.PyFloat_FromDouble(h);
-    PyObject *finite_object = python.PyLong_FromLong(real_inputs_finite(inst));
+    PyObject *finite_object = python.PyLong_FromLong(all_finite(inst, &real_inputs));
     PyObject *result = t_object && h_object && finite_object
                            ? python.PyObject_CallFunctionObjArgs(inst->step, t_object, h_object, finite_object, NULL)
                            : NULL;
     long outcome = result ? python.PyLong_AsLong(result) : -1;
     if (outcome < 0) python.PyErr_Clear();
     if (result) python.Py_DecRef(result);
+    if (outcome >= 0 && !(outcome & STEP_REFUSED) && !all_finite(inst, &real_outputs)) {
+        PyObject *refused = python.PyObject_CallFunctionObjArgs(inst->refuse_step, NULL);
+        if (refused) python.Py_DecRef(refused);
+        else python.PyErr_Clear();
+        outcome |= STEP_REFUSED | STEP_LOGGED; /* refuse_step logged why */
+        inst->block[0] = fmax(inst->block[0], fmi2Error); /* refused, whatever it managed to log */
+    }
     if (t_object) python.Py_DecRef(t_object);
     if (h_object) python.Py_DecRef(h_object);
     if (finite_object) python.Py_DecRef(finite_object);
@@ -590,7 +607,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
     INSTANCE(c);
     instance_being_created = inst; /* pythonfmu creates the Python slave anew */
     inst->attached = 0;
-    inst->step = NULL;
+    inst->step = inst->refuse_step = NULL;
     fmi2Status status = FORWARD(inst, real.fmi2Reset(inst->inner));
     instance_being_created = NULL;
     if (status <= fmi2Warning) inst->mode = MODE_INSTANTIATED, inst->time = 0.0;

@@ -193,6 +193,7 @@ class GuardedSlave(Fmi2Slave):
         self._writable: set[int] = set()  # the elements of input and parameter arrays
         self._arrays: dict[str, tuple[str, list[int], str]] = {}  # port name -> (attribute, vrs, causality)
         self._plans: dict[tuple, tuple] = {}  # get/set plans per requested value references
+        self._unchecked_step: tuple | None = None  # (rollback mark, end time) until the binary checked the outputs
         if self.resources is not None:
             DEFERRED_INTERRUPT.install(self.resources)
         self.declare()
@@ -381,17 +382,32 @@ class GuardedSlave(Fmi2Slave):
         if not pointer:
             return None
         take_step_function.restype = None
-        take_step_function.argtypes = [ctypes.py_object]
-        self._step_function = self._step_for_binary  # the binary's reference is borrowed: keep it alive
-        take_step_function(self._step_function)
+        take_step_function.argtypes = [ctypes.py_object, ctypes.py_object]
+        # the binary's references are borrowed: keep the bound methods alive
+        self._binary_functions = (self._step_for_binary, self._refuse_step_for_binary)
+        take_step_function(*self._binary_functions)
         return np.ctypeslib.as_array(pointer, shape=(slots + 1,))
 
     def _step_for_binary(self, current_time: float, step_size: float, inputs_finite: int) -> int:
-        """doStep as the FMU binary calls it, having checked that every Real input is
-        finite (``inputs_finite``): bit 0 set if the step was refused, bit 1 if log
-        messages wait (the binary then has pythonfmu send them)."""
-        refused = 0 if self.do_step(current_time, step_size, inputs_finite == 1) else 1
+        """doStep as the FMU binary calls it. The binary has checked whether every Real
+        input is finite (``inputs_finite``) and checks the Real outputs after the step
+        (calling :meth:`_refuse_step_for_binary` if one is not). Returns bit 0 set if
+        the step was refused, bit 1 if log messages wait (the binary then has pythonfmu
+        send them)."""
+        refused = 0 if self.do_step(current_time, step_size, inputs_finite == 1, True) else 1
         return refused | (2 if self.log_queue else 0)
+
+    @_guarded("doStep")
+    def _refuse_step_for_binary(self) -> None:
+        """Undo the last step, whose outputs the binary found not finite, and say which."""
+        mark, end = self._unchecked_step
+        self._unchecked_step = None
+        try:
+            self._check_outputs(lambda: f"t = {end:g}")  # raises, naming the output
+            raise SlaveError(f"at t = {end:g}: an output is not finite; step refused")
+        except BaseException:
+            self._undo(mark)
+            raise
 
     def _publish(self) -> None:
         """Copy the outputs into the block (after every change of the model's state)."""
@@ -587,10 +603,14 @@ class GuardedSlave(Fmi2Slave):
             raise
 
     @_guarded("doStep", lambda self, *args: False)
-    def do_step(self, current_time: float, step_size: float, inputs_finite: bool = False) -> bool:
+    def do_step(self, current_time: float, step_size: float, inputs_finite: bool = False,
+                outputs_checked_after: bool = False) -> bool:
         """One step (pythonfmu calls it with two arguments). ``inputs_finite``: every Real
         input is known to be finite, so :meth:`check_inputs`, which refuses only
-        non-finite ones, would pass and is skipped."""
+        non-finite ones, would pass and is skipped. ``outputs_checked_after``: the caller
+        checks the published outputs and calls :meth:`_refuse_step_for_binary` if one is
+        not finite (the FMU binary does, in C)."""
+        self._unchecked_step = None
         if not self._initialized:
             raise SlaveError("the FMU was not initialised successfully; no step is possible")
         if self._scalar_ports["input"]:
@@ -601,10 +621,14 @@ class GuardedSlave(Fmi2Slave):
         try:
             self.advance(current_time, step_size)  # numpy's overflow warnings: see _MODEL_CODE
             self._publish()
-            self._check_outputs(lambda: f"t = {current_time + step_size:g}")
+            if outputs_checked_after:
+                self._unchecked_step = (mark, current_time + step_size)
+            else:
+                self._check_outputs(lambda: f"t = {current_time + step_size:g}")
             if DEFERRED_INTERRUPT.pending and DEFERRED_INTERRUPT.take():
                 raise KeyboardInterrupt
         except BaseException:
+            self._unchecked_step = None
             self._undo(mark)  # a refused step changes nothing
             raise
         return True
