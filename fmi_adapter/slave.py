@@ -388,14 +388,15 @@ class GuardedSlave(Fmi2Slave):
         take_step_function(*self._binary_functions)
         return np.ctypeslib.as_array(pointer, shape=(slots + 1,))
 
+    @_guarded("doStep", lambda self, *args: 1 | (2 if self.log_queue else 0))
     def _step_for_binary(self, current_time: float, step_size: float, inputs_finite: int) -> int:
         """doStep as the FMU binary calls it. The binary has checked whether every Real
         input is finite (``inputs_finite``) and checks the Real outputs after the step
         (calling :meth:`_refuse_step_for_binary` if one is not). Returns bit 0 set if
         the step was refused, bit 1 if log messages wait (the binary then has pythonfmu
         send them)."""
-        refused = 0 if self.do_step(current_time, step_size, inputs_finite == 1, True) else 1
-        return refused | (2 if self.log_queue else 0)
+        self._step(current_time, step_size, inputs_finite == 1, True)
+        return 2 if self.log_queue else 0
 
     @_guarded("doStep")
     def _refuse_step_for_binary(self) -> None:
@@ -603,10 +604,13 @@ class GuardedSlave(Fmi2Slave):
             raise
 
     @_guarded("doStep", lambda self, *args: False)
-    def do_step(self, current_time: float, step_size: float, inputs_finite: bool = False,
-                outputs_checked_after: bool = False) -> bool:
-        """One step (pythonfmu calls it with two arguments). ``inputs_finite``: every Real
-        input is known to be finite, so :meth:`check_inputs`, which refuses only
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        return self._step(current_time, step_size)
+
+    def _step(self, current_time: float, step_size: float, inputs_finite: bool = False,
+              outputs_checked_after: bool = False) -> bool:
+        """One step; raises to refuse it, and then changes nothing. ``inputs_finite``: every
+        Real input is known to be finite, so :meth:`check_inputs`, which refuses only
         non-finite ones, would pass and is skipped. ``outputs_checked_after``: the caller
         checks the published outputs and calls :meth:`_refuse_step_for_binary` if one is
         not finite (the FMU binary does, in C)."""

@@ -28,8 +28,9 @@ class GaussSeidel:
     name = "gauss-seidel"
 
     def step(self, master: "Master", t: float, h: float) -> None:
-        for component in master.stepping:
-            master.transfer_into(component.name)
+        for component, links_into in master.stepping_plan:  # = transfer_into, then the step
+            for link in links_into:
+                link.transfer()
             component.do_step(t, h)
 
 

@@ -109,6 +109,11 @@ class Link:
         if self.pointer is None:
             outputs.take(self.indices, out=self.destination.array)
 
+    def transfer(self) -> None:
+        """Set the target's inputs from the source's current outputs."""
+        self.gather()
+        self.destination.write(self.values)
+
 
 class Master:
     """Co-simulates ``components`` joined by ``connections``.
@@ -149,6 +154,8 @@ class Master:
                     self._links_into[dst].append(Link(components[src], [c.output for c in conns],
                                                       components[dst].channel([c.input for c in conns])))
         self._links = [link for name in components for link in self._links_into[name]]
+        # Gauss-Seidel's plan: each component in stepping order with the links into it
+        self.stepping_plan = [(component, self._links_into[component.name]) for component in self.stepping]
 
     def _check_connections(self) -> None:
         driven = {}
@@ -182,8 +189,7 @@ class Master:
     def transfer_into(self, target: str) -> None:
         """Set the connected inputs of ``target`` from its sources' current outputs."""
         for link in self._links_into[target]:
-            link.gather()
-            link.destination.write(link.values)
+            link.transfer()
 
     def transfer(self) -> None:
         """Every connected input from the current outputs: all read before any is set,

@@ -32,7 +32,7 @@ class Recorder:
         self.fields = fields or [name for name, _ in columns]
         self._types = dict(columns)
         self.columns = {name: i for i, (name, _) in enumerate(columns)}
-        self._readers = readers
+        self._readers = [(read, slice(first, stop)) for read, first, stop in readers]
         self.times = np.zeros(capacity)
         self.data = np.zeros((capacity, len(columns)))
         self.n_rows = 0
@@ -67,11 +67,12 @@ class Recorder:
         self.observe(0, t)
 
     def observe(self, steps: int, t: float) -> None:
-        self.times[self.n_rows] = t
-        row = self.data[self.n_rows]
-        for read, start, stop in self._readers:
-            row[start:stop] = read()
-        self.n_rows += 1
+        n = self.n_rows
+        self.times[n] = t
+        row = self.data[n]
+        for read, columns in self._readers:
+            row[columns] = read()
+        self.n_rows = n + 1
 
     @property
     def last_time(self) -> float:
