@@ -148,6 +148,16 @@ def cmd_max_step(args) -> int:
     return 0
 
 
+def cmd_export_fmu(args) -> int:
+    from .container import export_fmu
+    from .scenario import load_scenario
+
+    scenario = load_scenario(args.scenario).with_overrides(
+        step=args.step, stop_time=args.stop_time, plant_variant=args.plant_variant, sets=_parse_sets(args.set))
+    print(f"wrote {export_fmu(scenario, Path(args.output), args.run, fmu_dir=args.fmu_dir)}")
+    return 0
+
+
 def cmd_export_ssp(args) -> int:
     from .scenario import load_scenario
     from .ssp import export_ssp
@@ -255,6 +265,15 @@ def make_parser() -> argparse.ArgumentParser:
     x.add_argument("-o", "--output", required=True, help="the .ssp file to write")
     x.add_argument("--run", help="the run to export, for a scenario with several (e.g. case3's case3_s1.25)")
     x.set_defaults(func=cmd_export_ssp)
+
+    f = sub.add_parser("export-fmu", help="write a scenario's closed loop as one co-simulation FMU",
+                       description="Write one run of a scenario (plant and controller, wired and parameterised) "
+                                   "as a single FMI 2.0 co-simulation FMU, stepped Gauss-Seidel like 'run'; "
+                                   "any FMI tool runs it with its DefaultExperiment.")
+    _add_scenario_options(f, "step", "stop-time", "plant-variant", "set", "fmu-dir")
+    f.add_argument("-o", "--output", required=True, help="the .fmu file to write")
+    f.add_argument("--run", help="the run to export, for a scenario with several (e.g. case3's case3_s1.25)")
+    f.set_defaults(func=cmd_export_fmu)
 
     w = sub.add_parser("sweep", help="run a parameter study (grid or Monte Carlo) on Dask",
                        description="Run a grid or seeded Monte Carlo study on a Dask cluster; append each run's "

@@ -155,6 +155,19 @@ class Scenario:
     def run_specs(self) -> tuple[RunSpec, ...]:
         return self.runs or (RunSpec(self.name),)
 
+    def one_run(self, run: str | None = None) -> RunSpec:
+        """The run named ``run``, or the only one; ScenarioError if the scenario has
+        several and none is named, or none of that name (for exports of one run)."""
+        specs = {spec.name: spec for spec in self.run_specs()}
+        if run is None:
+            if len(specs) > 1:
+                raise ScenarioError(f"scenario {self.name} has {len(specs)} runs ({', '.join(specs)}); "
+                                    "export one with --run NAME")
+            return next(iter(specs.values()))
+        if run not in specs:
+            raise ScenarioError(f"scenario {self.name} has no run {run!r}; its runs: {', '.join(specs)}")
+        return specs[run]
+
 
 def _positive_finite(name: str, value: Any) -> float:
     try:

@@ -57,18 +57,13 @@ def export_ssp(scenario: Scenario, path: Path, run: str | None = None) -> Path:
     several) as an .ssp at ``path``; return the path."""
     if scenario.events:
         raise ScenarioError(f"scenario {scenario.name} has timed events, which SSP 1.0 cannot express")
-    specs = {spec.name: spec for spec in scenario.run_specs()}
-    if run is None and len(specs) > 1:
-        raise ScenarioError(f"scenario {scenario.name} has {len(specs)} runs ({', '.join(specs)}); "
-                            "export one with --run NAME")
-    if run is not None and run not in specs:
-        raise ScenarioError(f"scenario {scenario.name} has no run {run!r}; its runs: {', '.join(specs)}")
+    spec = scenario.one_run(run)
     path = Path(path)
     if path.is_dir():
         raise ScenarioError(f"{path} is a folder; give the .ssp file to write")
     with tempfile.TemporaryDirectory(prefix="rijke_ssp_") as tmp:
         # FMUs built plain, to learn their variables
-        system = resolve(scenario, specs[run] if run else None, fmu_dir=Path(tmp))
+        system = resolve(scenario, spec, fmu_dir=Path(tmp))
         fmus = dict(system.fmus)
         for name, comp in system.scenario.components.items():
             if comp.model is not None:  # built again with the values baked in

@@ -1,6 +1,6 @@
 """The README's examples work as printed: its Python blocks run, in order, in a fresh
-folder (after the `rijke-cosim build` and `export-ssp` they rely on), and so do its fmpy
-and fmusim command lines, with `.venv/bin/` standing for this environment."""
+folder (after the `rijke-cosim build` and `export-ssp` they rely on), and so do its fmpy,
+export-fmu and fmusim command lines, with `.venv/bin/` standing for this environment."""
 from __future__ import annotations
 
 import os
@@ -47,7 +47,7 @@ def test_the_python_blocks_run_as_printed(folder, monkeypatch, capsys):
 
 
 def test_the_fmpy_command_lines_write_what_they_say(folder):
-    [block] = [b for b in blocks("sh") if "fmpy simulate" in b]
+    [block] = [b for b in blocks("sh") if "fmpy simulate fmus/RijkePlant.fmu" in b]
     for command in commands(block):
         subprocess.run(command.replace(".venv/bin/", f"{BIN}/"), shell=True, cwd=folder, check=True,
                        capture_output=True)
@@ -55,6 +55,18 @@ def test_the_fmpy_command_lines_write_what_they_say(folder):
     assert len(kings) == len(expanded) == 5001  # the DefaultExperiment: 0 to 50 at 0.01
     assert expanded["acoustic_energy"][-1] > 1e6 * expanded["acoustic_energy"][0]
     assert kings["acoustic_energy"][-1000:].max() < 50
+
+
+def test_the_closed_loop_fmu_runs_from_fmpys_command_line(folder):
+    [block] = [b for b in blocks("sh") if "export-fmu" in b]
+    for command in commands(block):
+        subprocess.run(command.replace(".venv/bin/", f"{BIN}/"), shell=True, cwd=folder, check=True,
+                       capture_output=True)
+    with open(folder / "closed_loop.csv") as f:  # fmpy writes the Boolean output as True/False
+        rows = [line.split(",") for line in f.read().splitlines()]
+    names = [n.strip('"') for n in rows[0]]
+    eta = [abs(float(rows[-1][names.index(f"plant.eta[{j}]")])) for j in (1, 2)]
+    assert len(rows) == 1 + 5001 and max(eta) < 1e-3  # to t = 50, and Case 1 has settled
 
 
 def test_the_fmusim_command_line_runs_in_an_empty_environment(folder):
