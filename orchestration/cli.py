@@ -125,9 +125,10 @@ def cmd_paper(args) -> int:
     from .paper import run_paper
 
     out_dir = Path(args.out)
-    results, files = run_paper(out_dir, fmu_dir=args.fmu_dir, progress=sys.stderr.isatty())
+    results, files = run_paper(out_dir, fmu_dir=args.fmu_dir, progress=sys.stderr.isatty(),
+                               figure_format=args.format, dpi=args.dpi)
     for result in results:
-        _print_result(result, out_dir)
+        _print_result(result, out_dir, args.format)
     print(f"figures: {', '.join(f.name for f in files)}")
     return 0 if all(r.complete for r in results) else EXIT_FAILED
 
@@ -305,6 +306,8 @@ def make_parser() -> argparse.ArgumentParser:
                        description="Run the paper's open loop (expanded and King's law) and Cases 1-4; write "
                                    "every figure, comparison.png and paper_summary.json.")
     p.add_argument("--out", default="results/paper", help="output folder (default results/paper)")
+    p.add_argument("--format", choices=["png", "pdf", "svg"], default="png", help="format of the figures (default png)")
+    p.add_argument("--dpi", type=_positive_int, default=120, help="resolution of PNG figures (default 120)")
     p.add_argument("--fmu-dir", **_SCENARIO_OPTIONS["fmu-dir"])
     p.set_defaults(func=cmd_paper)
     return parser

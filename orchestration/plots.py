@@ -164,22 +164,50 @@ def _true_disturbance(ax, result, t: np.ndarray) -> None:
     ax.step(t, d, where="post", color="k", lw=1.0, ls="--", label="$d_j$ (applied)")
 
 
-def plot_comparison(results: Sequence, path: Path, atomic: Callable | None = None) -> Path:
-    """||eta(t)|| / ||eta(0)|| of several runs on a log scale."""
-    fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
-    for r in results:
-        norm = r.state_norm()
-        if norm is not None:
-            ax.semilogy(r.rows["time"], norm / norm[0], label=r.name, lw=1.0)
+def plot_comparison(results: Sequence, path: Path, atomic: Callable | None = None, fmt: str = "png",
+                    dpi: int = 120) -> Path:
+    """||eta(t)|| / ||eta(0)|| of several runs on a log scale, each run's 1 % settling time
+    marked and its timed events shaded; the settings the runs share in the caption."""
+    from ..controller.performance import settling_time
+
+    fig, ax = plt.subplots(figsize=(9, 4.8), constrained_layout=True)
     for level, text in ((1e-2, "1 %"), (1e-3, "0.1 %")):
         ax.axhline(level, color="grey", lw=0.6, ls="--")
         ax.text(0, level, text, va="bottom", fontsize="small", color="grey")
-    ax.set_xlabel("time t [-]")
-    ax.set_ylabel("||eta(t)|| / ||eta(0)||")
-    ax.set_title("Comparison of the cases")
+    for r in results:
+        norm = r.state_norm()
+        if norm is None:
+            continue
+        t = r.rows["time"]
+        settled = settling_time(t, norm, 1e-2)
+        label = r.name + (f": 1 % at $t$ = {settled:.3g}" if np.isfinite(settled) else ": not settled to 1 %")
+        [line] = ax.semilogy(t, norm / norm[0], label=label, lw=1.0)
+        if np.isfinite(settled):
+            ax.plot([settled], [1e-2], "o", ms=4, color=line.get_color())
+        for ev in r.settings.get("events") or []:
+            end = ev["ends_at"] if ev.get("ends_at") is not None else t[-1]
+            ax.axvspan(ev["acts_at"], end, color=line.get_color(), alpha=0.12, lw=0,
+                       label=(f"{r.name}: {ev['set']} = {ev['value']:g} on [{ev['acts_at']:g}, {end:g})"
+                              if _is_number(ev["value"]) else None))
+    ax.set_xlabel("time $t$ [-]")
+    ax.set_ylabel(r"$\|\eta(t)\| \,/\, \|\eta(0)\|$")
+    ax.set_title("Closed loop: modal amplitude of every run")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(loc="best", fontsize="small")
-    return _save(fig, path, atomic)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False)
+    fig.suptitle(_shared_caption(results), fontsize="small", color="0.3")  # as the per-run figures
+    return _save(fig, path, atomic, fmt, dpi)
+
+
+def _shared_caption(results: Sequence) -> str:
+    """The settings every run shares (step, plant variant, algorithm), or each run's."""
+    parts = []
+    for key, text in (("step", "$h$ = {}"), ("plant_variant", "plant {}"), ("algorithm", "{}")):
+        values = {r.settings.get(key) for r in results}
+        if len(values) == 1 and None not in values:
+            parts.append(text.format(f"{next(iter(values)):g}" if key == "step" else next(iter(values))))
+        else:
+            parts.append(text.format("per run") if key != "algorithm" else "algorithm per run")
+    return ", ".join(parts) + "; dashed: 1 % and 0.1 % of $\\|\\eta(0)\\|$; dots: 1 % settling times"
 
 
 def _is_number(x) -> bool:

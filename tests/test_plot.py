@@ -61,3 +61,16 @@ def test_run_figures_are_captioned_and_mark_what_a_reader_needs(tmp_path, fmu_di
     growth = (tmp_path / "open_loop" / "open_loop_modes.svg").read_text()
     sigma = float(re.search(r"= (0\.\d+)", growth[growth.index("fit"):]).group(1))
     assert abs(sigma - 0.2119) < 0.01
+
+
+def test_the_paper_comparison_names_each_run_its_settling_and_the_disturbance(tmp_path, fmu_dir):
+    proc = subprocess.run([str(EXE), "paper", "--format", "svg", "--out", str(tmp_path), "--fmu-dir", str(fmu_dir)],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    svg = (tmp_path / "comparison.svg").read_text()
+    for run_name, settled in (("case1", "5.88"), ("case2", "28.9"), ("case3_s1.25", "22.8"),
+                              ("case3_s0.75", "17.9"), ("case4", "5.98")):
+        assert f"{run_name}: 1 % at" in svg and settled in svg, run_name
+    assert "case2: plant.disturbance = 10 on [10, 11)" in svg
+    assert "gauss-seidel" in svg and "plant expanded" in svg  # the settings the runs share
+    assert (tmp_path / "case1_modes.svg").is_file() and not list(tmp_path.glob("*.png"))
