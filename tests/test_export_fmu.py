@@ -20,6 +20,18 @@ from libcosimpy.CosimObserver import CosimObserver  # noqa: E402
 from libcosimpy.CosimSlave import CosimLocalSlave  # noqa: E402
 
 STOP = 20.0  # case1 settles to 1 % by t = 5.9
+MESSAGES: list = []
+
+
+def keep_message(env, name, status, category, message) -> None:
+    """A logger for fmpy that outlives every call. fmpy forwards all messages to the last
+    logger any instantiation registered, even after that one is freed, and the container
+    logs when it starts: with fmpy's default logger after another test's, it would crash."""
+    MESSAGES.append((status, message))
+
+
+def simulate(path, **options):
+    return simulate_fmu(str(path), logger=keep_message, **options)
 # the one documented difference (orchestration/container.py): the command output at t = 0
 FIRST_ROW_DIFFERS = {"controller.actuator[1]", "controller.actuator[2]"}
 
@@ -61,7 +73,7 @@ def test_the_fmu_describes_the_scenario(case1_fmu):
 
 
 def test_fmpy_runs_it_with_no_options_as_rijke_cosim_run_does(case1_fmu, ours):
-    theirs = simulate_fmu(str(case1_fmu), output_interval=0.01)  # stop time and step: the FMU's own
+    theirs = simulate(case1_fmu, output_interval=0.01)  # stop time and step: the FMU's own
     assert len(theirs) == len(ours)
     np.testing.assert_array_equal(theirs["time"], ours["time"])
     assert_equal_to_ours(theirs, ours, np.arange(len(ours)))
@@ -124,7 +136,7 @@ def test_the_command_line_exports_one_run_and_refuses_the_rest(tmp_path, fmu_dir
     assert md.coSimulation.modelIdentifier == "case3_s0_75"
     short = load_scenario("case3").with_overrides(stop_time=1.0)
     expected = run(short, fmu_dir=fmu_dir)[1].rows  # the run case3_s0.75: the controller's M_hat = 0.75 M
-    assert_equal_to_ours(simulate_fmu(str(out), stop_time=1.0, output_interval=0.01), expected, np.arange(101))
+    assert_equal_to_ours(simulate(out, stop_time=1.0, output_interval=0.01), expected, np.arange(101))
     refused = subprocess.run([str(exe), "export-fmu", "case2", "-o", str(tmp_path / "case2.fmu")],
                              capture_output=True, text=True, cwd=tmp_path)
     assert refused.returncode == 2 and refused.stderr.count("\n") == 1 and "timed events" in refused.stderr
