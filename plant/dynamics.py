@@ -289,7 +289,13 @@ class DuctSimulation:
             self.steps += 1
             return
         held = self.model.input_matrix.dot(u) + d
-        edges = [self.time, *self._breakpoints(t_end), t_end]
+        breakpoints = self._breakpoints(t_end)
+        if not (breakpoints or self._rk4_only) and (t_end - self.time) / self.max_step - 1e-9 <= 1:
+            self._exponential_step(t_end, held)  # the usual case: one sub-step, no breakpoint
+            self.time = t_end
+            self.steps += 1
+            return
+        edges = [self.time, *breakpoints, t_end]
         for a, b in zip(edges[:-1], edges[1:]):
             n_sub = max(1, math.ceil((b - a) / self.max_step - 1e-9))
             dt = (b - a) / n_sub
