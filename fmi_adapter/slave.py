@@ -119,8 +119,9 @@ class _DeferredInterrupt:
         if threading.current_thread() is not threading.main_thread():
             return
         current = signal.getsignal(signal.SIGINT)
-        if not callable(current) or any(getattr(current, mark, False) for mark in ("defers_slave_code", "raises_nothing")):
-            return  # ignored, a C-level default or a handler that only records it: nothing raised in Python
+        marks = ("defers_slave_code", "raises_nothing")
+        if not callable(current) or any(getattr(current, mark, False) for mark in marks):
+            return  # ignored, a C-level default, or one that only records it: nothing raised in Python
 
         def handler(signum, frame, previous=current):
             if self._in_slave_code(frame):

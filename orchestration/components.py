@@ -14,7 +14,7 @@ import shutil
 import numpy as np
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
@@ -150,7 +150,7 @@ class ModelVariables:
         return out
 
 
-def _unchecked(function) -> ctypes._CFuncPtr:
+def _unchecked(function) -> Callable[..., int]:
     """The same C function without fmpy's argument types: it takes ctypes objects as they
     are, with no per-call conversion (0.3 us a call instead of 0.7 us)."""
     return ctypes.CFUNCTYPE(ctypes.c_int)(ctypes.cast(function, ctypes.c_void_p).value)

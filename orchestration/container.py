@@ -39,7 +39,7 @@ from fmu_manipulation_toolbox.assembly import AssemblyNode
 
 from .master import stepping_order
 from .results import atomic_write
-from .scenario import Scenario, ScenarioError
+from .scenario import Experiment, Scenario, ScenarioError
 from .system import System, resolve
 
 
@@ -62,7 +62,7 @@ def export_fmu(scenario: Scenario, path: Path, run: str | None = None, fmu_dir: 
     return path
 
 
-def _with_default_experiment(container: Path, target: Path, e) -> None:
+def _with_default_experiment(container: Path, target: Path, e: Experiment) -> None:
     """Copy the container to ``target`` with the scenario's DefaultExperiment (the
     toolbox copies the embedded FMUs' own, which is not the scenario's)."""
     with zipfile.ZipFile(container) as source, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as out:
