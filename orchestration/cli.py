@@ -206,16 +206,14 @@ def _add_scenario_options(parser: argparse.ArgumentParser, *names: str) -> None:
 
 
 def cmd_plot(args) -> int:
-    from fmpy.util import read_csv
-
     from ..fmi_adapter.names import expand
     from .plots import plot_csv
-    from .results import atomic_write
+    from .results import atomic_write, read_result_csv
 
     source = Path(args.csv)
     try:
-        rows = read_csv(str(source))
-    except (OSError, ValueError, IndexError) as exc:
+        rows = read_result_csv(source)
+    except (OSError, ValueError, UnicodeDecodeError) as exc:
         raise CommandError(f"{source}: cannot read it as a result CSV ({exc})") from None
     names = [n for n in rows.dtype.names if n != "time"]
     wanted = []

@@ -5,6 +5,7 @@ a run that stopped early is written all the same, marked incomplete.
 """
 from __future__ import annotations
 
+import csv
 import fcntl
 import json
 import os
@@ -144,6 +145,31 @@ def atomic_write(path: Path, write: Callable[[Path], None]) -> Path:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def read_result_csv(path: Path) -> np.ndarray:
+    """A result CSV of any FMI tool (FMI cross-check format: a quoted header, a time column,
+    one number per cell) as a structured float array. Unlike fmpy's read_csv it also takes
+    the True/False that fmpy's own writer puts for Booleans. ValueError names the line."""
+    with open(path, newline="") as f:
+        reader = csv.reader(f)
+        names = next(reader, None)
+        if not names or names[0] != "time":
+            raise ValueError("the first column must be time")
+        rows = []
+        for number, row in enumerate(reader, start=2):
+            if len(row) != len(names):
+                raise ValueError(f"line {number} has {len(row)} values for {len(names)} columns")
+            try:
+                rows.append(tuple(_BOOLEAN_TEXT[cell] if cell in _BOOLEAN_TEXT else float(cell) for cell in row))
+            except ValueError:
+                raise ValueError(f"line {number}: a value is not a number") from None
+    if not rows:
+        raise ValueError("no rows after the header")
+    return np.array(rows, dtype=[(name, np.float64) for name in names])
+
+
+_BOOLEAN_TEXT = {"True": 1.0, "False": 0.0, "true": 1.0, "false": 0.0}
 
 
 def numeric(rows: np.ndarray) -> np.ndarray:

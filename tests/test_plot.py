@@ -2,6 +2,7 @@
 and this project's), in PNG, PDF or SVG."""
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -31,6 +32,17 @@ def test_plot_of_an_fmpy_result_in_each_format(plant_fmu, tmp_path):
         assert (tmp_path / f"figure.{fmt}").read_bytes().startswith(magic)
 
 
+def test_plot_reads_the_booleans_fmpys_writer_puts_as_true_false(tmp_path):
+    rows = np.array([(0.0, 1.5, True), (0.5, -2.0, False), (1.0, 0.25, True)],
+                    dtype=[("time", float), ("x", float), ("held", bool)])
+    fmpy.util.write_csv(str(tmp_path / "b.csv"), rows)
+    assert "True" in (tmp_path / "b.csv").read_text()  # fmpy's own reader refuses this file
+    proc = plot("b.csv", "--format", "svg", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    labels = re.findall(r">([^<>]+)</text>", (tmp_path / "b.svg").read_text())
+    assert "x" in labels and "held" in labels  # one panel each, the Boolean as 0/1
+
+
 def test_plot_names_a_missing_column_or_an_unreadable_file(tmp_path):
     (tmp_path / "r.csv").write_text('"time","x[1]","x[2]"\n0,1,2\n1,2,3\n')
     proc = plot("r.csv", "--variables", "y", cwd=tmp_path)
@@ -46,8 +58,6 @@ def test_run_figures_are_captioned_and_mark_what_a_reader_needs(tmp_path, fmu_di
     """case2's figures say scenario, step, variant and algorithm, mark the settling times
     and show the applied disturbance against d_hat; the open loop's show the growth rate
     fitted to ||eta||, close to the eigenvalue's real part 0.2119 (tests/test_growth_rates.py)."""
-    import re
-
     exe = str(EXE)
     for scenario in ("case2", "open_loop"):
         proc = subprocess.run([exe, "run", scenario, "--format", "svg", "--out", str(tmp_path / scenario),
