@@ -4,8 +4,8 @@ wired and parameterised, in one file that any FMI tool runs with no options.
 fmu-manipulation-toolbox's container (``fmucontainer``) embeds the FMUs and steps them.
 In its sequential mode each embedded FMU takes its linked inputs from the newest
 outputs and steps in the listed order: this project's Gauss-Seidel master, listed in
-the master's stepping order. Every value from t = h on equals ``rijke-cosim run`` to
-the last bit (tested in fmpy and libcosim).
+the master's stepping order. Every value from t = h on equals ``rijke-cosim run``
+(within 1e-12 in the tests, in fmpy and libcosim; in fmpy to the last bit).
 
 One difference remains, at t = 0: the container initialises the FMUs in the listed
 order and does not read ModelStructure, so the controller leaves initialisation before
