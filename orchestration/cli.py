@@ -89,14 +89,21 @@ def _parse_sets(pairs: list[str]) -> dict:
     return sets
 
 
-def cmd_run(args) -> int:
-    from .run import run
+def _scenario(args):
+    """The scenario named on the command line, with the overrides of the options the
+    command has (see _add_scenario_options)."""
     from .scenario import load_scenario
 
-    scenario = load_scenario(args.scenario).with_overrides(
-        step=args.step, stop_time=args.stop_time, algorithm=args.algorithm,
-        plant_variant=args.plant_variant, sets=_parse_sets(args.set),
-    )
+    return load_scenario(args.scenario).with_overrides(
+        step=getattr(args, "step", None), stop_time=getattr(args, "stop_time", None),
+        algorithm=getattr(args, "algorithm", None), plant_variant=getattr(args, "plant_variant", None),
+        sets=_parse_sets(getattr(args, "set", [])))
+
+
+def cmd_run(args) -> int:
+    from .run import run
+
+    scenario = _scenario(args)
     out_dir = Path(args.out) if args.out else Path("results") / scenario.name
     results = run(scenario, out_dir, mode="monolithic" if args.monolithic else "cosimulation",
                   fmu_dir=args.fmu_dir, progress=sys.stderr.isatty(), figure_format=args.format, dpi=args.dpi)
@@ -134,12 +141,9 @@ def cmd_paper(args) -> int:
 
 
 def cmd_max_step(args) -> int:
-    from .scenario import load_scenario
     from .studies import largest_converging_step
 
-    scenario = load_scenario(args.scenario).with_overrides(
-        algorithm=args.algorithm, plant_variant=args.plant_variant, sets=_parse_sets(args.set))
-    for limit in largest_converging_step(scenario, fmu_dir=args.fmu_dir):
+    for limit in largest_converging_step(_scenario(args), fmu_dir=args.fmu_dir):
         if limit.largest_step is None:
             print(f"{limit.run}: does not converge even at the scenario's step")
         else:
@@ -151,21 +155,15 @@ def cmd_max_step(args) -> int:
 
 def cmd_export_fmu(args) -> int:
     from .container import export_fmu
-    from .scenario import load_scenario
 
-    scenario = load_scenario(args.scenario).with_overrides(
-        step=args.step, stop_time=args.stop_time, plant_variant=args.plant_variant, sets=_parse_sets(args.set))
-    print(f"wrote {export_fmu(scenario, Path(args.output), args.run, fmu_dir=args.fmu_dir)}")
+    print(f"wrote {export_fmu(_scenario(args), Path(args.output), args.run, fmu_dir=args.fmu_dir)}")
     return 0
 
 
 def cmd_export_ssp(args) -> int:
-    from .scenario import load_scenario
     from .ssp import export_ssp
 
-    scenario = load_scenario(args.scenario).with_overrides(
-        step=args.step, stop_time=args.stop_time, plant_variant=args.plant_variant, sets=_parse_sets(args.set))
-    print(f"wrote {export_ssp(scenario, Path(args.output), args.run)}")
+    print(f"wrote {export_ssp(_scenario(args), Path(args.output), args.run)}")
     return 0
 
 
