@@ -13,9 +13,11 @@ checked between steps (orchestration/interrupts.py), never an exception inside F
 """
 from __future__ import annotations
 
-from typing import Iterable, Protocol
+import time
+from typing import Callable, Iterable, Protocol
 
 from .interrupts import deferred_interrupt
+from .results import COMPLETE, FAILED, INTERRUPTED
 
 
 class StopRun(Exception):
@@ -84,3 +86,21 @@ class Execution:
                 for observer, interval in watching:
                     if steps % interval == 0:
                         observer.observe(steps, start + steps * h)
+
+
+def run_to_end(execution: Execution, last_time: Callable[[], float],
+               failures: tuple[type[Exception], ...] = ()) -> tuple[str, str, float]:
+    """Run ``execution`` and say how it ended: (status, error, wall time in s). The status
+    is complete, an observer's StopRun status, failed (one of ``failures``, e.g. an FMU's
+    error) or interrupted (Ctrl-C; ``last_time()`` says where the results end)."""
+    start = time.perf_counter()
+    status, error = COMPLETE, ""
+    try:
+        execution.run()
+    except StopRun as stop:
+        status, error = stop.status, str(stop)
+    except failures as exc:
+        status, error = FAILED, str(exc)
+    except KeyboardInterrupt:  # keep what was computed
+        status, error = INTERRUPTED, f"interrupted by the user at t = {last_time():g}"
+    return status, error, time.perf_counter() - start

@@ -9,7 +9,6 @@ output at t_n is the one its FMU shows after the step that ends at t_n.
 """
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import numpy as np
@@ -18,10 +17,10 @@ from ..controller.closed_loop import ClosedLoop
 from ..controller.learning import CONTROLLER_VALUE_NAMES, learning_controller_from_values
 from ..fmi_adapter.names import element_name, element_names
 from ..plant.dynamics import SIMULATION_VALUE_NAMES, duct_simulation_from_values
-from .engine import Execution, StopRun
+from .engine import Execution, run_to_end
 from .manipulators import EventSchedule
 from .observers import DivergenceGuard, Progress, Recorder
-from .results import COMPLETE, INTERRUPTED, RunResult
+from .results import RunResult
 from .scenario import RunSpec, Scenario
 from .system import Action, event_step, event_timing
 
@@ -108,17 +107,10 @@ def run_monolithic(scenario: Scenario, spec: RunSpec | None = None, progress: bo
     events = EventSchedule(_disturbance_actions(scenario), {p_name: _PlantInputs(loop)})
     execution = Execution(loop, e.start_time, e.step, e.n_steps,
                           [recorder, DivergenceGuard(recorder, eta, e.max_state_norm, f"{p_name}.eta"), bar], [events])
-    status, error = COMPLETE, ""
-    wall = time.perf_counter()
     try:
         with np.errstate(all="ignore"):  # a diverging loop is reported by the guard
-            execution.run()
-    except StopRun as stop:
-        status, error = stop.status, str(stop)
-    except KeyboardInterrupt:
-        status, error = INTERRUPTED, f"interrupted by the user at t = {recorder.last_time:g}"
+            status, error, wall = run_to_end(execution, lambda: recorder.last_time)
     finally:
-        wall = time.perf_counter() - wall
         bar.close()
     settings = {"step": e.step, "stop_time": e.stop_time, "algorithm": e.algorithm, "mode": "monolithic",
                 "plant_variant": plant.params.heat_release, "events": event_timing(scenario)}

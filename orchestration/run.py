@@ -11,17 +11,16 @@ components instantiated and initialised by the master (master.py), and the loop
 """
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 from ..fmi_adapter.names import is_element_of
 from .components import ComponentError, FMUComponent
-from .engine import Execution, StopRun
+from .engine import Execution, run_to_end
 from .interrupts import deferred_interrupt
 from .manipulators import EventSchedule
 from .master import Master, MasterError
 from .observers import DivergenceGuard, Progress, Recorder
-from .results import COMPLETE, FAILED, INTERRUPTED, OutputBusy, RunResult, output_lock, write_results
+from .results import INTERRUPTED, OutputBusy, RunResult, output_lock, write_results
 from .scenario import RunSpec, Scenario
 from .system import RunError, System, resolve
 
@@ -85,18 +84,9 @@ def run_cosimulation(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: P
     bar = Progress(e.n_steps, spec.name, progress)
     execution = Execution(master, e.start_time, e.step, e.n_steps, observers + [bar],
                           [EventSchedule(system.actions, components)])
-    status, error = COMPLETE, ""
-    wall_start = time.perf_counter()
     try:
-        execution.run()
-    except StopRun as stop:
-        status, error = stop.status, str(stop)
-    except ComponentError as exc:
-        status, error = FAILED, str(exc)
-    except KeyboardInterrupt:  # keep what was computed; run() stops after writing it
-        status, error = INTERRUPTED, f"interrupted by the user at t = {recorder.last_time:g}"
+        status, error, wall = run_to_end(execution, lambda: recorder.last_time, (ComponentError,))
     finally:
-        wall = time.perf_counter() - wall_start
         bar.close()
         master.free()
     return RunResult(spec.name, scenario.name, recorder.rows(), status, error, wall, execution.steps, settings,
