@@ -40,7 +40,7 @@ from fmu_manipulation_toolbox.assembly import AssemblyNode
 from .master import stepping_order
 from .results import atomic_write
 from .scenario import Experiment, Scenario, ScenarioError
-from .system import System, resolve
+from .system import System, resolve, value_text
 
 
 def export_fmu(scenario: Scenario, path: Path, run: str | None = None, fmu_dir: Path | None = None) -> Path:
@@ -103,7 +103,8 @@ def _assembly(system: System, order: list[str], folder: Path, identifier: str) -
         node.add_link(files[c.source], c.output, files[c.target], c.input)
     for name, values in system.values.items():
         for variable, value in values.items():
-            node.add_start_value(files[name], variable, _literal(f"{name}.{variable}", value))
+            kind = system.models[name].variables[variable].type
+            node.add_start_value(files[name], variable, _literal(f"{name}.{variable}", kind, value))
     for name, spec in system.scenario.components.items():
         for prefix in spec.free_inputs:
             for variable in system.models[name].expand(prefix):
@@ -113,14 +114,11 @@ def _assembly(system: System, order: list[str], folder: Path, identifier: str) -
     return node
 
 
-def _literal(label: str, value: Any) -> str:
-    """A start value as the container reads it (repr of a float: exact)."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        return repr(value)
-    text = str(value)
-    if isinstance(value, str) and (" " in text or not text):
+def _literal(label: str, kind: str, value: Any) -> str:
+    """A start value as the container reads it: space-separated tokens, so a String may
+    hold no space (and may not be empty)."""
+    text = value_text(kind, value)
+    if kind == "String" and (" " in text or not text):
         raise ScenarioError(f"{label} = {value!r}: the FMU container cannot hold an empty String "
                             "or one with a space")
     return text

@@ -23,7 +23,7 @@ from xml.etree import ElementTree as ET
 from .build import BuildOptions, build_fmu
 from .results import atomic_write
 from .scenario import Scenario, ScenarioError
-from .system import System, resolve
+from .system import System, resolve, value_text
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -40,16 +40,6 @@ SSV_TYPES = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "String
 def _q(tag: str) -> str:
     prefix, name = tag.split(":")
     return f"{{{NS[prefix]}}}{name}"
-
-
-def _literal(kind: str, value) -> str:
-    if kind == "Boolean":
-        return "true" if value else "false"
-    if kind == "Real":
-        return repr(float(value))
-    if kind == "Integer":
-        return str(int(value))
-    return str(value)
 
 
 def export_ssp(scenario: Scenario, path: Path, run: str | None = None) -> Path:
@@ -110,9 +100,9 @@ def _ssd(resolved: System) -> ET.Element:
             pset = ET.SubElement(holder, _q("ssv:ParameterSet"), {"version": "1.0", "name": f"{name}_parameters"})
             params = ET.SubElement(pset, _q("ssv:Parameters"))
             for var_name, value in resolved.values[name].items():
-                kind = SSV_TYPES[model.variables[var_name].type]
+                var = model.variables[var_name]
                 param = ET.SubElement(params, _q("ssv:Parameter"), {"name": var_name})
-                ET.SubElement(param, _q(f"ssv:{kind}"), {"value": _literal(kind, value)})
+                ET.SubElement(param, _q(f"ssv:{SSV_TYPES[var.type]}"), {"value": value_text(var.type, value)})
     links = ET.SubElement(system, _q("ssd:Connections"))
     for c in connections:
         ET.SubElement(links, _q("ssd:Connection"), {

@@ -62,6 +62,19 @@ class System:
     event_timing: list[dict[str, Any]]
 
 
+def value_text(kind: str, value: Any) -> str:
+    """A start value as text for a file another tool reads (SSP, an FMU container):
+    Booleans as true/false, Reals exactly (repr), Integers and Enumerations as integers.
+    ``kind`` is the variable's FMI type."""
+    if kind == "Boolean":
+        return "true" if value else "false"
+    if kind == "Real":
+        return repr(float(value))
+    if kind in ("Integer", "Enumeration"):
+        return str(int(value))
+    return str(value)
+
+
 def fmu_paths(scenario: Scenario, fmu_dir: Path | None = None) -> dict[str, Path]:
     """Component -> FMU file; built-in models are built on demand when missing or stale."""
     fmu_dir = Path(fmu_dir) if fmu_dir is not None else default_fmu_dir()
