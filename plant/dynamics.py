@@ -239,7 +239,8 @@ class DuctSimulation:
         return self.z[self._n_modes:]
 
     def _heater_velocity(self) -> tuple[float, float]:
-        return float(self.model.psi_f.dot(self.eta)), float(self.model.psi_f.dot(self.eta_dot))
+        psi_f, z, n = self.model.psi_f, self.z, self._n_modes
+        return float(psi_f.dot(z[:n])), float(psi_f.dot(z[n:]))
 
     def _breakpoints(self, t_end: float) -> list[float]:
         if self.time >= self._last_breakpoint:

@@ -119,3 +119,34 @@ def test_history_refuses_times_it_no_longer_holds():
     h.discard_before(0.25)
     with pytest.raises(ValueError, match="no longer holds"):
         h.value(0.05)
+
+
+def _advance(history, t0, samples, dt=0.01, window=0.05):
+    """Append sin(t) samples after t0 and forget what a delay of ``window`` no longer needs."""
+    for k in range(1, samples + 1):
+        t = t0 + k * dt
+        history.append(t, np.sin(t), np.cos(t))
+        history.discard_before(t - window)
+
+
+def test_history_rollback_survives_compaction_and_appends_after_it_overwrite():
+    h = DelayHistory(0.0, 0.0, 1.0)
+    _advance(h, 0.0, 300)
+    queries = np.linspace(2.96, 3.0, 9)
+    mark, before = h.checkpoint(), [h.value(s) for s in queries]
+    _advance(h, 3.0, 600)  # discards enough that the buffer is rebuilt
+    assert [h.value(s) for s in np.linspace(8.96, 9.0, 9)] == pytest.approx(np.sin(np.linspace(8.96, 9.0, 9)), abs=1e-8)
+    h.rollback(mark)
+    assert [h.value(s) for s in queries] == before
+    _advance(h, 3.0, 5, dt=0.007)  # other samples where the rollback removed some
+    assert h.value(3.035) == pytest.approx(np.sin(3.035), abs=1e-8)
+    with pytest.raises(ValueError, match="does not reach"):
+        h.value(3.036)
+
+
+def test_history_memory_stays_bounded():
+    h = DelayHistory(0.0, 0.0, 1.0)
+    _advance(h, 0.0, 20000)
+    assert len(h) <= 7
+    assert len(h.to_arrays()["t"]) == len(h)
+    assert len(h._t) < 600  # the discarded samples are dropped now and then, not kept forever
