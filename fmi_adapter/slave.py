@@ -8,7 +8,8 @@ logger and writes the status into the block it shares with the FMU's binary
 
 The block also holds the port values (Real inputs and outputs, Integer and Boolean
 outputs; see :func:`port_slots`): input arrays are views into it, and outputs are
-published into it after every change, so that after initialisation the binary answers
+published into it after every change (or written there by the model: ``in_place``
+arrays), so that after initialisation the binary answers
 their get/set calls without entering Python.
 
 It also provides what every model FMU here needs and pythonfmu does not: array ports
@@ -193,6 +194,7 @@ class GuardedSlave(Fmi2Slave):
         self._elements: dict[int, tuple[str, int]] = {}  # value reference -> (attribute, index)
         self._writable: set[int] = set()  # the elements of input and parameter arrays
         self._arrays: dict[str, tuple[str, list[int], str]] = {}  # port name -> (attribute, vrs, causality)
+        self._in_place: set[str] = set()  # output arrays the model writes in the block itself
         self._plans: dict[tuple, tuple] = {}  # get/set plans per requested value references
         self._unchecked_step: tuple | None = None  # (rollback mark, end time) until the binary checked the outputs
         if self.resources is not None:
@@ -261,6 +263,7 @@ class GuardedSlave(Fmi2Slave):
         causality: str,
         description: Callable[[int], str],
         attribute: str | None = None,
+        in_place: bool = False,
         **options,
     ) -> list[str]:
         """Register ``self.<attribute>`` (a float array of ``size``) as ``name[1]..name[size]``.
@@ -268,8 +271,13 @@ class GuardedSlave(Fmi2Slave):
         ``description(i)`` gives the text of element i (1-based). Outputs and parameters
         are looked up at every access, so the model may replace those arrays; an input
         array becomes a view into the shared block and must be written in place.
+        ``in_place`` makes an output array such a view too: the model writes it in place
+        (see :meth:`port_view`) and saves the copy into the block after every change; it
+        must then not keep the array as a rollback mark (the next step overwrites it).
         Returns the names.
         """
+        if in_place and causality != "output":
+            raise ValueError(f"{name}: in_place is for output arrays ({causality} arrays are never copied)")
         attribute = attribute or name
         names, vrs = [], []
         writable = causality not in ("output", "calculatedParameter")
@@ -291,7 +299,25 @@ class GuardedSlave(Fmi2Slave):
             names.append(var_name)
             vrs.append(vr)
         self._arrays[name] = (attribute, vrs, causality)
+        if in_place:
+            self._in_place.add(name)
         return names
+
+    def port_view(self, *names: str) -> np.ndarray:
+        """One writable view of the shared block over the array ports ``names``, which
+        must lie there one after another in this order (value-reference order), so that
+        a model can compute several outputs declared ``in_place`` with one product."""
+        start = stop = None
+        for previous, name in zip((None,) + names, names):
+            _, vrs, causality = self._arrays.get(name, (None, [], None))
+            if not (causality == "input" or name in self._in_place):
+                raise ValueError(f"port_view: {name} is neither an input array nor an output array declared in_place")
+            first = 1 + self._slots[vrs[0]]
+            if stop is not None and first != stop:
+                raise ValueError(f"port_view: {name} does not follow {previous} in the block")
+            start = first if start is None else start
+            stop = first + len(vrs)
+        return self._block[start:stop]
 
     def declare_dependencies(self, outputs: Sequence[str], inputs: Sequence[str]) -> None:
         """State that ``outputs`` depend directly on ``inputs`` (FMI ModelStructure).
@@ -324,7 +350,7 @@ class GuardedSlave(Fmi2Slave):
     def _attach_block(self) -> None:
         """Lay the ports out in the block (see :func:`port_slots`): the binary's own block
         when this slave runs inside the project's FMU binary, a private one otherwise."""
-        slots = port_slots((vr, type(v).__name__, v.causality.name) for vr, v in self.vars.items())
+        slots = self._slots = port_slots((vr, type(v).__name__, v.causality.name) for vr, v in self.vars.items())
         self._block = self._binary_block(len(slots))
         if self._block is None:
             self._block = np.zeros(1 + len(slots))
@@ -336,7 +362,7 @@ class GuardedSlave(Fmi2Slave):
         for name, (attribute, vrs, causality) in self._arrays.items():
             if vrs and vrs[0] in slots:
                 start = 1 + slots[vrs[0]]
-                if causality == "input":  # the model reads these where the binary writes them
+                if causality == "input" or name in self._in_place:  # the model reads / writes them here
                     setattr(self, attribute, self._block[start:start + len(vrs)])
                 else:
                     self._published.append((slice(start, start + len(vrs)), attribute))

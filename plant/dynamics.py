@@ -356,10 +356,13 @@ class DuctSimulation:
         """p at the sensors, noise-free, shape (S,)."""
         return self.model.output_matrix.dot(self.z)[: self.params.n_sensors]
 
-    def measure(self) -> tuple[np.ndarray, np.ndarray]:
-        """(pressure, velocity) at the sensors with the configured noise, each shape (S,)."""
+    def measure(self, out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(pressure, velocity) at the sensors with the configured noise, each shape (S,).
+
+        ``out``: a float array of shape (2S,) to write (pressure, velocity) into (an FMU's
+        output ports); the two arrays returned are then views of it."""
         s = self._n_sensors
-        readings = self.model.output_matrix.dot(self.z)
+        readings = self.model.output_matrix.dot(self.z, out=out)
         if self.noise_std != 0.0:
             noise_p, noise_v = sensor_noise(self.noise_seed, self.steps, s, self.noise_std)
             readings += np.concatenate([noise_p, noise_v])

@@ -82,13 +82,13 @@ class RijkePlant(GuardedSlave):
                        lambda j: f"External disturbance acceleration d_{j} added to the equation of mode {j} [-]")
 
         self.pressure = np.zeros(s)
-        self.add_array("pressure", s, "output", lambda i: f"Acoustic pressure p at sensor {i} [-]")
+        self.add_array("pressure", s, "output", lambda i: f"Acoustic pressure p at sensor {i} [-]", in_place=True)
         self.velocity = np.zeros(s)
-        self.add_array("velocity", s, "output", lambda i: f"Acoustic velocity v at sensor {i} [-]")
+        self.add_array("velocity", s, "output", lambda i: f"Acoustic velocity v at sensor {i} [-]", in_place=True)
         self.eta = np.zeros(n)
-        self.add_array("eta", n, "output", lambda j: f"Modal amplitude eta_{j} [-]")
+        self.add_array("eta", n, "output", lambda j: f"Modal amplitude eta_{j} [-]", in_place=True)
         self.eta_dot = np.zeros(n)
-        self.add_array("eta_dot", n, "output", lambda j: f"Modal rate d eta_{j}/dt [-]")
+        self.add_array("eta_dot", n, "output", lambda j: f"Modal rate d eta_{j}/dt [-]", in_place=True)
         self.acoustic_energy = 0.0
         self.add_scalar("acoustic_energy", "real", "output",
                         "Acoustic energy in the duct, integral of (p^2 + v^2)/2 over x [-]")
@@ -101,6 +101,8 @@ class RijkePlant(GuardedSlave):
             self.n_modes, self.n_actuators, self.n_sensors, values, self.start_time
         )
         self.kings_constant = self.simulation.params.kings_constant
+        self._sensor_outputs = self.port_view("pressure", "velocity")
+        self._state_outputs = self.port_view("eta", "eta_dot")
         self._update_outputs()
 
     def advance(self, current_time: float, step_size: float) -> None:
@@ -109,9 +111,10 @@ class RijkePlant(GuardedSlave):
         self._update_outputs()
 
     def _update_outputs(self) -> None:
+        # the array outputs are written where the FMU's binary serves them (in_place)
         sim = self.simulation
-        self.pressure, self.velocity = sim.measure()
-        self.eta, self.eta_dot = sim.eta, sim.eta_dot  # views: the plant replaces its state, never changes it
+        sim.measure(out=self._sensor_outputs)
+        self._state_outputs[:] = sim.z  # z = (eta, eta_dot)
         self.acoustic_energy = sim.acoustic_energy()
 
     def checkpoint(self):
