@@ -12,8 +12,9 @@ Measures, at a communication step h = 0.01 and recording every step:
   4. the co-simulation's cost per macro step as N grows (N = K, S = N + 2).
 It reports microseconds per macro step, the real-time factor (wall time / physical time;
 one time unit is L0/c0 = 2.907 ms) and the ratios to the floor and to the monolithic run.
-Medians of --repeats rounds, each round running every row once (a burst of load falls
-on all rows alike); compare rows of one run, not runs on different days.
+Rounds: each runs every row once (a burst of load falls on all rows alike). The times
+are medians over --repeats rounds, the ratios medians of each round's own ratios (the
+machine's speed drifts between rounds); compare rows of one run, not runs on different days.
 """
 from __future__ import annotations
 
@@ -91,14 +92,20 @@ def run_us(run) -> float:
     return run.wall_time / run.steps * 1e6
 
 
-def round_robin(measurements: dict, repeats: int) -> dict[str, float]:
-    """Median µs per step of each measurement, taken in turns: every round runs each one
-    once, so a burst of load on the machine falls on all of them alike, not on one row."""
+def round_robin(measurements: dict, repeats: int) -> dict[str, list[float]]:
+    """µs per step of each measurement in every round, taken in turns: each round runs
+    each one once, so a burst of load on the machine falls on all of them alike."""
     samples: dict[str, list[float]] = {name: [] for name in measurements}
     for _ in range(repeats):
         for name, measure in measurements.items():
             samples[name].append(measure())
-    return {name: statistics.median(values) for name, values in samples.items()}
+    return samples
+
+
+def median_ratio(samples: dict[str, list[float]], name: str, base: str) -> float:
+    """The median over the rounds of name / base within each round: the machine's speed
+    drifts between rounds, much less within one."""
+    return statistics.median(a / b for a, b in zip(samples[name], samples[base]))
 
 
 def main() -> None:
@@ -125,13 +132,13 @@ def main() -> None:
             measurements[f"monolithic case1 {variant}"] = lambda s=case1: run_us(run_monolithic(s))
         for measure in measurements.values():  # warm-up: builds and loads the FMUs once
             measure()
-        us = round_robin(measurements, args.repeats)
+        samples = round_robin(measurements, args.repeats)
         print(f"{'run':<38} {'us/step':>9} {'real-time factor':>17} {'/ minimal floor':>16} {'/ monolithic':>13}")
-        for name, value in us.items():
-            mono = ""
+        for name, values in samples.items():
+            value, mono = statistics.median(values), ""
             if name.startswith("co-simulation"):
-                mono = f"{value / us[name.replace('co-simulation', 'monolithic')]:13.1f}"
-            print(f"{name:<38} {value:9.1f} {value / realtime_us:17.2f} {value / us[minimal]:16.2f} {mono}")
+                mono = f"{median_ratio(samples, name, name.replace('co-simulation', 'monolithic')):13.2f}"
+            print(f"{name:<38} {value:9.1f} {value / realtime_us:17.2f} {median_ratio(samples, name, minimal):16.2f} {mono}")
 
         print(f"\n{'N':>3} {'S':>3} {'us/step':>9} {'/ N=' + str(args.modes[0]):>7} {'/ minimal floor':>16}")
         by_modes = {}
@@ -141,10 +148,11 @@ def main() -> None:
                 sets={"shared.modes": n, "shared.actuators": n, "shared.sensors": n + 2})
             by_modes[n] = lambda s=scenario: run_us(run_cosimulation(s, fmu_dir=tmp))
             by_modes[n]()  # warm-up
-        modes_us = round_robin(by_modes, args.repeats)
-        base = modes_us[args.modes[0]]
-        for n, value in modes_us.items():
-            print(f"{n:>3} {n + 2:>3} {value:9.1f} {value / base:7.2f} {value / us[minimal]:16.2f}")
+        by_modes[minimal] = measurements[minimal]
+        samples = round_robin(by_modes, args.repeats)
+        for n in args.modes:
+            print(f"{n:>3} {n + 2:>3} {statistics.median(samples[n]):9.1f} "
+                  f"{median_ratio(samples, n, args.modes[0]):7.2f} {median_ratio(samples, n, minimal):16.2f}")
 
 
 if __name__ == "__main__":
