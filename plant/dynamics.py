@@ -44,12 +44,13 @@ _MAX_CACHED_STEPS = 16
 _MAX_KINK_HALVINGS = 3  # a step whose delayed window holds King's law's kink is halved, up to 3 times
 
 DEFAULT_MAX_STEP = 0.01
+_FLOAT64 = np.dtype(np.float64)  # numpy's one native float64 dtype (an identity test is the cheapest check)
 
 
 def _vector(values, size: int, name: str, symbol: str) -> np.ndarray:
     """``values`` as a float array of shape (size,): as it is if it already is one (the
     co-simulation's case, every step), else converted; ValueError for another size."""
-    if type(values) is np.ndarray and values.shape == (size,) and values.dtype == np.float64:
+    if type(values) is np.ndarray and values.dtype is _FLOAT64 and values.shape == (size,):
         return values
     array = np.asarray(values, dtype=float).reshape(-1)
     if array.shape != (size,):
@@ -183,6 +184,9 @@ class DuctSimulation:
         self.noise_std, self.noise_seed = float(noise_std), int(noise_seed)
         self.steps = 0
         self.model = plant_model(params)
+        # what every step needs, looked up once
+        self._tau, self._input_matrix = params.tau, self.model.input_matrix
+        self._kinks = params.heat_release == "kings_law"  # a delayed window may hold Q's kink
         n = params.n_modes
         self._n_modes, self._n_actuators, self._n_sensors = n, params.n_actuators, params.n_sensors
         self._no_disturbance = np.zeros(n)
@@ -289,14 +293,17 @@ class DuctSimulation:
             self.time = t_end
             self.steps += 1
             return
-        held = self.model.input_matrix.dot(u) + d
-        breakpoints = self._breakpoints(t_end)
-        if not (breakpoints or self._rk4_only) and (t_end - self.time) / self.max_step - 1e-9 <= 1:
-            self._exponential_step(t_end, held)  # the usual case: one sub-step, no breakpoint
-            self.time = t_end
-            self.steps += 1
-            return
-        edges = [self.time, *breakpoints, t_end]
+        held = self._input_matrix.dot(u) + d
+        if self._forcing and self.time >= self._last_breakpoint and (t_end - self.time) / self.max_step - 1e-9 <= 1:
+            self._exponential_step(t_end, held)  # the usual case: one sub-step, no breakpoint ahead
+        else:
+            self._sub_steps(t_end, held)
+        self.time = t_end
+        self.steps += 1
+
+    def _sub_steps(self, t_end: float, held: np.ndarray) -> None:
+        """Equal sub-steps no longer than max_step between the breakpoints up to t_end."""
+        edges = [self.time, *self._breakpoints(t_end), t_end]
         for a, b in zip(edges[:-1], edges[1:]):
             n_sub = max(1, math.ceil((b - a) / self.max_step - 1e-9))
             dt = (b - a) / n_sub
@@ -307,18 +314,16 @@ class DuctSimulation:
                 else:
                     self._exponential_step(t_next, held)
                 self.time = t_next
-        self.steps += 1
 
     def _exponential_step(self, t_next: float, held: np.ndarray, depth: int = 0) -> None:
-        p = self.params
-        tau, dt = p.tau, t_next - self.time
+        tau, dt = self._tau, t_next - self.time
         # v_f at the four delayed nodes, as Python floats (for four values numpy only adds
         # overhead); the last is exactly where the next step starts
         s0 = self.time - tau
         value = self.history.value
         v = [value(s0) if self._pending is None else self._pending,
              value(s0 + dt / 3.0), value(s0 + 2.0 * dt / 3.0), value(t_next - tau)]
-        if p.heat_release == "kings_law" and depth < _MAX_KINK_HALVINGS:
+        if self._kinks and depth < _MAX_KINK_HALVINGS:
             if min(v) + 1.0 / 3.0 < 0.0 < max(v) + 1.0 / 3.0:  # the wire's velocity reverses: Q has a kink here
                 middle = self.time + 0.5 * dt
                 self._exponential_step(middle, held, depth + 1)
