@@ -415,14 +415,18 @@ class GuardedSlave(Fmi2Slave):
         take_step_function(*self._binary_functions)
         return np.ctypeslib.as_array(pointer, shape=(slots + 1,))
 
-    @_guarded("doStep", lambda self, *args: 1 | (2 if self.log_queue else 0))
     def _step_for_binary(self, current_time: float, step_size: float, inputs_finite: int) -> int:
         """doStep as the FMU binary calls it. The binary has checked whether every Real
         input is finite (``inputs_finite``) and checks the Real outputs after the step
         (calling :meth:`_refuse_step_for_binary` if one is not). Returns bit 0 set if
         the step was refused, bit 1 if log messages wait (the binary then has pythonfmu
-        send them)."""
-        self._step(current_time, step_size, inputs_finite == 1, True)
+        send them). Guarded as :func:`_guarded` does it, written out: a wrapper frame
+        costs as much as the rest of this function, and this runs every step."""
+        try:
+            self._step(current_time, step_size, inputs_finite == 1, True)
+        except BaseException as exc:  # noqa: BLE001 - nothing may escape a slave
+            self._fail("doStep", exc)
+            return 1 | (2 if self.log_queue else 0)
         return 2 if self.log_queue else 0
 
     @_guarded("doStep")
