@@ -18,8 +18,11 @@ sub-steps no longer than ``max_step`` (and tau), and land on t0 + tau and t0 + 2
 where the solution's derivatives jump (the usual breakpoints of a delay equation).
 King's law without delay (tau = 0) is integrated by classical RK4 instead.
 
-The per-step products use ndarray.dot rather than @: on arrays of a few elements it
-costs half as much, and a co-simulation calls them every communication step.
+Each step is one product: of [Phi, Gamma g, Gamma] with (z, u, d) for a linear plant, of
+[Phi, Gamma g, Gamma, W] with (z, u, d, q) for a delayed one (stacked with the rows that
+give v_f and v_f' for the history). The per-step products use ndarray.dot rather than @:
+on arrays of a few elements it costs half as much, and a co-simulation calls them every
+communication step.
 """
 from __future__ import annotations
 
@@ -184,8 +187,7 @@ class DuctSimulation:
         self.noise_std, self.noise_seed = float(noise_std), int(noise_seed)
         self.steps = 0
         self.model = plant_model(params)
-        # what every step needs, looked up once
-        self._tau, self._input_matrix = params.tau, self.model.input_matrix
+        self._tau = params.tau  # every delayed step needs it
         self._kinks = params.heat_release == "kings_law"  # a delayed window may hold Q's kink
         n = params.n_modes
         self._n_modes, self._n_actuators, self._n_sensors = n, params.n_actuators, params.n_sensors
@@ -210,6 +212,7 @@ class DuctSimulation:
         self._pending: float | None = None  # delayed v_f at the next step's start
         self._discretisations: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._linear_steps: dict[float, np.ndarray] = {}
+        self._delayed_steps: dict[float, np.ndarray] = {}
         # the augmented matrix of the exact discretisation (see _discretisation)
         z_dim = 2 * n
         m = np.zeros((z_dim + n + 4, z_dim + n + 4))
@@ -280,6 +283,21 @@ class DuctSimulation:
             stacked = _remember(self._linear_steps, dt, np.hstack([phi, gamma @ self.model.input_matrix, gamma]))
         return stacked
 
+    def _delayed_step(self, dt: float) -> np.ndarray:
+        """A delayed plant's step dt as one product: (z(t + dt), v_f(t + dt), v_f'(t + dt))
+        = this @ (z, u, d, q), with q the heat release at the step's four nodes; shape
+        (2N + 2, 2N + K + N + 4). The last two rows are psi_f applied to the state's rows:
+        the delay history needs v_f and v_f' after every step."""
+        stacked = self._delayed_steps.get(dt)
+        if stacked is None:
+            phi, gamma, w = self._discretisation(dt)
+            state = np.hstack([phi, gamma @ self.model.input_matrix, gamma, w])
+            n = self._n_modes
+            heater = np.zeros((2, 2 * n))
+            heater[0, :n] = heater[1, n:] = self.model.psi_f
+            stacked = _remember(self._delayed_steps, dt, np.vstack([state, heater @ state]))
+        return stacked
+
     def step(self, h: float, actuator, disturbance=None) -> None:
         """Advance by h with actuator signals u (shape (K,)) and modal disturbance
         accelerations d (shape (N,)) held constant."""
@@ -293,16 +311,16 @@ class DuctSimulation:
             self.time = t_end
             self.steps += 1
             return
-        held = self._input_matrix.dot(u) + d
         if self._forcing and self.time >= self._last_breakpoint and (t_end - self.time) / self.max_step - 1e-9 <= 1:
-            self._exponential_step(t_end, held)  # the usual case: one sub-step, no breakpoint ahead
+            self._exponential_step(t_end, u, d)  # the usual case: one sub-step, no breakpoint ahead
         else:
-            self._sub_steps(t_end, held)
+            self._sub_steps(t_end, u, d)
         self.time = t_end
         self.steps += 1
 
-    def _sub_steps(self, t_end: float, held: np.ndarray) -> None:
+    def _sub_steps(self, t_end: float, u: np.ndarray, d: np.ndarray) -> None:
         """Equal sub-steps no longer than max_step between the breakpoints up to t_end."""
+        held = self.model.input_matrix.dot(u) + d  # for RK4
         edges = [self.time, *self._breakpoints(t_end), t_end]
         for a, b in zip(edges[:-1], edges[1:]):
             n_sub = max(1, math.ceil((b - a) / self.max_step - 1e-9))
@@ -312,10 +330,10 @@ class DuctSimulation:
                 if self._rk4_only:
                     self._rk4(t_next - self.time, held)
                 else:
-                    self._exponential_step(t_next, held)
+                    self._exponential_step(t_next, u, d)
                 self.time = t_next
 
-    def _exponential_step(self, t_next: float, held: np.ndarray, depth: int = 0) -> None:
+    def _exponential_step(self, t_next: float, u: np.ndarray, d: np.ndarray, depth: int = 0) -> None:
         tau, dt = self._tau, t_next - self.time
         # v_f at the four delayed nodes, as Python floats (for four values numpy only adds
         # overhead); the last is exactly where the next step starts
@@ -326,15 +344,16 @@ class DuctSimulation:
         if self._kinks and depth < _MAX_KINK_HALVINGS:
             if min(v) + 1.0 / 3.0 < 0.0 < max(v) + 1.0 / 3.0:  # the wire's velocity reverses: Q has a kink here
                 middle = self.time + 0.5 * dt
-                self._exponential_step(middle, held, depth + 1)
+                self._exponential_step(middle, u, d, depth + 1)
                 self.time = middle
-                self._exponential_step(t_next, held, depth + 1)
+                self._exponential_step(t_next, u, d, depth + 1)
                 return
         q = [self._delayed_q(vk) for vk in v]
-        phi, gamma, w = self._discretisation(dt)
-        self.z = phi.dot(self.z) + gamma.dot(held) + w.dot(q)
+        after = self._delayed_step(dt).dot(np.concatenate((self.z, u, d, q)))
+        z_dim = 2 * self._n_modes
+        self.z = after[:z_dim]
         self._pending = v[3]  # where the next step starts
-        self.history.append(t_next, *self._heater_velocity())
+        self.history.append(t_next, *after[z_dim:].tolist())  # v_f, v_f' at t_next
         self.history.discard_before(t_next - tau)
 
     def _rk4(self, dt: float, held: np.ndarray) -> None:
