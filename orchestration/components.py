@@ -160,31 +160,48 @@ class Channel:
     """Preallocated value references and values for reading (or, for Reals, writing) the
     same variables every step, without fmpy's per-call conversions (the hot loop's path).
 
+    A channel holds Reals, or Integers and Booleans together: both are C ints in FMI 2,
+    so they share one buffer, filled by one fmi2GetInteger and one fmi2GetBoolean call.
+
     Attributes:
-        kind: Real, Integer or Boolean (one kind per channel)
+        names: the variables, in the order of ``values``
+        kind: "Real" or "Integer" (Integers and Booleans)
         values: the ctypes array the FMU reads from / writes to
         array: a numpy view of ``values``
     """
 
-    def __init__(self, component: "FMUComponent", names: list[str], kind: str = "Real"):
+    def __init__(self, component: "FMUComponent", names: list[str]):
         self.component = component
-        self.names = list(names)
-        self.kind = kind
+        types = {component.variable(n).type for n in names}
+        self.kind = "Integer" if types and types <= {"Integer", "Boolean"} else "Real"
+        if self.kind == "Real" and types - {"Real"}:
+            raise ComponentError(f"{component.name}: a channel holds Reals, or Integers and Booleans: {names}")
+        by_kind = {kind: [n for n in names if component.variable(n).type == kind] for kind in ("Integer", "Boolean")}
+        self.names = list(names) if self.kind == "Real" else by_kind["Integer"] + by_kind["Boolean"]
         self.size = len(names)
-        self.references = (fmi2ValueReference * self.size)(*(component.variable(n).value_reference for n in names))
-        c_type = fmi2Real if kind == "Real" else fmi2Integer  # fmi2Boolean is an int too
+        c_type = fmi2Real if self.kind == "Real" else fmi2Integer  # fmi2Boolean is an int too
         self.values = (c_type * self.size)()
-        self.array = np.frombuffer(self.values, dtype=np.float64 if kind == "Real" else np.intc)
+        self.array = np.frombuffer(self.values, dtype=np.float64 if self.kind == "Real" else np.intc)
         dll = component.fmu.dll
-        self._get = _unchecked(getattr(dll, f"fmi2Get{kind}"))
-        self._set = _unchecked(dll.fmi2SetReal) if kind == "Real" else None
-        self._arguments = (component.handle, self.references, ctypes.c_size_t(self.size))
+        self._gets = []  # (kind, function, arguments): one FMI call per kind, each filling its run
+        start = 0
+        for kind, mine in ({"Real": self.names} if self.kind == "Real" else by_kind).items():
+            references = (fmi2ValueReference * len(mine))(*(component.variable(n).value_reference for n in mine))
+            arguments = (component.handle, references, ctypes.c_size_t(len(mine)))
+            if kind == "Real":
+                self._set_arguments = arguments
+            if mine:
+                where = ctypes.byref(self.values, start * ctypes.sizeof(c_type))
+                self._gets.append((kind, _unchecked(getattr(dll, f"fmi2Get{kind}")), (*arguments, where)))
+                start += len(mine)
+        self._set = _unchecked(dll.fmi2SetReal) if self.kind == "Real" else None
 
     def read(self) -> np.ndarray:
         """Get the variables from the FMU into ``values``; returns the numpy view."""
-        status = self._get(*self._arguments, self.values)
-        if status > 1:
-            self.component._raise(f"get{self.kind}", status)
+        for kind, get, arguments in self._gets:
+            status = get(*arguments)
+            if status > 1:
+                self.component._raise(f"get{kind}", status)
         return self.array
 
     def write(self, values) -> None:
@@ -192,7 +209,7 @@ class Channel:
         or a pointer to ``size`` doubles (see :meth:`FMUComponent.output_pointer`)."""
         c = self.component
         c.changes += 1
-        status = self._set(*self._arguments, values)
+        status = self._set(*self._set_arguments, values)
         if status > 1:
             c._raise("setReal", status)
 
@@ -285,9 +302,9 @@ class FMUComponent:
         reason = self.last_error()  # the FMU's own message says where and why
         raise ComponentError(f"{self.name}: {reason}" if reason else f"{self.name}: {what} failed with status {label}")
 
-    def channel(self, names: list[str], kind: str = "Real") -> Channel:
-        """A :class:`Channel` for these variables, all of type ``kind``."""
-        return Channel(self, names, kind)
+    def channel(self, names: list[str]) -> Channel:
+        """A :class:`Channel` for these variables: Reals, or Integers and Booleans."""
+        return Channel(self, names)
 
     def _call(self, what: str, function, *args):
         # any call through fmpy may change an output (a set, a state, a preview in

@@ -36,32 +36,34 @@ class Recorder:
         self.times = np.zeros(capacity)
         self.data = np.zeros((capacity, len(columns)))
         self.n_rows = 0
+        self.row = self.data[0]  # the last row recorded (a view of data)
 
     @classmethod
     def of_components(cls, components: dict[str, FMUComponent], recorded: list[tuple[str, str, str]],
                       capacity: int, interval: int = 1) -> "Recorder":
         """A recorder of FMU outputs, ``recorded`` as (column, component, variable).
 
-        One read per component and type: Real outputs come from output_values(), which
-        the master's connections share, so a step reads each component's outputs once."""
+        Two reads per component at most: its Real outputs come from output_values(),
+        which the master's connections share, and its Integers and Booleans from one
+        channel (Integers first, as the channel holds them)."""
         columns, readers = [], []
         for comp in components.values():
-            for kind, dtype in RECORDED_TYPES.items():
-                mine = [(q, v) for q, c, v in recorded if c == comp.name and comp.variables[v].type == kind]
-                if mine:
-                    readers.append((cls._reader(comp, kind, [v for _, v in mine]), len(columns),
-                                    len(columns) + len(mine)))
-                    columns += [(q, dtype) for q, _ in mine]
+            mine = {kind: [(q, v) for q, c, v in recorded if c == comp.name and comp.variables[v].type == kind]
+                    for kind in RECORDED_TYPES}
+            for group in (mine["Real"], mine["Integer"] + mine["Boolean"]):
+                if group:
+                    readers.append((cls._reader(comp, [v for _, v in group]), len(columns), len(columns) + len(group)))
+                    columns += [(q, RECORDED_TYPES[comp.variables[v].type]) for q, v in group]
         return cls(columns, readers, capacity, interval, fields=[q for q, _, _ in recorded])
 
     @staticmethod
-    def _reader(comp: FMUComponent, kind: str, names: list[str]) -> Callable:
+    def _reader(comp: FMUComponent, names: list[str]) -> Callable:
         if names == comp.real_outputs:
             return comp.output_values
-        if kind == "Real" and set(names) <= set(comp.real_outputs):
+        if set(names) <= set(comp.real_outputs):
             indices = comp.output_indices(names)
             return lambda: comp.output_values()[indices]
-        return comp.channel(names, kind).read
+        return comp.channel(names).read
 
     def start(self, t: float) -> None:
         self.observe(0, t)
@@ -69,7 +71,7 @@ class Recorder:
     def observe(self, steps: int, t: float) -> None:
         n = self.n_rows
         self.times[n] = t
-        row = self.data[n]
+        row = self.row = self.data[n]
         for read, columns in self._readers:
             row[columns] = read()
         self.n_rows = n + 1
@@ -103,12 +105,11 @@ class DivergenceGuard:
         pass
 
     def observe(self, steps: int, t: float) -> None:
-        r = self.recorder
-        values = r.data[r.n_rows - 1][self._where]
+        values = self.recorder.row[self._where]
         norm = math.sqrt(values.dot(values))  # not np.linalg.norm: a few values, every step
         if not norm <= self.bound:
             raise StopRun(DIVERGED, f"diverged: ||{self.label}|| = {norm:.3g} exceeds max_state_norm = "
-                                      f"{self.bound:g} at t = {r.times[r.n_rows - 1]:g}")
+                                      f"{self.bound:g} at t = {self.recorder.last_time:g}")
 
 
 class Progress:

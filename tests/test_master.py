@@ -7,6 +7,7 @@ from pythonfmu.builder import FmuBuilder
 
 from rijke_cosim.orchestration.components import ComponentError, FMUComponent
 from rijke_cosim.orchestration.master import Master, MasterError, connect, connect_by_name
+from rijke_cosim.orchestration.observers import Recorder
 
 HERE = Path(__file__).parent / "third_party"
 
@@ -14,7 +15,7 @@ HERE = Path(__file__).parent / "third_party"
 @pytest.fixture(scope="session")
 def third_party(tmp_path_factory):
     out = tmp_path_factory.mktemp("third_party")
-    return {name: FmuBuilder.build_FMU(HERE / f"{name}.py", dest=out) for name in ("Sine", "Integrator", "Gain", "LiveGain")}
+    return {name: FmuBuilder.build_FMU(HERE / f"{name}.py", dest=out) for name in ("Sine", "Integrator", "Gain", "LiveGain", "Counter")}
 
 
 def make(third_party, **names):
@@ -59,6 +60,24 @@ def test_output_values_are_read_again_after_every_change(third_party):
         gain.set_value("u", u)
         assert gain.output_values()[y] == 2.0 * u
     gain.free()
+
+
+def test_integer_and_boolean_outputs_are_recorded_in_their_own_columns(third_party):
+    # read together into one buffer, Integers first: the columns keep the order asked for
+    comps = make(third_party, counter="Counter")
+    master = Master(comps, [])
+    recorded = [("odd", "counter", "odd"), ("count", "counter", "count"), ("count again", "counter", "count")]
+    recorder = Recorder.of_components(comps, recorded, capacity=6)
+    master.initialize(0.0, 0.5, {})
+    recorder.start(0.0)
+    for n in range(5):
+        master.step(n * 0.1, 0.1)
+        recorder.observe(n + 1, (n + 1) * 0.1)
+    master.free()
+    rows = recorder.rows()
+    assert rows.dtype.names == ("time", "odd", "count", "count again")
+    assert rows["count"].tolist() == rows["count again"].tolist() == [0, 1, 2, 3, 4, 5]
+    assert rows["odd"].tolist() == [False, True, False, True, False, True]
 
 
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
