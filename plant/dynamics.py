@@ -47,13 +47,13 @@ _MAX_CACHED_STEPS = 16
 _MAX_KINK_HALVINGS = 3  # a step whose delayed window holds King's law's kink is halved, up to 3 times
 
 DEFAULT_MAX_STEP = 0.01
-_FLOAT64 = np.dtype(np.float64)  # numpy's one native float64 dtype (an identity test is the cheapest check)
+_FLOAT64 = np.dtype(np.float64)  # compared as a dtype: a third of the cost of comparing with the type
 
 
 def _vector(values, size: int, name: str, symbol: str) -> np.ndarray:
     """``values`` as a float array of shape (size,): as it is if it already is one (the
     co-simulation's case, every step), else converted; ValueError for another size."""
-    if type(values) is np.ndarray and values.dtype is _FLOAT64 and values.shape == (size,):
+    if type(values) is np.ndarray and values.dtype == _FLOAT64 and values.shape == (size,):
         return values
     array = np.asarray(values, dtype=float).reshape(-1)
     if array.shape != (size,):
