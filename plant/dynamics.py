@@ -380,17 +380,19 @@ class DuctSimulation:
         """p at the sensors, noise-free, shape (S,)."""
         return self.model.output_matrix.dot(self.z)[: self.params.n_sensors]
 
-    def measure(self, out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """(pressure, velocity) at the sensors with the configured noise, each shape (S,).
+    def measure(self) -> tuple[np.ndarray, np.ndarray]:
+        """(pressure, velocity) at the sensors with the configured noise, each shape (S,)."""
+        readings = np.empty(2 * self._n_sensors)
+        self.measure_into(readings)
+        return readings[:self._n_sensors], readings[self._n_sensors:]
 
-        ``out``: a float array of shape (2S,) to write (pressure, velocity) into (an FMU's
-        output ports); the two arrays returned are then views of it."""
-        s = self._n_sensors
-        readings = self.model.output_matrix.dot(self.z, out=out)
+    def measure_into(self, out: np.ndarray) -> None:
+        """:meth:`measure` written into ``out``, shape (2S,): pressure, then velocity (e.g.
+        an FMU's output ports, every step)."""
+        self.model.output_matrix.dot(self.z, out=out)
         if self.noise_std != 0.0:
-            noise_p, noise_v = sensor_noise(self.noise_seed, self.steps, s, self.noise_std)
-            readings += np.concatenate([noise_p, noise_v])
-        return readings[:s], readings[s:]
+            noise_p, noise_v = sensor_noise(self.noise_seed, self.steps, self._n_sensors, self.noise_std)
+            out += np.concatenate([noise_p, noise_v])
 
     def acoustic_energy(self) -> float:
         """E = 1/4 sum_j (eta_j^2 + eta_dot_j^2 / (j pi)^2) (see plant.modes.acoustic_energy)."""

@@ -113,7 +113,7 @@ class RijkePlant(GuardedSlave):
     def _update_outputs(self) -> None:
         # the array outputs are written where the FMU's binary serves them (in_place)
         sim = self.simulation
-        sim.measure(out=self._sensor_outputs)
+        sim.measure_into(self._sensor_outputs)
         self._state_outputs[:] = sim.z  # z = (eta, eta_dot)
         self.acoustic_energy = sim.acoustic_energy()
 

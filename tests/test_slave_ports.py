@@ -33,9 +33,11 @@ def outputs(slave, *names):
 SENSED = ("pressure[1]", "pressure[4]", "velocity[1]", "velocity[4]", "eta[1]", "eta_dot[2]")
 
 
-def test_outputs_written_in_place_follow_the_library_and_are_served_from_the_block(plant):
+@pytest.mark.parametrize("noise_std", [0.0, 0.01])
+def test_outputs_written_in_place_follow_the_library_and_are_served_from_the_block(plant, noise_std):
+    plant.set_real([plant._by_name["noise_std"].value_reference], [noise_std])
     plant.exit_initialization_mode()
-    library = DuctSimulation(duct_parameters(2, heat_release="expanded"), default_initial_eta(2))
+    library = DuctSimulation(duct_parameters(2, heat_release="expanded"), default_initial_eta(2), noise_std=noise_std)
     for n in range(3):
         p, v = library.measure()
         expected = [p[0], p[3], v[0], v[3], library.eta[0], library.eta_dot[1]]
