@@ -9,8 +9,8 @@ logger and writes the status into the block it shares with the FMU's binary
 The block also holds the port values (Real inputs and outputs, Integer and Boolean
 outputs; see :func:`port_slots`): input arrays are views into it, and outputs are
 published into it after every change (or written there by the model: ``in_place``
-arrays), so that after initialisation the binary answers
-their get/set calls without entering Python.
+arrays), so that after initialisation the binary answers their get/set calls without
+entering Python.
 
 It also provides what every model FMU here needs and pythonfmu does not: array ports
 (``name[i]``, 1-based), a check that inputs are finite before a step and outputs after
@@ -272,8 +272,8 @@ class GuardedSlave(Fmi2Slave):
         are looked up at every access, so the model may replace those arrays; an input
         array becomes a view into the shared block and must be written in place.
         ``in_place`` makes an output array such a view too: the model writes it in place
-        (see :meth:`port_view`) and saves the copy into the block after every change; it
-        must then not keep the array as a rollback mark (the next step overwrites it).
+        (see :meth:`port_view`), so publishing has nothing to copy; the model must then
+        not keep the array as a rollback mark (the next step overwrites it).
         Returns the names.
         """
         if in_place and causality != "output":

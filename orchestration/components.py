@@ -176,25 +176,30 @@ class Channel:
         self.kind = "Integer" if types and types <= {"Integer", "Boolean"} else "Real"
         if self.kind == "Real" and types - {"Real"}:
             raise ComponentError(f"{component.name}: a channel holds Reals, or Integers and Booleans: {names}")
-        by_kind = {kind: [n for n in names if component.variable(n).type == kind] for kind in ("Integer", "Boolean")}
-        self.names = list(names) if self.kind == "Real" else by_kind["Integer"] + by_kind["Boolean"]
+        # one run of the buffer per FMI call: Integers, then Booleans
+        runs = {"Real": list(names)} if self.kind == "Real" else {
+            kind: [n for n in names if component.variable(n).type == kind] for kind in ("Integer", "Boolean")}
+        self.names = [n for run in runs.values() for n in run]
         self.size = len(names)
         c_type = fmi2Real if self.kind == "Real" else fmi2Integer  # fmi2Boolean is an int too
         self.values = (c_type * self.size)()
         self.array = np.frombuffer(self.values, dtype=np.float64 if self.kind == "Real" else np.intc)
-        dll = component.fmu.dll
-        self._gets = []  # (kind, function, arguments): one FMI call per kind, each filling its run
+        self._gets = []  # (kind, function, arguments) per FMI call
         start = 0
-        for kind, mine in ({"Real": self.names} if self.kind == "Real" else by_kind).items():
-            references = (fmi2ValueReference * len(mine))(*(component.variable(n).value_reference for n in mine))
-            arguments = (component.handle, references, ctypes.c_size_t(len(mine)))
-            if kind == "Real":
-                self._set_arguments = arguments
-            if mine:
+        for kind, run in runs.items():
+            if run:
                 where = ctypes.byref(self.values, start * ctypes.sizeof(c_type))
-                self._gets.append((kind, _unchecked(getattr(dll, f"fmi2Get{kind}")), (*arguments, where)))
-                start += len(mine)
-        self._set = _unchecked(dll.fmi2SetReal) if self.kind == "Real" else None
+                get = _unchecked(getattr(component.fmu.dll, f"fmi2Get{kind}"))
+                self._gets.append((kind, get, (*self._arguments(run), where)))
+                start += len(run)
+        if self.kind == "Real":
+            self._set, self._set_arguments = _unchecked(component.fmu.dll.fmi2SetReal), self._arguments(names)
+
+    def _arguments(self, names: list[str]) -> tuple:
+        """(instance, value references, count) of an FMI get or set of ``names``."""
+        c = self.component
+        references = (fmi2ValueReference * len(names))(*(c.variable(n).value_reference for n in names))
+        return c.handle, references, ctypes.c_size_t(len(names))
 
     def read(self) -> np.ndarray:
         """Get the variables from the FMU into ``values``; returns the numpy view."""
