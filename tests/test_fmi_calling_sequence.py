@@ -215,7 +215,9 @@ def test_keyboard_interrupts_in_slave_code_never_escape(fmu):
     """While the main thread is inside doStep, a thread sends SIGINT every 50 us
     (Python's default handler raises KeyboardInterrupt). No interrupt escapes the FMU's
     code: an interrupted step is refused as interrupted and rolled back, so stepping on
-    from where the FMU says it is ends bit for bit where an undisturbed run ends."""
+    from where the FMU says it is ends bit for bit where an undisturbed run ends. A step
+    takes microseconds, so the disturbed run is repeated (from the same state) until a
+    signal has landed inside one."""
     result = run_probe("""
         import os, signal, threading, time
         inside, stop = False, threading.Event()
@@ -242,13 +244,17 @@ def test_keyboard_interrupts_in_slave_code_never_escape(fmu):
         start = probe.state_bytes()
         run()
         clean = probe.state_bytes()
-        status, state = probe.deserialize(start)
-        assert status == 0 and probe.raw("fmi2SetFMUstate", state) == 0
-        sender = threading.Thread(target=send, daemon=True)
-        sender.start()
-        refused = run()
-        stop.set()
-        sender.join()
+        for attempt in range(50):  # a step takes microseconds: a run may see no signal inside one
+            status, state = probe.deserialize(start)
+            assert status == 0 and probe.raw("fmi2SetFMUstate", state) == 0
+            stop.clear()
+            sender = threading.Thread(target=send, daemon=True)
+            sender.start()
+            refused = run()
+            stop.set()
+            sender.join()
+            if refused:
+                break
         report(statuses=[3], refused=refused, unchanged=probe.state_bytes() == clean)
     """, {"fmu": fmu}, timeout=300)
     check(result, "doStep: interrupted (KeyboardInterrupt); the call was refused and changed nothing")
