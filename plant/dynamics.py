@@ -18,9 +18,9 @@ sub-steps no longer than ``max_step`` (and tau), and land on t0 + tau and t0 + 2
 where the solution's derivatives jump (the usual breakpoints of a delay equation).
 King's law without delay (tau = 0) is integrated by classical RK4 instead.
 
-Each step is one product: of [Phi, Gamma g, Gamma] with (z, u, d) for a linear plant, of
-[Phi, Gamma g, Gamma, W] with (z, u, d, q) for a delayed one (stacked with the rows that
-give v_f and v_f' for the history). The per-step products use ndarray.dot rather than @:
+Each (sub-)step is one product: of [Phi, Gamma g, Gamma] with (z, u, d) for a linear
+plant, of [Phi, Gamma g, Gamma, W] with (z, u, d, q) for a delayed one (stacked with the
+rows that give v_f and v_f' for the history). The per-step products use ndarray.dot rather than @:
 on arrays of a few elements it costs half as much, and a co-simulation calls them every
 communication step.
 """
@@ -246,8 +246,7 @@ class DuctSimulation:
         return self.z[self._n_modes:]
 
     def _heater_velocity(self) -> tuple[float, float]:
-        psi_f, z, n = self.model.psi_f, self.z, self._n_modes
-        return float(psi_f.dot(z[:n])), float(psi_f.dot(z[n:]))
+        return float(self.model.psi_f.dot(self.eta)), float(self.model.psi_f.dot(self.eta_dot))
 
     def _breakpoints(self, t_end: float) -> list[float]:
         if self.time >= self._last_breakpoint:
@@ -320,7 +319,7 @@ class DuctSimulation:
 
     def _sub_steps(self, t_end: float, u: np.ndarray, d: np.ndarray) -> None:
         """Equal sub-steps no longer than max_step between the breakpoints up to t_end."""
-        held = self.model.input_matrix.dot(u) + d  # for RK4
+        held = self.model.input_matrix.dot(u) + d if self._rk4_only else None  # RK4's forcing
         edges = [self.time, *self._breakpoints(t_end), t_end]
         for a, b in zip(edges[:-1], edges[1:]):
             n_sub = max(1, math.ceil((b - a) / self.max_step - 1e-9))

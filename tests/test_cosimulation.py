@@ -25,10 +25,11 @@ def test_paper_cases_converge_on_the_expanded_plant(case, fmus):
         assert bool(result.rows["controller.stability_condition_met"][0])
 
 
-@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
-def test_cosimulation_equals_the_monolithic_loop_at_the_same_step(algorithm, fmus):
+@pytest.mark.parametrize("algorithm, variant", [("gauss-seidel", "expanded"), ("jacobi", "expanded"),
+                                                ("gauss-seidel", "kings_law")])
+def test_cosimulation_equals_the_monolithic_loop_at_the_same_step(algorithm, variant, fmus):
     """FMI itself adds nothing: the same exchange in one Python loop gives the same numbers."""
-    scenario = load_scenario("case2").with_overrides(algorithm=algorithm, stop_time=15.0)
+    scenario = load_scenario("case2").with_overrides(algorithm=algorithm, stop_time=15.0, plant_variant=variant)
     cosim = run(scenario, fmu_dir=fmus)[0]
     mono = run(scenario, mode="monolithic")[0]
     for name in ("plant.eta", "controller.actuator", "controller.d_hat"):
