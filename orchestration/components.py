@@ -14,7 +14,7 @@ import shutil
 import numpy as np
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
@@ -148,6 +148,15 @@ class ModelVariables:
             else:
                 out.update({n: value for n in names})
         return out
+
+
+def contiguous_run(indices: Sequence[int]) -> slice | None:
+    """slice(first, last + 1) if ``indices`` run upwards one by one (a view can stand
+    for them), else None."""
+    indices = list(indices)
+    if indices and indices == list(range(indices[0], indices[0] + len(indices))):
+        return slice(indices[0], indices[0] + len(indices))
+    return None
 
 
 def _unchecked(function) -> Callable[..., int]:
@@ -297,10 +306,10 @@ class FMUComponent:
         """A pointer to these Real outputs inside the buffer :meth:`output_values` fills,
         if they lie there contiguously and in this order (None otherwise): a connection
         then sets its target's inputs straight from the source's buffer, with no copy."""
-        indices = self.output_indices(names).tolist()
-        if indices != list(range(indices[0], indices[0] + len(indices))):
+        run = contiguous_run(self.output_indices(names).tolist())
+        if run is None:
             return None
-        return ctypes.byref(self._outputs.values, indices[0] * ctypes.sizeof(fmi2Real))
+        return ctypes.byref(self._outputs.values, run.start * ctypes.sizeof(fmi2Real))
 
     def _raise(self, what: str, status: int):
         label = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)

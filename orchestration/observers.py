@@ -13,7 +13,7 @@ from typing import Callable
 import numpy as np
 from tqdm import tqdm
 
-from .components import FMUComponent
+from .components import FMUComponent, contiguous_run
 from .engine import StopRun
 from .results import DIVERGED
 
@@ -97,9 +97,9 @@ class DivergenceGuard:
         self.recorder, self.bound, self.label = recorder, bound, label
         self.interval = recorder.interval
         indices = [recorder.columns[c] for c in columns]
-        contiguous = indices == list(range(indices[0], indices[0] + len(indices)))
         # a slice of the row where the columns lie together (a view), else an index array
-        self._where = slice(indices[0], indices[-1] + 1) if contiguous else np.array(indices, dtype=int)
+        run = contiguous_run(indices)
+        self._where = run if run is not None else np.array(indices, dtype=int)
 
     def start(self, t: float) -> None:
         pass
