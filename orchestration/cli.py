@@ -32,6 +32,14 @@ def _positive_int(text: str) -> int:
     return value
 
 
+FIGURE_FORMATS = ("png", "pdf", "svg")
+
+
+def _add_figure_options(p: argparse.ArgumentParser, dpi: int = 120) -> None:
+    p.add_argument("--format", choices=FIGURE_FORMATS, default="png", help="format of the figures (default png)")
+    p.add_argument("--dpi", type=_positive_int, default=dpi, help=f"resolution of PNG figures (default {dpi})")
+
+
 def _add_build_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--modes", type=_positive_int, default=2, help="number of acoustic modes N (default 2)")
     p.add_argument("--actuators", type=_positive_int, default=None, help="number of actuators K (default N)")
@@ -243,8 +251,7 @@ def make_parser() -> argparse.ArgumentParser:
                        description="Co-simulate every run of a scenario; write CSV, JSON and PNG results.")
     _add_scenario_options(r, "step", "stop-time", "algorithm", "plant-variant", "set")
     r.add_argument("--out", help="output folder (default results/<scenario>)")
-    r.add_argument("--format", choices=["png", "pdf", "svg"], default="png", help="format of the figures (default png)")
-    r.add_argument("--dpi", type=_positive_int, default=120, help="resolution of PNG figures (default 120)")
+    _add_figure_options(r)
     r.add_argument("--monolithic", action="store_true",
                    help="run the library code in one loop without FMI (the coupling-error reference)")
     r.add_argument("--fmu-dir", **_SCENARIO_OPTIONS["fmu-dir"])
@@ -290,8 +297,7 @@ def make_parser() -> argparse.ArgumentParser:
     pl.add_argument("--variables", nargs="+", metavar="NAME",
                     help="the columns to plot; a name without [i] takes all its elements (default: every column)")
     pl.add_argument("-o", "--output", help="the figure to write (default: the CSV's name with the format's suffix)")
-    pl.add_argument("--format", choices=["png", "pdf", "svg"], default="png", help="figure format (default png)")
-    pl.add_argument("--dpi", type=_positive_int, default=150, help="resolution of a PNG (default 150)")
+    _add_figure_options(pl, dpi=150)
     pl.set_defaults(func=cmd_plot)
 
     ls = sub.add_parser("list", help="list the shipped scenarios and studies",
@@ -302,8 +308,7 @@ def make_parser() -> argparse.ArgumentParser:
                        description="Run the paper's open loop (expanded and King's law) and Cases 1-4; write "
                                    "every figure, comparison.png and paper_summary.json.")
     p.add_argument("--out", default="results/paper", help="output folder (default results/paper)")
-    p.add_argument("--format", choices=["png", "pdf", "svg"], default="png", help="format of the figures (default png)")
-    p.add_argument("--dpi", type=_positive_int, default=120, help="resolution of PNG figures (default 120)")
+    _add_figure_options(p)
     p.add_argument("--fmu-dir", **_SCENARIO_OPTIONS["fmu-dir"])
     p.set_defaults(func=cmd_paper)
     return parser

@@ -13,9 +13,6 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
-FORMATS = ("png", "pdf", "svg")
-
-
 def _save(fig, path: Path, atomic: Callable | None, fmt: str = "png", dpi: int = 120) -> Path:
     def write(target: Path) -> None:
         fig.savefig(target, dpi=dpi, format=fmt)
