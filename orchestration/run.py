@@ -100,7 +100,7 @@ def run(scenario: Scenario, out_dir: Path | None = None, mode: str = "cosimulati
     "monolithic" (the same library code in one loop, no FMI)."""
     if mode not in ("cosimulation", "monolithic"):
         raise ValueError(f"mode must be cosimulation or monolithic, got {mode!r}")
-    figures = (figure_format, dpi) if plots else None
+    figures = {"plots": plots, "fmt": figure_format, "dpi": dpi}  # how write_results draws them
     if out_dir is None:
         return _runs(scenario, None, mode, fmu_dir, progress, figures)
     try:
@@ -111,7 +111,7 @@ def run(scenario: Scenario, out_dir: Path | None = None, mode: str = "cosimulati
 
 
 def _runs(scenario: Scenario, out_dir: Path | None, mode: str, fmu_dir: Path | None, progress: bool,
-          figures: tuple[str, int] | None) -> list[RunResult]:
+          figures: dict) -> list[RunResult]:
     results = []
     for spec in scenario.run_specs():
         if mode == "monolithic":
@@ -121,7 +121,7 @@ def _runs(scenario: Scenario, out_dir: Path | None, mode: str, fmu_dir: Path | N
         else:
             result = run_cosimulation(scenario, spec, fmu_dir, progress)
         if out_dir is not None:
-            write_results(result, out_dir, figures is not None, *(figures or ()))
+            write_results(result, out_dir, **figures)
         results.append(result)
         if result.status == INTERRUPTED:
             raise KeyboardInterrupt(result.error)
