@@ -56,6 +56,11 @@ def _caption(result) -> str:
     return ", ".join(parts) + status
 
 
+def _legend(ax) -> None:
+    """The legend beside the axes, so that it never hides a curve."""
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False)
+
+
 def _lines(ax, t, columns: dict[str, np.ndarray], ylabel: str, title: str) -> None:
     for label, values in columns.items():
         ax.plot(t, values, label=math_label(label), lw=1.0)
@@ -64,7 +69,7 @@ def _lines(ax, t, columns: dict[str, np.ndarray], ylabel: str, title: str) -> No
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
     if columns:
-        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False)
+        _legend(ax)
 
 
 def _event_windows(ax, result) -> None:
@@ -94,7 +99,7 @@ def _modes(result, plant: str, out_dir: Path, atomic, fmt: str, dpi: int) -> Pat
            r"modal amplitude $\eta_j$ [-]", "modes")
     ax.set_xlabel("")
     _event_windows(ax, result)
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False)
+    _legend(ax)
     norm = result.state_norm()
     axn.semilogy(t, norm, color="k", lw=1.0, label=r"$\|\eta\|$")
     if result.roles.get("controller") is not None and result.complete:
@@ -111,7 +116,7 @@ def _modes(result, plant: str, out_dir: Path, atomic, fmt: str, dpi: int) -> Pat
     axn.set_xlabel("time $t$ [-]")
     axn.set_ylabel(r"$\|\eta\|$ [-]")
     axn.grid(True, which="both", alpha=0.3)
-    axn.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False)
+    _legend(axn)
     return _save(fig, out_dir / f"{result.name}_modes.{fmt}", atomic, fmt, dpi)
 
 
@@ -141,7 +146,7 @@ def plot_run(result, out_dir: Path, atomic: Callable | None = None, fmt: str = "
         if suffix == "d_hat":
             _true_disturbance(ax, result, t)
         if ax.get_legend_handles_labels()[0]:
-            ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False)
+            _legend(ax)
         files.append(_save(fig, out_dir / f"{result.name}_{suffix}.{fmt}", atomic, fmt, dpi))
     return files
 
@@ -190,7 +195,7 @@ def plot_comparison(results: Sequence, path: Path, atomic: Callable | None = Non
     ax.set_ylabel(r"$\|\eta(t)\| \,/\, \|\eta(0)\|$")
     ax.set_title("Closed loop: modal amplitude of every run")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False)
+    _legend(ax)
     fig.suptitle(_shared_caption(results), fontsize="small", color="0.3")  # as the per-run figures
     return _save(fig, path, atomic, fmt, dpi)
 
@@ -280,7 +285,7 @@ def plot_csv(rows: np.ndarray, variables: Sequence[str], path: Path, title: str,
         ax.set_ylabel(panel)
         ax.grid(True, alpha=0.3)
         if len(names) > 1:
-            ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False)
+            _legend(ax)
     axes[-1, 0].set_xlabel("time")
     axes[0, 0].set_title(title)
     return _save(fig, path, atomic, fmt, dpi)
