@@ -12,13 +12,13 @@ import argparse
 import json
 from pathlib import Path
 
+from rijke_cosim.orchestration.paper import PAPER_RUNS
 from rijke_cosim.orchestration.plots import plot_comparison
 from rijke_cosim.orchestration.results import atomic_write, summarize, write_results
 from rijke_cosim.orchestration.run import run
 from rijke_cosim.orchestration.scenario import load_scenario
 
-CASES = [("open_loop", None), ("open_loop", "kings_law"), ("case1", None), ("case2", None), ("case3", None),
-         ("case4", None)]
+CASES = PAPER_RUNS  # (scenario, plant variant or None): change this line for other cases
 
 
 def main() -> None:
