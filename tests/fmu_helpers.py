@@ -5,8 +5,22 @@ code they are meant to check the FMUs against.
 """
 from __future__ import annotations
 
+import csv
+
+import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.simulation import instantiate_fmu
+
+
+def read_fmpy_csv(path) -> dict[str, np.ndarray]:
+    """The columns of a CSV written by ``fmpy simulate``, as floats. fmpy's writer puts
+    Booleans as True/False, which its own read_csv refuses; here they are 1 and 0."""
+    with open(path, newline="") as f:
+        reader = csv.reader(f)
+        names = next(reader)
+        values = np.array([[{"True": 1.0, "False": 0.0}[x] if x in ("True", "False") else float(x) for x in row]
+                           for row in reader])
+    return {name: values[:, i] for i, name in enumerate(names)}
 
 
 class LoadedFMU:

@@ -1,6 +1,5 @@
 """The closed loop as one FMU (rijke-cosim export-fmu): run by fmpy (Python and its
 command line) and by libcosim, against `rijke-cosim run` of the same scenario."""
-import csv
 import subprocess
 import sys
 from pathlib import Path
@@ -10,6 +9,7 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
+from fmu_helpers import read_fmpy_csv
 from rijke_cosim.orchestration.container import export_fmu
 from rijke_cosim.orchestration.run import run
 from rijke_cosim.orchestration.scenario import ScenarioError, load_scenario
@@ -86,12 +86,7 @@ def test_fmpy_command_line_writes_the_closed_loop(case1_fmu, ours, tmp_path):
     proc = subprocess.run([sys.executable, "-m", "fmpy", "simulate", str(case1_fmu), "--output-file", str(out)],
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
-    with open(out) as f:  # fmpy's own writer puts Booleans as True/False, which its reader refuses
-        reader = csv.reader(f)
-        names = next(reader)
-        values = np.array([[{"True": 1.0, "False": 0.0}.get(x) if x in ("True", "False") else float(x)
-                            for x in row] for row in reader])
-    theirs = {name: values[:, i] for i, name in enumerate(names)}
+    theirs = read_fmpy_csv(out)
     rows = np.rint(theirs["time"] / 0.01).astype(int)  # fmpy's default output interval: every few steps
     assert theirs["time"][-1] == STOP and len(rows) > 100
     assert_equal_to_ours(theirs, ours, rows)

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 from fmpy.util import read_csv
+from fmu_helpers import read_fmpy_csv
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 BIN = Path(sys.executable).parent
@@ -62,11 +63,9 @@ def test_the_closed_loop_fmu_runs_from_fmpys_command_line(folder):
     for command in commands(block):
         subprocess.run(command.replace(".venv/bin/", f"{BIN}/"), shell=True, cwd=folder, check=True,
                        capture_output=True)
-    with open(folder / "closed_loop.csv") as f:  # fmpy writes the Boolean output as True/False
-        rows = [line.split(",") for line in f.read().splitlines()]
-    names = [n.strip('"') for n in rows[0]]
-    eta = [abs(float(rows[-1][names.index(f"plant.eta[{j}]")])) for j in (1, 2)]
-    assert len(rows) == 1 + 5001 and max(eta) < 1e-3  # to t = 50, and Case 1 has settled
+    columns = read_fmpy_csv(folder / "closed_loop.csv")  # fmpy writes the Boolean output as True/False
+    eta = [abs(columns[f"plant.eta[{j}]"][-1]) for j in (1, 2)]
+    assert len(columns["time"]) == 5001 and max(eta) < 1e-3  # to t = 50, and Case 1 has settled
 
 
 def test_the_fmusim_command_line_runs_in_an_empty_environment(folder):
