@@ -30,8 +30,8 @@ from fmpy.fmi2 import FMU2Slave
 from pythonfmu.builder import FmuBuilder
 
 from rijke_cosim.orchestration.run import run_cosimulation
-from rijke_cosim.orchestration.monolithic import run_monolithic
-from rijke_cosim.orchestration.scenario import load_scenario, parse_scenario
+from rijke_cosim.orchestration.rijke.monolithic import run_monolithic
+from rijke_cosim.orchestration.config.scenario import load_scenario, parse_scenario
 
 TIME_UNIT_S = 1.0 / 344.0  # L0 / c0 with Table 2's values
 H = 0.01

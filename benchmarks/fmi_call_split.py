@@ -17,9 +17,9 @@ import tempfile
 import time
 from pathlib import Path
 
-import rijke_cosim.orchestration.components as components
+import rijke_cosim.orchestration.cosim.component as components
 from rijke_cosim.orchestration.run import run_cosimulation
-from rijke_cosim.orchestration.scenario import load_scenario
+from rijke_cosim.orchestration.config.scenario import load_scenario
 from cosim_speed import floor_fmus, floor_scenario
 
 totals: dict[str, float] = collections.defaultdict(float)
@@ -38,8 +38,8 @@ def timed(label, method, component_of):
     return wrapper
 
 
-components.Channel.read = timed("get", components.Channel.read, lambda c: c.component)
-components.Channel.write = timed("set", components.Channel.write, lambda c: c.component)
+components.FMUComponent.read = timed("get", components.FMUComponent.read, lambda c: c)
+components.FMUComponent.write = timed("set", components.FMUComponent.write, lambda c: c)
 components.FMUComponent.do_step = timed("doStep", components.FMUComponent.do_step, lambda c: c)
 
 

@@ -18,7 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from rijke_cosim.orchestration.sweep import _prepare, parse_study, run_one
+from rijke_cosim.orchestration.config.study import parse_study
+from rijke_cosim.orchestration.sweep import _prepare, run_one
 
 
 def main() -> None:

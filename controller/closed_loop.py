@@ -5,7 +5,7 @@ paper, sampled with a zero-order hold.
 ``delay_steps = 0`` (Gauss-Seidel) the command of t_n uses the measurement of t_n and
 is held over [t_n, t_n + h); with ``delay_steps = 1`` (Jacobi) the plant applies the
 command of the previous communication point. The co-simulation's only difference from
-it is therefore FMI itself (orchestration/monolithic.py runs it as the reference).
+it is therefore FMI itself (orchestration/rijke/monolithic.py runs it as the reference).
 """
 from __future__ import annotations
 

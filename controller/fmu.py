@@ -17,7 +17,8 @@ import numpy as np
 from pythonfmu.default_experiment import DefaultExperiment
 
 from ..fmi_adapter.names import element_name
-from ..fmi_adapter.slave import GuardedSlave, SlaveError, build_sizes
+from ..fmi_adapter.build_config import build_sizes
+from ..fmi_adapter.slave import GuardedSlave, SlaveError
 from .estimation import modal_estimator
 from .learning import CONTROLLER_VALUE_NAMES, LearningSettings, learning_controller_from_values
 from .learning import LearningController as SampledController
@@ -43,7 +44,6 @@ class LearningController(GuardedSlave):
     def declare(self) -> None:
         n, k, s = self.n_modes, self.n_actuators, self.n_sensors = build_sizes(self.resources)
         defaults = duct_parameters(n, k, s, heat_release="expanded")
-        settings = LearningSettings()
         self.controller: SampledController | None = None
         self.estimator = None
         self.held_commands = 0
@@ -54,7 +54,13 @@ class LearningController(GuardedSlave):
         self.add_scalar("mass_scale", "real", "parameter",
                         "Model uncertainty s: the nominal model uses M_hat = s M (> 0; paper Case 3: 0.75, 1.25) [-]")
 
-        # learning
+        self._declare_learning(n)
+        pressure, velocity, eta, eta_dot = self._declare_inputs(n, s)
+        actuator = self._declare_outputs(n, k)
+        self.declare_dependencies(actuator, pressure + velocity + eta + eta_dot)
+
+    def _declare_learning(self, n: int) -> None:
+        settings = LearningSettings()
         for name, text in (
             ("k1d", "Target gain k1d of the error dynamics c = z2' + k2d z2 + k1d z1"),
             ("k2d", "Target gain k2d of the error dynamics c = z2' + k2d z2 + k1d z1"),
@@ -79,7 +85,7 @@ class LearningController(GuardedSlave):
                         "Non-finite feedback: 'error' (refuse the step with fmi2Error) or 'hold' "
                         "(keep the last command, skip learning, count it in held_commands)")
 
-        # inputs
+    def _declare_inputs(self, n: int, s: int) -> tuple[list[str], list[str], list[str], list[str]]:
         self.pressure = np.zeros(s)
         pressure = self.add_array("pressure", s, "input", lambda i: f"Acoustic pressure at sensor {i} [-]")
         self.velocity = np.zeros(s)
@@ -89,8 +95,9 @@ class LearningController(GuardedSlave):
         self.eta_dot = np.zeros(n)
         eta_dot = self.add_array("eta_dot", n, "input",
                                  lambda j: f"Modal rate d eta_{j}/dt (used when feedback = 'modal') [-]")
+        return pressure, velocity, eta, eta_dot
 
-        # outputs
+    def _declare_outputs(self, n: int, k: int) -> list[str]:
         self.actuator = np.zeros(k)
         actuator = self.add_array("actuator", k, "output", lambda i: f"Command u_{i} to actuator {i}, held over the step [-]")
         self.k1, self.k2 = 1.0, 1.0
@@ -105,7 +112,7 @@ class LearningController(GuardedSlave):
                         "Paper eq. (30) holds for the initial gains (necessary, not sufficient)")
         self.add_scalar("held_commands", "integer", "output",
                         "Steps whose feedback was non-finite and whose command was held (on_bad_input = 'hold')")
-        self.declare_dependencies(actuator, pressure + velocity + eta + eta_dot)
+        return actuator
 
     def initialize(self) -> None:
         for name, allowed in (("feedback", FEEDBACK_MODES), ("on_bad_input", BAD_INPUT_POLICIES)):

@@ -11,9 +11,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from rijke_cosim.orchestration.scenario import load_scenario
+from rijke_cosim.orchestration.config.scenario import load_scenario
 from rijke_cosim.orchestration.studies import largest_converging_step
-from rijke_cosim.orchestration.sweep import parse_study, plot_study, read_table, run_study
+from rijke_cosim.orchestration.config.study import parse_study
+from rijke_cosim.orchestration.sweep import plot_study, read_table, run_study
 
 
 def main() -> None:

@@ -1,12 +1,22 @@
-"""Generic pythonfmu glue shared by the project's FMUs; no physics here.
+"""Generic pythonfmu glue shared by the project's FMUs; no physics here. One module per
+concern, composed by :class:`GuardedSlave`:
 
-- :mod:`fmi_adapter.slave`: :class:`GuardedSlave`, a pythonfmu slave base class that
-  never lets an exception escape, with array ports, a block of port values shared with
-  the FMU's binary, finite-value checks, full FMU state and an honest ModelStructure.
+- :mod:`fmi_adapter.slave`: :class:`GuardedSlave`, the life cycle (initialisation,
+  doStep with finite checks and rollback, FMU state), on top of
+- :mod:`fmi_adapter.variables`: declaring and serving variables (array ports, units,
+  dependencies, build defaults) and :mod:`fmi_adapter.declarations`, what is declared;
+- :mod:`fmi_adapter.guard`: nothing escapes a slave (failures, deferred Ctrl-C);
+- :mod:`fmi_adapter.port_block`: the block of status and port values shared with the
+  binary, its layout defined once;
+- :mod:`fmi_adapter.fmu_state`: FMU states checked as a whole and serialised;
+- :mod:`fmi_adapter.model_description`: units, flags, an honest ModelStructure;
+- :mod:`fmi_adapter.build_config`: the build options an FMU carries;
+- :mod:`fmi_adapter.names`: array element names ``x[i]``;
 - :mod:`fmi_adapter.binary`: the FMU's C binary (``fmu_binary.c``) in front of
   pythonfmu's: it starts Python in hosts without one, checks the FMI calling sequence,
-  reports errors as fmi2Error and serves port values from memory.
+  reports errors as fmi2Error and serves port values from memory (build time only).
 """
-from .slave import ERROR, OK, GuardedSlave, SlaveError
+from .guard import ERROR, OK, SlaveError
+from .slave import GuardedSlave
 
 __all__ = ["ERROR", "OK", "GuardedSlave", "SlaveError"]

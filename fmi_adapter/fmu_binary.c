@@ -53,10 +53,10 @@ enum { VARIABILITY_CONSTANT, VARIABILITY_FIXED, VARIABILITY_TUNABLE, VARIABILITY
 typedef struct {
     const char *name;
     int type, causality, variability;
-    int slot; /* index in the shared block, or -1: served by Python */
+    int position; /* index in the shared block (port_block.py), or -1: served by Python */
 } VariableInfo;
 
-#include "model_table.h" /* MODEL_GUID, N_VARIABLES, VARIABLES[], N_SLOTS */
+#include "model_table.h" /* MODEL_GUID, N_VARIABLES, VARIABLES[], N_PORTS, BLOCK_STATUS, BLOCK_SIZE */
 
 #define REAL_LIBRARY "pythonfmu-export.so"
 #define ENVIRONMENT_RECORD "python_environment.txt"
@@ -103,7 +103,7 @@ typedef struct {
     char *name;
     Mode mode;
     double time;     /* where the last step ended (the start time before the first) */
-    double *block;   /* [0]: the slave's status of the last call; [1..N_SLOTS]: ports */
+    double *block;   /* [BLOCK_STATUS]: the slave's status of the last call; then the ports (model_table.h) */
     int attached;    /* the Python slave uses the block (else every call goes to Python) */
     PyObject *step;  /* the slave's step function (borrowed: the slave keeps it), or NULL */
     PyObject *refuse_step; /* the slave's function undoing the last step (borrowed) */
@@ -150,12 +150,12 @@ static fmi2Status refuse(const Instance *inst, const char *call, const char *for
 
 /* The worse of a forwarded call's status and the one the slave wrote into the block. */
 static fmi2Status with_slave_status(const Instance *inst, fmi2Status status) {
-    int flag = (int)inst->block[0];
+    int flag = (int)inst->block[BLOCK_STATUS];
     return (flag > (int)status && flag <= fmi2Error) ? (fmi2Status)flag : status;
 }
 /* Every call on an instance starts here: a NULL instance is refused, not dereferenced. */
 #define INSTANCE(c) Instance *inst = (c); if (!inst) return fmi2Error
-#define FORWARD(inst, call) (inst->block[0] = 0, with_slave_status(inst, call))
+#define FORWARD(inst, call) (inst->block[BLOCK_STATUS] = 0, with_slave_status(inst, call))
 
 /* ---- Python for hosts that run none ----------------------------------------------------- */
 
@@ -335,36 +335,36 @@ static int resource_path(const char *uri, char *path, size_t size) {
 }
 
 /* Python's side of the shared block: the slave of the instance being created asks for it
- * (through ctypes) with the number of slots it expects; NULL if it does not match. */
-double *fmi_adapter_block(size_t slots) {
+ * (through ctypes) with the number of ports it expects; NULL if it does not match. */
+double *fmi_adapter_block(size_t ports) {
     Instance *inst = instance_being_created;
-    if (!inst || slots != N_SLOTS) return NULL;
+    if (!inst || ports != N_PORTS) return NULL;
     inst->attached = 1;
     return inst->block;
 }
 
-/* The slots of the Real inputs and of the Real outputs (the same for every instance;
- * found once, under load_lock). */
+/* The block positions of the Real inputs and of the Real outputs (the same for every
+ * instance; found once, under load_lock). */
 typedef struct {
-    int slots[N_SLOTS > 0 ? N_SLOTS : 1];
+    int positions[N_PORTS > 0 ? N_PORTS : 1];
     int n;
-} SlotList;
-static SlotList real_inputs = {{0}, -1}, real_outputs = {{0}, -1};
+} PortList;
+static PortList real_inputs = {{0}, -1}, real_outputs = {{0}, -1};
 
 static void find_real_ports(void) {
     if (real_inputs.n >= 0) return;
     real_inputs.n = real_outputs.n = 0;
     for (int i = 0; i < N_VARIABLES; i++) {
         const VariableInfo *v = &VARIABLES[i];
-        if (v->type != TYPE_REAL || v->slot < 0) continue;
-        if (v->causality == CAUSALITY_INPUT) real_inputs.slots[real_inputs.n++] = v->slot;
-        if (v->causality == CAUSALITY_OUTPUT) real_outputs.slots[real_outputs.n++] = v->slot;
+        if (v->type != TYPE_REAL || v->position < 0) continue;
+        if (v->causality == CAUSALITY_INPUT) real_inputs.positions[real_inputs.n++] = v->position;
+        if (v->causality == CAUSALITY_OUTPUT) real_outputs.positions[real_outputs.n++] = v->position;
     }
 }
 
-static int all_finite(const Instance *inst, const SlotList *ports) {
+static int all_finite(const Instance *inst, const PortList *ports) {
     for (int i = 0; i < ports->n; i++)
-        if (!isfinite(inst->block[1 + ports->slots[i]])) return 0;
+        if (!isfinite(inst->block[ports->positions[i]])) return 0;
     return 1;
 }
 
@@ -393,7 +393,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     Instance *inst = calloc(1, sizeof *inst);
     if (!inst) return NULL;
     inst->name = strdup(instanceName ? instanceName : "");
-    inst->block = calloc(N_SLOTS + 1, sizeof(double));
+    inst->block = calloc(BLOCK_SIZE, sizeof(double));
     if (functions) inst->host = *functions;
     if (!inst->name || !inst->block || !functions) {
         free_instance(inst);
@@ -494,7 +494,7 @@ static int from_block(const Instance *inst, const fmi2ValueReference vr[], size_
     if (!inst->attached) return 0;
     if (!(inst->mode == MODE_STEP_COMPLETE || inst->mode == MODE_TERMINATED || setting)) return 0;
     for (size_t i = 0; i < n; i++)
-        if (vr[i] >= N_VARIABLES || VARIABLES[vr[i]].slot < 0) return 0;
+        if (vr[i] >= N_VARIABLES || VARIABLES[vr[i]].position < 0) return 0;
     return 1;
 }
 
@@ -542,7 +542,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
 /* doStep through the slave's step function (see 8. above). A Python exception cannot
  * escape the slave's guard; were one to, it is cleared here and the step refused. */
 static fmi2Status step_directly(Instance *inst, double t, double h) {
-    inst->block[0] = 0;
+    inst->block[BLOCK_STATUS] = 0;
     PyGILState_STATE gil = python.PyGILState_Ensure();
     PyObject *t_object = python.PyFloat_FromDouble(t), *h_object = python.PyFloat_FromDouble(h);
     PyObject *finite_object = python.PyLong_FromLong(all_finite(inst, &real_inputs));
@@ -557,7 +557,7 @@ static fmi2Status step_directly(Instance *inst, double t, double h) {
         if (refused) python.Py_DecRef(refused);
         else python.PyErr_Clear();
         outcome |= STEP_REFUSED | STEP_LOGGED; /* refuse_step logged why */
-        inst->block[0] = fmax(inst->block[0], fmi2Error); /* refused, whatever it managed to log */
+        inst->block[BLOCK_STATUS] = fmax(inst->block[BLOCK_STATUS], fmi2Error); /* refused, whatever it managed to log */
     }
     if (t_object) python.Py_DecRef(t_object);
     if (h_object) python.Py_DecRef(h_object);
@@ -571,7 +571,7 @@ static fmi2Status step_directly(Instance *inst, double t, double h) {
         fmi2ValueReference no_reference = 0;
         fmi2Real no_value = 0.0;
         real.fmi2GetReal(inst->inner, &no_reference, 0, &no_value);
-        inst->block[0] = 0;
+        inst->block[BLOCK_STATUS] = 0;
     }
     return status;
 }
@@ -620,7 +620,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
         INSTANCE(c); \
         if (!check_access(inst, "fmi2Get" #Kind, TYPE, 0, vr, n, value)) return fmi2Error; \
         if (from_block(inst, vr, n, 0)) { \
-            for (size_t i = 0; i < n; i++) value[i] = FROM_DOUBLE(inst->block[1 + VARIABLES[vr[i]].slot]); \
+            for (size_t i = 0; i < n; i++) value[i] = FROM_DOUBLE(inst->block[VARIABLES[vr[i]].position]); \
             return fmi2OK; \
         } \
         return FORWARD(inst, real.fmi2Get##Kind(inst->inner, vr, n, value)); \
@@ -641,8 +641,8 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real value[]) {
     INSTANCE(c);
     if (!check_access(inst, "fmi2SetReal", TYPE_REAL, 1, vr, n, value)) return fmi2Error;
-    if (from_block(inst, vr, n, 1)) { /* only inputs have slots among settable variables */
-        for (size_t i = 0; i < n; i++) inst->block[1 + VARIABLES[vr[i]].slot] = value[i];
+    if (from_block(inst, vr, n, 1)) { /* only inputs have positions among settable variables */
+        for (size_t i = 0; i < n; i++) inst->block[VARIABLES[vr[i]].position] = value[i];
         return fmi2OK;
     }
     return FORWARD(inst, real.fmi2SetReal(inst->inner, vr, n, value));

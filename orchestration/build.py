@@ -32,8 +32,10 @@ from typing import Iterator
 import pythonfmu
 from pythonfmu.builder import FmuBuilder
 
-from ..fmi_adapter.binary import install_binary
-from ..fmi_adapter.slave import BUILD_CONFIG
+from ..fmi_adapter.binary import BinaryBuildError, install_binary
+from ..fmi_adapter.build_config import BUILD_CONFIG
+from .config.scenario import Scenario
+from .cosim.errors import EXIT_FAILED, CosimError
 
 PACKAGE = "rijke_cosim"
 SHIPPED_PACKAGES = ("plant", "controller", "fmi_adapter")
@@ -64,6 +66,8 @@ RECIPES = {
     "RijkePlant": ModelRecipe("RijkePlant", "plant", "fmu.py", "plant"),
     "LearningController": ModelRecipe("LearningController", "controller", "fmu.py", "controller"),
 }
+"""The built-in models by name: config/choices.py's MODEL_NAMES (tests/test_layers.py
+checks that the two agree)."""
 
 
 @dataclass(frozen=True)
@@ -86,8 +90,11 @@ class BuildOptions:
             raise ValueError(f"--sensors must be >= --modes = {self.modes} (S >= N), got {self.sensors}")
 
 
-class BuildError(RuntimeError):
+class BuildError(CosimError, RuntimeError):
     """An FMU could not be built."""
+
+    exit_code = EXIT_FAILED
+    label = "build failed"
 
 
 def _source_files() -> list[tuple[str, Path]]:
@@ -234,7 +241,10 @@ def build_fmu(model: str, options: BuildOptions = BuildOptions(), dest: Path | N
                 if name.startswith("rijke_"):
                     del sys.modules[name]
             sys.path[:] = path_before
-        install_binary(tmp_fmu, recipe.model_identifier)
+        try:
+            install_binary(tmp_fmu, recipe.model_identifier)
+        except BinaryBuildError as exc:
+            raise BuildError(str(exc)) from exc
         beside = dest.with_name(f".{dest.name}.{os.getpid()}.tmp")
         try:
             shutil.copyfile(tmp_fmu, beside)
@@ -265,3 +275,18 @@ def ensure_fmu(model: str, options: BuildOptions = BuildOptions(), dest: Path | 
         if not is_current(dest, model, options):
             build_fmu(model, options, dest)
     return dest
+
+
+def fmu_file_name(model: str, options: BuildOptions) -> str:
+    """``RijkePlant.fmu`` for the default sizes, ``RijkePlant_N3_K3_S4.fmu`` for others."""
+    suffix = "" if options == BuildOptions() else f"_N{options.modes}_K{options.actuators}_S{options.sensors}"
+    return f"{model}{suffix}.fmu"
+
+
+def fmu_paths(scenario: Scenario, fmu_dir: Path | None = None) -> dict[str, Path]:
+    """Component -> FMU file; built-in models are built on demand when missing or stale."""
+    fmu_dir = Path(fmu_dir) if fmu_dir is not None else default_fmu_dir()
+    options = BuildOptions(**scenario.build_options)
+    return {name: Path(spec.fmu) if spec.fmu is not None
+            else ensure_fmu(spec.model, options, fmu_dir / fmu_file_name(spec.model, options))
+            for name, spec in scenario.components.items()}

@@ -37,10 +37,11 @@ from xml.etree import ElementTree as ET
 
 from fmu_manipulation_toolbox.assembly import AssemblyNode
 
-from .master import stepping_order
+from .config.scenario import Experiment, Scenario, ScenarioError
+from .config.system import System
+from .cosim.variables import value_text
 from .results import atomic_write
-from .scenario import Experiment, Scenario, ScenarioError
-from .system import System, resolve, value_text
+from .run import prepare_system
 
 
 def export_fmu(scenario: Scenario, path: Path, run: str | None = None, fmu_dir: Path | None = None) -> Path:
@@ -51,13 +52,13 @@ def export_fmu(scenario: Scenario, path: Path, run: str | None = None, fmu_dir: 
     path = Path(path)
     if path.is_dir():
         raise ScenarioError(f"{path} is a folder; give the .fmu file to write")
-    system = resolve(scenario, scenario.one_run(run), fmu_dir)
-    e = system.scenario.experiment
-    order = list(e.order) if e.order else stepping_order(system.models, system.connections)
+    system = prepare_system(scenario, scenario.one_run(run), fmu_dir)
+    order = system.structure.order
     with tempfile.TemporaryDirectory(prefix="rijke_container_") as tmp:
         node = _assembly(system, order, Path(tmp), _model_identifier(path))
         with _quiet_toolbox():
             node.make_fmu(Path(tmp))
+        e = system.scenario.experiment
         atomic_write(path, lambda target: _with_default_experiment(Path(tmp) / node.name, target, e))
     return path
 

@@ -4,10 +4,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from .plots import plot_comparison
-from .results import atomic_write, summarize
+from .config.scenario import load_scenario
+from .results import atomic_write, write_results
+from .rijke.plots import plot_comparison
+from .rijke.summary import summarize
 from .run import run
-from .scenario import load_scenario
 
 PAPER_RUNS = (("open_loop", None), ("open_loop", "kings_law"), ("case1", None), ("case2", None),
               ("case3", None), ("case4", None))
@@ -24,8 +25,6 @@ def run_paper(out_dir: Path, fmu_dir: Path | None = None, progress: bool = False
         for result in run(scenario, None, fmu_dir=fmu_dir, progress=progress):
             if variant is not None:
                 result.name = f"{result.name}_{variant}"
-            from .results import write_results
-
             write_results(result, out_dir, fmt=figure_format, dpi=dpi)
             results.append(result)
     closed = [r for r in results if "controller" in r.roles]

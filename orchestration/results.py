@@ -1,7 +1,8 @@
-"""Results: a structured array (fmpy's result format, columns ``component.variable``),
-its CSV (``fmpy.util.write_csv``), a JSON summary, and PNG figures. Every file is
-written to a temporary name and renamed into place, so a reader never sees half a file;
-a run that stopped early is written all the same, marked incomplete.
+"""Result files: a run's rows as CSV (``fmpy.util.write_csv``), its JSON summary
+(rijke/summary.py) and its figures (rijke/plots.py). Every file is written to a
+temporary name and renamed into place, so a reader never sees half a file; a run that
+stopped early is written all the same, marked incomplete. Also the lock that keeps two
+runs out of one folder, and a reader of any FMI tool's result CSV.
 """
 from __future__ import annotations
 
@@ -11,95 +12,15 @@ import json
 import os
 import tempfile
 from contextlib import contextmanager
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Callable, Iterator
 
 import numpy as np
 from fmpy.util import write_csv
 
-from ..controller.performance import controller_figures, modal_figures
-from ..fmi_adapter.names import expand
-
-COMPLETE, FAILED, DIVERGED, INTERRUPTED = "complete", "failed", "diverged", "interrupted"
-
-
-@dataclass
-class RunResult:
-    """One run: its samples, its status, and what the summary needs to know.
-
-    Attributes:
-        name: the run's name (file stem)
-        scenario: the scenario's name
-        rows: structured array with a 'time' field and one field per recorded variable
-        status: "complete", "failed", "diverged" or "interrupted"
-        error: why it stopped early ("" when complete)
-        wall_time: seconds spent stepping
-        steps: communication steps taken
-        settings: step, algorithm, plant variant... (copied into the summary)
-        roles: role -> component name ("plant", "controller")
-    """
-
-    name: str
-    scenario: str
-    rows: np.ndarray
-    status: str = COMPLETE
-    error: str = ""
-    wall_time: float = 0.0
-    steps: int = 0
-    settings: dict[str, Any] = field(default_factory=dict)
-    roles: dict[str, str] = field(default_factory=dict)
-
-    @property
-    def complete(self) -> bool:
-        return self.status == COMPLETE
-
-    def columns(self, prefix: str) -> list[str]:
-        """The fields ``prefix[1]``, ``prefix[2]``, ... (an array), in index order."""
-        return [n for n in expand(prefix, self.rows.dtype.names) if n != prefix]
-
-    def matrix(self, prefix: str) -> np.ndarray:
-        """The array variable ``prefix`` as shape (rows, elements)."""
-        cols = self.columns(prefix)
-        return np.column_stack([self.rows[c] for c in cols]) if cols else np.empty((len(self.rows), 0))
-
-    def state_norm(self) -> np.ndarray | None:
-        """||eta|| of the plant role over time, if recorded."""
-        plant = self.roles.get("plant")
-        if plant is None or not self.columns(f"{plant}.eta"):
-            return None
-        return np.linalg.norm(self.matrix(f"{plant}.eta"), axis=1)
-
-
-def summarize(result: RunResult) -> dict[str, Any]:
-    """The JSON summary: status, timing, and the closed loop's figures of merit (the
-    plant role's ||eta|| settling, the controller role's peak |actuator|, final gains and
-    d_hat, the stability condition; controller/performance.py computes them)."""
-    rows = result.rows
-    summary: dict[str, Any] = {
-        "name": result.name,
-        "scenario": result.scenario,
-        "status": result.status,
-        "complete": result.complete,
-        "error": result.error or None,
-        **result.settings,
-        "time_reached": float(rows["time"][-1]) if len(rows) else None,
-        "steps": result.steps,
-        "wall_time_s": result.wall_time,
-        "steps_per_second": result.steps / result.wall_time if result.wall_time > 0 else None,
-    }
-    plant, controller = result.roles.get("plant"), result.roles.get("controller")
-    if plant is not None and len(rows) and result.columns(f"{plant}.eta"):
-        summary.update(modal_figures(rows["time"], result.matrix(f"{plant}.eta"), result.complete))
-    if controller is not None and len(rows):
-        final = {n: float(rows[f"{controller}.{n}"][-1]) for n in ("k1", "k2", "cost")
-                 if f"{controller}.{n}" in rows.dtype.names}
-        stability = f"{controller}.stability_condition_met"
-        summary.update(controller_figures(result.matrix(f"{controller}.actuator"), final,
-                                          result.matrix(f"{controller}.d_hat"),
-                                          bool(rows[stability][0]) if stability in rows.dtype.names else None))
-    return summary
-
+from .cosim.errors import CosimError
+from .cosim.result import RunResult
+from .rijke.summary import summarize
 
 def _umask() -> int:
     mask = os.umask(0o022)
@@ -125,7 +46,7 @@ def output_lock(out_dir: Path) -> Iterator[None]:
             fcntl.flock(handle, fcntl.LOCK_UN)
 
 
-class OutputBusy(RuntimeError):
+class OutputBusy(CosimError, RuntimeError):
     """Another run writes to the same output folder."""
 
 
@@ -182,7 +103,7 @@ def numeric(rows: np.ndarray) -> np.ndarray:
 def write_results(result: RunResult, out_dir: Path, plots: bool = True, fmt: str = "png", dpi: int = 120) -> list[Path]:
     """Write <name>.csv, <name>.json and (optionally) the figures (``fmt``: png, pdf,
     svg; ``dpi`` for png); return the paths."""
-    from .plots import plot_run
+    from .rijke.plots import plot_run  # matplotlib only when figures are drawn
 
     out_dir = Path(out_dir)
     if Path(result.name).name != result.name or result.name in ("", ".", ".."):

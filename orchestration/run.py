@@ -1,33 +1,46 @@
 """The one entry point: a scenario in, results out (CLI, Python API, studies, benchmarks).
 
     from rijke_cosim.orchestration.run import run
-    from rijke_cosim.orchestration.scenario import load_scenario
+    from rijke_cosim.orchestration.config.scenario import load_scenario
     results = run(load_scenario("case2").with_overrides(step=0.005), out_dir="results/case2")
 
-A co-simulation run is: the scenario resolved against its FMUs (system.py), the
-components instantiated and initialised by the master (master.py), and the loop
-(engine.py) with a recorder, a divergence guard and a progress bar as observers
-(observers.py) and the timed events as a manipulator (manipulators.py).
+A co-simulation run composes the layers: the FMUs built on demand (build.py), the
+scenario resolved against them (config/system.py), the components instantiated and
+initialised by the core's master (cosim/master.py), and the core's loop
+(cosim/execution.py) with a recorder, a divergence guard on the plant role's state
+(rijke/roles.py) and a progress bar as observers and the timed events as a manipulator.
 """
 from __future__ import annotations
 
 from pathlib import Path
 
-from ..fmi_adapter.names import is_element_of
-from .components import ComponentError, FMUComponent
-from .engine import Execution, run_to_end
-from .interrupts import deferred_interrupt
-from .manipulators import EventSchedule
-from .master import Master, MasterError
-from .observers import DivergenceGuard, Progress, Recorder
-from .results import INTERRUPTED, OutputBusy, RunResult, output_lock, write_results
-from .scenario import RunSpec, Scenario
-from .system import RunError, System, resolve
+from .build import fmu_paths
+from .config.scenario import RunSpec, Scenario
+from .config.system import System, resolve
+from .cosim.component import FMUComponent
+from .cosim.errors import ComponentError, RunError, StructureError
+from .cosim.execution import INTERRUPTED, Execution, run_to_end
+from .cosim.interrupts import deferred_interrupt
+from .cosim.manipulators import EventSchedule
+from .cosim.master import Master
+from .cosim.observers import DivergenceGuard, Progress, Recorder
+from .cosim.result import RunResult
+from .results import OutputBusy, output_lock, write_results
+from .rijke.roles import plant_variant, state_columns
 
-__all__ = ["RunError", "run", "run_cosimulation"]
+__all__ = ["RunError", "prepare_system", "run", "run_cosimulation"]
+
+MODES = ("cosimulation", "monolithic")
 
 
-def _start(system: System) -> tuple[dict[str, FMUComponent], Master]:
+def prepare_system(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: Path | None = None) -> System:
+    """The System of one run of ``scenario`` (default: its first), with the built-in
+    models' FMUs built in ``fmu_dir`` (default fmus/) where missing or stale."""
+    spec = spec or scenario.run_specs()[0]
+    return resolve(scenario, fmu_paths(scenario.with_values(spec.sets), fmu_dir), spec)
+
+
+def _start(system: System) -> Master:
     """Instantiate the components and initialise them through the master (freed again
     if anything fails)."""
     e = system.scenario.experiment
@@ -36,28 +49,25 @@ def _start(system: System) -> tuple[dict[str, FMUComponent], Master]:
         with deferred_interrupt() as interrupt:  # Ctrl-C must not land in the FMUs' Python code
             for name, path in system.fmus.items():
                 components[name] = FMUComponent(name, path, system.models[name])
-            master = Master(components, system.connections, e.algorithm, list(e.order) if e.order else None,
-                            e.initial_exchange)
+            master = Master(components, system.structure, e.algorithm, e.initial_exchange)
             master.initialize(e.start_time, e.stop_time, system.values)
         if interrupt.requested:
             raise KeyboardInterrupt
-        return components, master
+        return master
     except BaseException as exc:
         for comp in components.values():
             comp.free()
-        if isinstance(exc, (ComponentError, MasterError)):
+        if isinstance(exc, (ComponentError, StructureError)):
             raise RunError(str(exc)) from exc
         raise
 
 
-def _settings(system: System, components: dict[str, FMUComponent], master: Master) -> dict:
+def _settings(system: System, master: Master) -> dict:
     scenario, e = system.scenario, system.scenario.experiment
-    plant = scenario.roles.get("plant")
     return {
         "step": e.step, "stop_time": e.stop_time, "algorithm": e.algorithm, "order": master.order,
         "mode": "cosimulation",
-        "plant_variant": (components[plant].get_value("heat_release")
-                          if plant and "heat_release" in components[plant].variables else None),
+        "plant_variant": plant_variant(scenario.roles, master.components),
         "parameters": {n: dict(s.parameters) for n, s in scenario.components.items()},
         "shared": scenario.shared,
         "events": system.event_timing,
@@ -70,20 +80,20 @@ def run_cosimulation(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: P
     happens after the start: the result says ``failed``, ``diverged`` or
     ``interrupted`` and keeps every row up to the last completed communication point."""
     spec = spec or scenario.run_specs()[0]
-    system = resolve(scenario, spec, fmu_dir)
+    system = prepare_system(scenario, spec, fmu_dir)
     scenario, e = system.scenario, system.scenario.experiment
-    components, master = _start(system)
-    settings = _settings(system, components, master)
+    master = _start(system)
+    settings = _settings(system, master)
 
-    recorder = Recorder.of_components(components, system.recorded, e.n_steps // e.output_every + 1, e.output_every)
+    recorder = Recorder.of_components(master.components, system.recorded, e.n_steps // e.output_every + 1,
+                                      e.output_every)
     observers: list = [recorder]
-    plant = scenario.roles.get("plant")
-    eta = [q for q, _, _ in system.recorded if plant and is_element_of(q, f"{plant}.eta")]
-    if eta:
-        observers.append(DivergenceGuard(recorder, eta, e.max_state_norm, f"{plant}.eta"))
+    state, label = state_columns(scenario.roles, [q for q, _, _ in system.recorded])
+    if state:
+        observers.append(DivergenceGuard(recorder, state, e.max_state_norm, label))
     bar = Progress(e.n_steps, spec.name, progress)
     execution = Execution(master, e.start_time, e.step, e.n_steps, observers + [bar],
-                          [EventSchedule(system.actions, components)])
+                          [EventSchedule(system.actions, master.components)])
     try:
         status, error, wall = run_to_end(execution, lambda: recorder.last_time, (ComponentError,))
     finally:
@@ -98,7 +108,7 @@ def run(scenario: Scenario, out_dir: Path | None = None, mode: str = "cosimulati
     """Every run of ``scenario`` (one, or the scenario's [[runs]]); with ``out_dir``, write
     each run's CSV, JSON and PNGs there. ``mode`` is "cosimulation" (FMI) or
     "monolithic" (the same library code in one loop, no FMI)."""
-    if mode not in ("cosimulation", "monolithic"):
+    if mode not in MODES:
         raise ValueError(f"mode must be cosimulation or monolithic, got {mode!r}")
     figures = {"plots": plots, "fmt": figure_format, "dpi": dpi}  # how write_results draws them
     if out_dir is None:
@@ -115,7 +125,7 @@ def _runs(scenario: Scenario, out_dir: Path | None, mode: str, fmu_dir: Path | N
     results = []
     for spec in scenario.run_specs():
         if mode == "monolithic":
-            from .monolithic import run_monolithic
+            from .rijke.monolithic import run_monolithic
 
             result = run_monolithic(scenario, spec, progress)
         else:

@@ -21,9 +21,11 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from .build import BuildOptions, build_fmu
+from .config.scenario import Scenario, ScenarioError
+from .config.system import System
+from .cosim.variables import value_text
 from .results import atomic_write
-from .scenario import Scenario, ScenarioError
-from .system import System, resolve, value_text
+from .run import prepare_system
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -53,7 +55,7 @@ def export_ssp(scenario: Scenario, path: Path, run: str | None = None) -> Path:
         raise ScenarioError(f"{path} is a folder; give the .ssp file to write")
     with tempfile.TemporaryDirectory(prefix="rijke_ssp_") as tmp:
         # FMUs built plain, to learn their variables
-        system = resolve(scenario, spec, fmu_dir=Path(tmp))
+        system = prepare_system(scenario, spec, fmu_dir=Path(tmp))
         fmus = dict(system.fmus)
         for name, comp in system.scenario.components.items():
             if comp.model is not None:  # built again with the values baked in

@@ -4,13 +4,14 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from .config.scenario import Scenario
+from .rijke.roles import state_norm
 from .run import run
-from .scenario import Scenario
 
 
 def converged(result, fraction: float = 1e-3) -> bool:
     """A complete run whose ||eta|| ends below ``fraction`` of its initial value."""
-    norm = result.state_norm()
+    norm = state_norm(result)
     return bool(result.complete and norm is not None and norm[-1] < fraction * norm[0])
 
 

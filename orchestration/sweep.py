@@ -1,12 +1,6 @@
 """Parameter sweeps and Monte Carlo studies on Dask (``dask.distributed``).
 
-A study (TOML, see ``orchestration/sweeps/``) names a base scenario and either a grid
-or a seeded Monte Carlo sample over any of:
-
-- ``step``, ``stop_time``, ``algorithm``, ``plant_variant``: the run overrides;
-- ``disturbance``: the value of every timed event of the scenario (Case 2's pulse);
-- ``component.variable`` and ``shared.name``: any parameter or start value.
-
+A study (config/study.py reads it) names a base scenario and the runs to make of it.
 Each run is one task; a process-based local cluster is the default (pythonfmu holds the
 GIL, so threads would not run in parallel), an existing cluster is used with
 ``scheduler``. Every finished run is appended to ``<out>/<study>.csv`` at once, so an
@@ -16,156 +10,28 @@ fails or diverges is a row with its status and error, never the end of the sweep
 from __future__ import annotations
 
 import csv
-import itertools
 import logging
 import math
 import os
 import signal
-import tomllib
-from dataclasses import dataclass, field, replace
-from importlib import resources
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, Iterable
 
-import numpy as np
+from .config.scenario import Scenario, ScenarioError, load_scenario
+from .config.study import Study, StudyError, apply
+from .cosim.errors import RunError
+from .rijke.summary import STUDY_METRICS as METRICS
 
-from .scenario import Scenario, ScenarioError, load_scenario
-from .schema import SchemaError, StudyFile, check
-
-RUN_KEYS = ("step", "stop_time", "algorithm", "plant_variant")
 RETRIES = 2
 """How often a run is started again when its worker dies before it finishes."""
 
 log = logging.getLogger("rijke_cosim.sweep")
-METRICS = (
-    "status", "error", "time_reached", "converged_0.1pct", "settling_time_1pct", "settling_time_0.1pct",
-    "peak_abs_actuator", "final_k1", "final_k2", "eta_norm_final", "stability_condition_met", "wall_time_s",
-)
-
-
-class StudyError(ValueError):
-    """A study that cannot run; the message names the entry."""
-
-
-@dataclass(frozen=True)
-class Study:
-    """A base scenario and the runs to make of it: (run id, {key: value}) pairs."""
-
-    name: str
-    description: str
-    scenario: str
-    runs: tuple[tuple[str, dict[str, Any]], ...]
-    keys: tuple[str, ...]
-    overrides: dict[str, Any] = field(default_factory=dict)  # applied to every run
-    plots: tuple[dict[str, Any], ...] = ()
-    source: Path | None = None
-
-
-def _check_key(key: str, where: str) -> None:
-    if key in RUN_KEYS or key == "disturbance":
-        return
-    component, _, variable = key.partition(".")
-    if not component or not variable:
-        raise StudyError(f"{where}: {key!r} is not {', '.join(RUN_KEYS)}, disturbance, component.variable "
-                         "or shared.name")
-
-
-def _grid(spec: dict[str, list]) -> list[dict[str, Any]]:
-    keys = list(spec)
-    for key in keys:
-        _check_key(key, "grid")
-        if not isinstance(spec[key], list) or not spec[key]:
-            raise StudyError(f"grid: {key} needs a non-empty list of values")
-    return [dict(zip(keys, values)) for values in itertools.product(*(spec[k] for k in keys))]
-
-
-def _draw(key: str, law: dict[str, Any], rng: np.random.Generator) -> Any:
-    if not isinstance(law, dict) or len(law) != 1:
-        raise StudyError(f"monte_carlo: {key} needs one of uniform = [lo, hi], normal = [mean, std], choice = [...]")
-    kind, args = next(iter(law.items()))
-    if kind == "uniform":
-        lo, hi = args
-        return float(rng.uniform(lo, hi))
-    if kind == "normal":
-        mean, std = args
-        return float(rng.normal(mean, std))
-    if kind == "choice":
-        return args[int(rng.integers(len(args)))]
-    raise StudyError(f"monte_carlo: {key}: unknown distribution {kind!r} (uniform, normal, choice)")
-
-
-def _monte_carlo(spec: dict[str, Any]) -> list[dict[str, Any]]:
-    try:
-        samples, seed, laws = int(spec["samples"]), int(spec["seed"]), dict(spec["parameters"])
-    except KeyError as exc:
-        raise StudyError(f"monte_carlo needs samples, seed and [monte_carlo.parameters]; missing {exc}") from None
-    if samples < 1:
-        raise StudyError(f"monte_carlo: samples must be >= 1, got {samples}")
-    for key in laws:
-        _check_key(key, "monte_carlo")
-    rng = np.random.default_rng(seed)  # one stream, drawn in file order: reproducible
-    return [{key: _draw(key, law, rng) for key, law in laws.items()} for _ in range(samples)]
-
-
-def parse_study(data: dict[str, Any], source: Path | None = None) -> Study:
-    """A Study from TOML-like data, checked against the schema (orchestration/schema.py)."""
-    try:
-        f = check(data, source, StudyFile)
-    except SchemaError as exc:
-        raise StudyError(str(exc)) from None
-    if f.grid is not None:
-        points, prefix = _grid(f.grid), "grid"
-    else:
-        mc = f.monte_carlo
-        points, prefix = _monte_carlo({"samples": mc.samples, "seed": mc.seed, "parameters": {
-            key: {law: getattr(dist, law) for law in ("uniform", "normal", "choice") if getattr(dist, law) is not None}
-            for key, dist in mc.parameters.items()}}), "mc"
-    for key in f.set:
-        _check_key(key, "set")
-    return Study(
-        name=f.name, description=f.description, scenario=f.scenario,
-        runs=tuple((f"{prefix}-{i:05d}", p) for i, p in enumerate(points)),
-        keys=tuple(points[0]) if points else (), overrides=dict(f.set),
-        plots=tuple(plot.model_dump(exclude_none=True) for plot in f.plots), source=source,
-    )
-
-
-def study_dir() -> Path:
-    return Path(str(resources.files(__package__) / "sweeps"))
-
-
-def available_studies() -> dict[str, Path]:
-    return {p.stem: p for p in sorted(study_dir().glob("*.toml"))}
-
-
-def load_study(name_or_path: str | Path) -> Study:
-    """A shipped study by name, or a TOML file by path."""
-    path = Path(name_or_path)
-    if not (path.suffix == ".toml" and path.exists()):
-        shipped = available_studies()
-        if str(name_or_path) not in shipped:
-            raise StudyError(f"unknown study {str(name_or_path)!r}; shipped: {', '.join(shipped)} (or a .toml path)")
-        path = shipped[str(name_or_path)]
-    try:
-        return parse_study(tomllib.loads(path.read_text()), path)
-    except tomllib.TOMLDecodeError as exc:
-        raise StudyError(f"{path}: {exc}") from None
-
-
-def apply(scenario: Scenario, values: dict[str, Any]) -> Scenario:
-    """The scenario with one run's values (see the module docstring for the keys)."""
-    run_args = {k: values[k] for k in RUN_KEYS if k in values}
-    sets = {k: v for k, v in values.items() if k not in RUN_KEYS and k != "disturbance"}
-    if "disturbance" in values:
-        if not scenario.events:
-            raise ScenarioError(f"scenario {scenario.name} has no events for 'disturbance' to scale")
-        scenario = replace(scenario, events=tuple(replace(ev, value=values["disturbance"]) for ev in scenario.events))
-    return scenario.with_overrides(sets=sets, **run_args)
 
 
 def run_one(scenario: Scenario, run_id: str, values: dict[str, Any], fmu_dir: str | None) -> dict[str, Any]:
     """One run of a study (a Dask task): its row, whatever happens."""
-    from .results import summarize
+    from .rijke.summary import summarize
     from .run import run
 
     row: dict[str, Any] = {"run_id": run_id, **values}
@@ -207,7 +73,7 @@ def _prepare(study: Study, fmu_dir: Path) -> Scenario:
     """The base scenario with the study's fixed values; FMUs built for every size used.
     Every run's values are checked first (a value the scenario refuses, a variable no
     component has): a study that cannot run a row does not start."""
-    from .system import RunError, resolve
+    from .run import prepare_system
 
     base = load_scenario(study.scenario)
     if len(base.run_specs()) > 1:
@@ -222,7 +88,7 @@ def _prepare(study: Study, fmu_dir: Path) -> Scenario:
         size = tuple(scenario.build_options.values())
         if size not in checked:  # FMUs built once per size, here, not in every worker at once
             try:
-                resolve(scenario, fmu_dir=fmu_dir)
+                prepare_system(scenario, fmu_dir=fmu_dir)
             except RunError as exc:
                 raise StudyError(f"{study.source or study.name}: run {run_id} ({_describe(values)}): {exc}") from None
             checked[size] = scenario
@@ -243,7 +109,7 @@ def run_study(
     progress: bool = False,
 ) -> Path:
     """Run every run of ``study`` on Dask; return the table's path (``<out>/<name>.csv``)."""
-    from dask.distributed import Client, LocalCluster, as_completed
+    from dask.distributed import as_completed
     from tqdm import tqdm
 
     from .build import default_fmu_dir
@@ -265,18 +131,7 @@ def run_study(
         log.warning("resume: %d of %d runs are in %s, %d to run%s", len(study.runs) - len(todo), len(study.runs),
                     table, len(todo), torn)
 
-    if scheduler:
-        client = Client(scheduler)
-        cluster = None
-    else:
-        # the workers ignore Ctrl-C (it is inherited): the sweep ends in this process, once
-        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-        try:
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=40)
-        finally:
-            signal.signal(signal.SIGINT, previous)
-        client = Client(cluster)
+    client, cluster = _client(scheduler, workers)
     try:
         with open(table, "a", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
@@ -297,6 +152,23 @@ def run_study(
         if cluster is not None:
             cluster.close()
     return table
+
+
+def _client(scheduler: str | None, workers: int):
+    """(client, cluster): a client of the scheduler at ``scheduler``, or of a new local
+    cluster of ``workers`` processes (then also returned, to be closed)."""
+    from dask.distributed import Client, LocalCluster
+
+    if scheduler:
+        return Client(scheduler), None
+    # the workers ignore Ctrl-C (it is inherited): the sweep ends in this process, once
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=40)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    return Client(cluster), cluster
 
 
 def _tidy(value: Any) -> Any:
@@ -336,7 +208,7 @@ def iter_numbers(rows: Iterable[dict[str, Any]], key: str) -> list[float]:
 
 def plot_study(study: Study, table: Path) -> list[Path]:
     """The figures the study asks for ([[plots]]), next to its table."""
-    from .plots import plot_study_histogram, plot_study_map
+    from .rijke.plots import plot_study_histogram, plot_study_map
     from .results import atomic_write
 
     rows = read_table(table)

@@ -157,6 +157,43 @@ def modal_acceleration(
     return -model.zeta * eta_dot - model.omega_sq * eta + model.heat_forcing * q + actuation
 
 
+def initial_values(name: str, value, n: int) -> np.ndarray:
+    """An initial modal vector ``name`` of shape (N,): zeros if None, else checked."""
+    arr = np.zeros(n) if value is None else np.array(value, dtype=float).reshape(-1)
+    if arr.shape != (n,):
+        raise ValueError(f"{name} must have N = {n} entries, got {arr.size}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+    return arr
+
+
+def augmented_matrix(model: PlantModel, n: int) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """The matrix whose exponential is the exact discretisation of a step (state z, the
+    held input c = g u + d, and Q as a cubic in x = s/dt), shape (3N + 4, 3N + 4), and
+    the index chain of the cubic's coefficients (see DuctSimulation._discretisation)."""
+    z_dim = 2 * n
+    m = np.zeros((z_dim + n + 4, z_dim + n + 4))
+    m[:z_dim, :z_dim] = model.linear_matrix
+    m[n:z_dim, z_dim:z_dim + n] = np.eye(n)  # the held input c = g u + d
+    m[n:z_dim, z_dim + n] = model.heat_forcing  # Q as a cubic in x = s/dt
+    return m, (np.arange(z_dim + n, z_dim + n + 3), np.arange(z_dim + n + 1, z_dim + n + 4))
+
+
+def rk4_step(model: PlantModel, z: np.ndarray, dt: float, held: np.ndarray) -> np.ndarray:
+    """One classical RK4 step of the full right-hand side without delay (King's law at
+    tau = 0): z (shape (2N,)) after dt with the input ``held`` (shape (N,))."""
+    n = model.params.n_modes
+
+    def f(z):
+        return np.concatenate([z[n:], modal_acceleration(model, z[:n], z[n:], float(model.psi_f.dot(z[:n])), held)])
+
+    k1 = f(z)
+    k2 = f(z + 0.5 * dt * k1)
+    k3 = f(z + 0.5 * dt * k2)
+    k4 = f(z + dt * k3)
+    return z + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
 class DuctSimulation:
     """The duct's state and its integration in time.
 
@@ -199,7 +236,7 @@ class DuctSimulation:
             self.max_step = min(self.max_step, params.tau)
         self.time = float(start_time)
         self.start_time = self.time
-        self.z = np.concatenate([self._initial("eta_start", eta_start, n), self._initial("eta_dot_start", eta_dot_start, n)])
+        self.z = np.concatenate([initial_values("eta_start", eta_start, n), initial_values("eta_dot_start", eta_dot_start, n)])
         # the delayed heat release, when it is a forcing over the step (not in the matrix)
         self._forcing = delayed and params.tau > 0
         self._rk4_only = params.heat_release == "kings_law" and params.tau == 0.0
@@ -214,22 +251,7 @@ class DuctSimulation:
         self._linear_steps: dict[float, np.ndarray] = {}
         self._delayed_steps: dict[float, np.ndarray] = {}
         # the augmented matrix of the exact discretisation (see _discretisation)
-        z_dim = 2 * n
-        m = np.zeros((z_dim + n + 4, z_dim + n + 4))
-        m[:z_dim, :z_dim] = self.model.linear_matrix
-        m[n:z_dim, z_dim:z_dim + n] = np.eye(n)  # the held input c = g u + d
-        m[n:z_dim, z_dim + n] = self.model.heat_forcing  # Q as a cubic in x = s/dt
-        self._augmented = m
-        self._chain = (np.arange(z_dim + n, z_dim + n + 3), np.arange(z_dim + n + 1, z_dim + n + 4))
-
-    @staticmethod
-    def _initial(name: str, value, n: int) -> np.ndarray:
-        arr = np.zeros(n) if value is None else np.array(value, dtype=float).reshape(-1)
-        if arr.shape != (n,):
-            raise ValueError(f"{name} must have N = {n} entries, got {arr.size}")
-        if not np.all(np.isfinite(arr)):
-            raise ValueError(f"{name} must be finite, got {arr.tolist()}")
-        return arr
+        self._augmented, self._chain = augmented_matrix(self.model, n)
 
     @property
     def params(self) -> DuctParameters:
@@ -357,17 +379,7 @@ class DuctSimulation:
 
     def _rk4(self, dt: float, held: np.ndarray) -> None:
         """Classical RK4 on the full right-hand side (King's law without delay)."""
-        m, n = self.model, self.params.n_modes
-
-        def f(z):
-            return np.concatenate([z[n:], modal_acceleration(m, z[:n], z[n:], float(m.psi_f.dot(z[:n])), held)])
-
-        z = self.z
-        k1 = f(z)
-        k2 = f(z + 0.5 * dt * k1)
-        k3 = f(z + 0.5 * dt * k2)
-        k4 = f(z + dt * k3)
-        self.z = z + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        self.z = rk4_step(self.model, self.z, dt, held)
 
     # --- outputs -----------------------------------------------------------------------
 

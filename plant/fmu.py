@@ -11,7 +11,8 @@ unique to their source, so FMUs built from different sources never collide.
 import numpy as np
 from pythonfmu.default_experiment import DefaultExperiment
 
-from ..fmi_adapter.slave import GuardedSlave, build_sizes
+from ..fmi_adapter.build_config import build_sizes
+from ..fmi_adapter.slave import GuardedSlave
 from .dynamics import DEFAULT_MAX_STEP, SIMULATION_VALUE_NAMES, DuctSimulation, duct_simulation_from_values
 from .parameters import CONSTANT_DESCRIPTIONS, CONSTANT_UNITS, DuctParameters, default_initial_eta, duct_parameters
 

@@ -1,6 +1,6 @@
 """A minimal fmpy driver for tests: one FMU, logging on, messages kept.
 
-Deliberately independent of orchestration/master.py, so the FMU tests do not trust the
+Deliberately independent of orchestration/cosim/, so the FMU tests do not trust the
 code they are meant to check the FMUs against.
 """
 from __future__ import annotations

@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from rijke_cosim.orchestration.results import write_results
+from rijke_cosim.orchestration.rijke.roles import state_norm
 from rijke_cosim.orchestration.run import run
-from rijke_cosim.orchestration.scenario import Event, load_scenario
+from rijke_cosim.orchestration.config.scenario import Event, load_scenario
 
 
 @pytest.fixture(scope="module")
@@ -19,7 +20,7 @@ def fmus(fmu_dir):
 @pytest.mark.parametrize("case", ["case1", "case2", "case3", "case4"])
 def test_paper_cases_converge_on_the_expanded_plant(case, fmus):
     for result in run(load_scenario(case), fmu_dir=fmus):
-        norm = result.state_norm()
+        norm = state_norm(result)
         assert result.complete and result.rows["time"][-1] == 50.0
         assert norm[-1] < 1e-3 * norm[0], f"{result.name}: ||eta(50)|| / ||eta(0)|| = {norm[-1] / norm[0]:.3g}"
         assert bool(result.rows["controller.stability_condition_met"][0])

@@ -11,10 +11,11 @@ from fmpy.ssp.simulation import simulate_ssp
 from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssd
 from lxml import etree
 
-from rijke_cosim.orchestration.components import FMUComponent
-from rijke_cosim.orchestration.master import Master, connect_by_name
+from rijke_cosim.orchestration.cosim.component import FMUComponent
+from rijke_cosim.orchestration.cosim.master import Master
+from rijke_cosim.orchestration.cosim.structure import SystemStructure, connect_by_name
 from rijke_cosim.orchestration.run import run
-from rijke_cosim.orchestration.scenario import load_scenario
+from rijke_cosim.orchestration.config.scenario import load_scenario
 from rijke_cosim.orchestration.ssp import export_ssp
 
 libcosim = pytest.importorskip("libcosimpy.CosimExecution")
@@ -143,7 +144,7 @@ def test_export_refuses_what_ssp_cannot_say(tmp_path):
 def test_master_rollback_is_bit_identical_for_both_fmus(plant_fmu, build, serialize):
     comps = {"plant": FMUComponent("plant", plant_fmu),
              "controller": FMUComponent("controller", build("LearningController"))}
-    master = Master(comps, connect_by_name("plant", "controller", comps))
+    master = Master(comps, SystemStructure(comps, connect_by_name("plant", "controller", comps)))
     master.initialize(0.0, 10.0, {"plant": {"heat_release": "kings_law"}})
     for n in range(300):
         master.step(n * H, H)

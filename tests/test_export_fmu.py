@@ -12,7 +12,7 @@ from fmpy.validation import validate_fmu
 from fmu_helpers import read_fmpy_csv
 from rijke_cosim.orchestration.container import export_fmu
 from rijke_cosim.orchestration.run import run
-from rijke_cosim.orchestration.scenario import ScenarioError, load_scenario
+from rijke_cosim.orchestration.config.scenario import ScenarioError, load_scenario
 
 libcosim = pytest.importorskip("libcosimpy.CosimExecution")
 from libcosimpy.CosimLogging import CosimLogLevel, log_output_level  # noqa: E402

@@ -5,9 +5,11 @@ import numpy as np
 import pytest
 from pythonfmu.builder import FmuBuilder
 
-from rijke_cosim.orchestration.components import ComponentError, FMUComponent
-from rijke_cosim.orchestration.master import Master, MasterError, connect, connect_by_name
-from rijke_cosim.orchestration.observers import Recorder
+from rijke_cosim.orchestration.cosim.component import ComponentError, FMUComponent
+from rijke_cosim.orchestration.cosim.errors import StructureError
+from rijke_cosim.orchestration.cosim.master import Master
+from rijke_cosim.orchestration.cosim.structure import SystemStructure, connect, connect_by_name
+from rijke_cosim.orchestration.cosim.observers import Recorder
 
 HERE = Path(__file__).parent / "third_party"
 
@@ -20,6 +22,10 @@ def third_party(tmp_path_factory):
 
 def make(third_party, **names):
     return {instance: FMUComponent(instance, third_party[model]) for instance, model in names.items()}
+
+
+def master_of(comps, connections, algorithm="gauss-seidel", order=None):
+    return Master(comps, SystemStructure(comps, connections, order), algorithm)
 
 
 def run_master(master, h, n_steps, watch):
@@ -35,7 +41,7 @@ def run_master(master, h, n_steps, watch):
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 def test_source_into_integrator_matches_the_sampled_solution(third_party, algorithm):
     comps = make(third_party, src="Sine", integ="Integrator")
-    master = Master(comps, connect("src.y", "integ.u", comps), algorithm)
+    master = master_of(comps, connect("src.y", "integ.u", comps), algorithm)
     assert master.order == ["src", "integ"]  # the source's output has (undeclared) feedthrough
     h, n = 0.1, 50
     x = run_master(master, h, n, ("integ", "x"))
@@ -65,7 +71,7 @@ def test_output_values_are_read_again_after_every_change(third_party):
 def test_integer_and_boolean_outputs_are_recorded_in_their_own_columns(third_party):
     # read together into one buffer, Integers first: the columns keep the order asked for
     comps = make(third_party, counter="Counter")
-    master = Master(comps, [])
+    master = master_of(comps, [])
     recorded = [("odd", "counter", "odd"), ("count", "counter", "count"), ("count again", "counter", "count")]
     recorder = Recorder.of_components(comps, recorded, capacity=6)
     master.initialize(0.0, 0.5, {})
@@ -84,7 +90,7 @@ def test_integer_and_boolean_outputs_are_recorded_in_their_own_columns(third_par
 def test_outputs_after_a_step_follow_the_inputs_just_set(third_party, algorithm):
     # Jacobi reads gain.y for the integrator, then sets gain.u: y must be read again
     comps = make(third_party, src="Sine", gain="LiveGain", integ="Integrator")
-    master = Master(comps, connect("src.y", "gain.u", comps) + connect("gain.y", "integ.u", comps), algorithm)
+    master = master_of(comps, connect("src.y", "gain.u", comps) + connect("gain.y", "integ.u", comps), algorithm)
     h = 0.1
     master.initialize(0.0, 1.0, {})
     for n in range(5):
@@ -97,10 +103,10 @@ def test_outputs_after_a_step_follow_the_inputs_just_set(third_party, algorithm)
 def test_explicit_order_and_by_name_connections(third_party):
     comps = make(third_party, gain="Gain", integ="Integrator")
     # by name: Integrator.x has no Gain input of that name; Gain.y neither -> nothing shared
-    with pytest.raises(MasterError, match="share no variable name"):
+    with pytest.raises(StructureError, match="share no variable name"):
         connect_by_name("gain", "integ", comps)
     conns = connect("integ.x", "gain.u", comps) + connect("gain.y", "integ.u", comps)
-    master = Master(comps, conns, order=["integ", "gain"])
+    master = master_of(comps, conns, order=["integ", "gain"])
     assert master.order == ["integ", "gain"]
     master.free()
 
@@ -108,24 +114,24 @@ def test_explicit_order_and_by_name_connections(third_party):
 def test_algebraic_loop_is_refused(third_party):
     comps = make(third_party, a="Gain", b="Gain")
     conns = connect("a.y", "b.u", comps) + connect("b.y", "a.u", comps)
-    with pytest.raises(MasterError, match="algebraic loop"):
-        Master(comps, conns)
+    with pytest.raises(StructureError, match="algebraic loop"):
+        master_of(comps, conns)
     for c in comps.values():
         c.free()
 
 
 def test_bad_connections_are_refused_with_names(third_party):
     comps = make(third_party, src="Sine", integ="Integrator")
-    with pytest.raises(MasterError, match="no variable 'z'"):
+    with pytest.raises(StructureError, match="no variable 'z'"):
         connect("src.z", "integ.u", comps)
-    with pytest.raises(MasterError, match="unknown component"):
+    with pytest.raises(StructureError, match="unknown component"):
         connect("nowhere.y", "integ.u", comps)
-    with pytest.raises(MasterError, match="not an input"):
-        Master(comps, connect("src.y", "integ.x", comps))
-    with pytest.raises(MasterError, match="driven twice"):
-        Master(comps, connect("src.y", "integ.u", comps) * 2)
-    with pytest.raises(MasterError, match="algorithm"):
-        Master(comps, [], algorithm="newton")
+    with pytest.raises(StructureError, match="not an input"):
+        master_of(comps, connect("src.y", "integ.x", comps))
+    with pytest.raises(StructureError, match="driven twice"):
+        master_of(comps, connect("src.y", "integ.u", comps) * 2)
+    with pytest.raises(StructureError, match="algorithm"):
+        master_of(comps, [], algorithm="newton")
     for c in comps.values():
         c.free()
 
@@ -159,7 +165,7 @@ def test_connections_in_any_order_carry_the_right_values(build, algorithm):
              + [c for i in range(4) for c in connect(f"plant.velocity[{4 - i}]", f"controller.velocity[{i + 1}]", comps)]
              + connect("plant.eta[2]", "controller.eta[1]", comps) + connect("plant.velocity[1]", "controller.eta[2]", comps)
              + connect("controller.actuator", "plant.actuator", comps))
-    master = Master(comps, conns, algorithm)
+    master = master_of(comps, conns, algorithm)
     master.initialize(0.0, 1.0, {"plant": {"heat_release": "expanded", "eta_dot_start[1]": 0.3, "eta_dot_start[2]": -0.2}})
     into_controller = [c for c in conns if c.target == "controller"]
     for n in range(3):

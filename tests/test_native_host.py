@@ -15,10 +15,9 @@ import pytest
 from fmpy import extract
 
 from rijke_cosim.plant import DuctSimulation, default_initial_eta, duct_parameters
-from rijke_cosim.orchestration.master import initialization_order, stepping_order
 from rijke_cosim.orchestration.run import run
-from rijke_cosim.orchestration.system import resolve
-from rijke_cosim.orchestration.scenario import load_scenario
+from rijke_cosim.orchestration.run import prepare_system
+from rijke_cosim.orchestration.config.scenario import load_scenario
 
 HERE = Path(__file__).parent / "native_host"
 EMPTY_ENVIRONMENT = {"PATH": "/usr/bin:/bin"}
@@ -41,11 +40,11 @@ def host_script(scenario, fmu_dir: Path, unzip_root: Path, steps: int) -> tuple[
     """The C host's script for one run of ``scenario``: the values, connections and
     stepping order the project's master uses, by value reference. Returns the script and
     the recorded columns."""
-    system = resolve(scenario, fmu_dir=fmu_dir)
+    system = prepare_system(scenario, fmu_dir=fmu_dir)
     models = system.models
-    step_order = stepping_order(models, system.connections)
+    step_order = system.structure.order
     lines, columns = [], []
-    for name in initialization_order(models, step_order):
+    for name in system.structure.initialization_order:
         md = models[name].model_description
         folder = extract(str(system.fmus[name]), str(unzip_root / name))
         lines.append(f"fmu {name} {folder} {md.coSimulation.modelIdentifier} {md.guid}")

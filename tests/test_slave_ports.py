@@ -1,5 +1,5 @@
 """Output arrays a slave writes in place, in the block its FMU binary serves ports from
-(fmi_adapter/slave.py: ``add_array(..., in_place=True)``, ``port_view``), checked against
+(fmi_adapter/variables.py: ``add_array(..., in_place=True)``, ``port_view``), checked against
 the plant library stepped on its own."""
 import json
 import signal
@@ -7,6 +7,7 @@ import signal
 import numpy as np
 import pytest
 
+from rijke_cosim.fmi_adapter.port_block import port_positions
 from rijke_cosim.plant import DuctSimulation, default_initial_eta, duct_parameters
 from rijke_cosim.plant.fmu import RijkePlant
 
@@ -42,14 +43,16 @@ def test_outputs_written_in_place_follow_the_library_and_are_served_from_the_blo
         p, v = library.measure()
         expected = [p[0], p[3], v[0], v[3], library.eta[0], library.eta_dot[1]]
         assert outputs(plant, *SENSED) == expected
-        slots = [1 + plant._slots[plant._by_name[name].value_reference] for name in SENSED]
-        assert plant._block[slots].tolist() == expected  # what the binary answers getReal with
+        # where the binary looks (its table comes from the same layout function)
+        layout = port_positions((vr, type(v).__name__, v.causality.name) for vr, v in plant.vars.items())
+        positions = [layout[plant._by_name[name].value_reference] for name in SENSED]
+        assert plant._block[positions].tolist() == expected  # what the binary answers getReal with
         assert plant.do_step(n * 0.01, 0.01)
         library.step(0.01, np.zeros(2))
     assert np.shares_memory(plant.pressure, plant._block) and np.shares_memory(plant.eta_dot, plant._block)
 
 
-@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # the overflow; a host never sees it (see slave.py)
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # the overflow; a host never sees it (see guard.py)
 def test_a_refused_step_puts_the_outputs_written_in_place_back(plant):
     plant.exit_initialization_mode()
     plant.do_step(0.0, 0.01)

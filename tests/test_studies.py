@@ -1,5 +1,5 @@
 """The largest-converging-step study."""
-from rijke_cosim.orchestration.scenario import load_scenario
+from rijke_cosim.orchestration.config.scenario import load_scenario
 from rijke_cosim.orchestration.studies import largest_converging_step
 
 

@@ -9,10 +9,11 @@ from pathlib import Path
 
 import pytest
 
-from rijke_cosim.orchestration.results import summarize
+from rijke_cosim.orchestration.rijke.summary import summarize
 from rijke_cosim.orchestration.run import run
-from rijke_cosim.orchestration.scenario import load_scenario
-from rijke_cosim.orchestration.sweep import apply, load_study, parse_study, read_table, run_study
+from rijke_cosim.orchestration.config.scenario import load_scenario
+from rijke_cosim.orchestration.config.study import apply, load_study, parse_study
+from rijke_cosim.orchestration.sweep import read_table, run_study
 
 SMALL = {
     "name": "small",
@@ -141,7 +142,7 @@ def test_sweep_on_an_existing_dask_cluster(tmp_path, fmu_dir, dask_cluster):
 
 
 def test_a_study_over_an_unknown_variable_or_value_does_not_start(tmp_path, fmu_dir):
-    from rijke_cosim.orchestration.sweep import StudyError
+    from rijke_cosim.orchestration.config.study import StudyError
 
     for grid, message in (({"plant.no_such_thing": [1.0]}, "plant has no variable 'no_such_thing'"),
                           ({"step": [0.01, -1.0]}, "step must be finite and > 0"),

@@ -15,11 +15,14 @@ from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
 
+from ..cosim.errors import CosimError
+from .choices import ALGORITHM_NAMES, EVENT_ALIGNMENTS, MODEL_NAMES, ROLE_NAMES
+
 NAME_PATTERN = r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$"
 """Scenario, run and component names: letters, digits, _ - . (not first), no separators."""
 
 
-class SchemaError(ValueError):
+class SchemaError(CosimError, ValueError):
     """A scenario file that does not fit the schema; the message names file and key."""
 
 
@@ -62,15 +65,15 @@ class ExperimentFile(_Strict):
     stop_time: Number = 50.0
     step: PositiveNumber = 0.01
     output_interval: PositiveNumber | None = None
-    algorithm: Literal["gauss-seidel", "jacobi"] = "gauss-seidel"
+    algorithm: Literal[ALGORITHM_NAMES] = "gauss-seidel"
     order: list[Name] | None = None
     max_state_norm: PositiveNumber = 1e6
     initial_exchange: bool = True
-    event_alignment: Literal["next", "exact"] = "next"
+    event_alignment: Literal[EVENT_ALIGNMENTS] = "next"
 
 
 class ComponentFile(_Strict):
-    model: Literal["RijkePlant", "LearningController"] | None = None
+    model: Literal[MODEL_NAMES] | None = None
     fmu: Text | None = None
     parameters: dict[Text, Any] = {}
     free_inputs: list[Text] = []
@@ -102,7 +105,7 @@ class ScenarioFile(_Strict):
     components: dict[Name, ComponentFile] = {}
     connections: list[ConnectionFile] = []
     events: list[EventFile] = []
-    roles: dict[Literal["plant", "controller"], Name] = {}
+    roles: dict[Literal[ROLE_NAMES], Name] = {}
     runs: list[RunFile] = []
     outputs: list[Text] | None = None
 

@@ -9,23 +9,18 @@ a run:
 
 The loop itself only steps the master, so the structure costs nothing per step beyond
 one dictionary look-up and the observers whose interval is due. Ctrl-C is a flag
-checked between steps (orchestration/interrupts.py), never an exception inside FMU code.
+checked between steps (interrupts.py), never an exception inside FMU code.
 """
 from __future__ import annotations
 
 import time
 from typing import Callable, Iterable, Protocol
 
+from .errors import StopRun
 from .interrupts import deferred_interrupt
-from .results import COMPLETE, FAILED, INTERRUPTED
 
-
-class StopRun(Exception):
-    """An observer ends the run at a communication point: ``status`` and the reason."""
-
-    def __init__(self, status: str, message: str):
-        super().__init__(message)
-        self.status = status
+COMPLETE, FAILED, DIVERGED, INTERRUPTED = "complete", "failed", "diverged", "interrupted"
+"""How a run ended (its status)."""
 
 
 class Observer(Protocol):

@@ -1,4 +1,4 @@
-"""Manipulators of a co-simulation (see orchestration/engine.py): they change inputs.
+"""Manipulators of a co-simulation (see execution.py): they change inputs.
 
 :class:`EventSchedule` carries out a scenario's timed events: before the communication
 step at which an event acts it sets the variable, and at its ``until`` it puts back the
@@ -6,14 +6,25 @@ value the variable had before the event.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, Protocol
 
-from .system import Action
+
+@dataclass(frozen=True)
+class Action:
+    """At communication step ``step`` (before it), set ``component.variable`` to
+    ``value``, or back to what it was before the event (``value`` None, ``restore``)."""
+
+    step: int
+    component: str
+    variable: str
+    value: Any
+    restore: bool = False
 
 
 class Settable(Protocol):
-    """What the schedule needs of a component: an FMUComponent, or the monolithic
-    reference's plant inputs."""
+    """What the schedule needs of a component: an FMUComponent, or any object that
+    stands for one (a library model's inputs)."""
 
     def get_value(self, name: str) -> Any: ...
 

@@ -1,5 +1,5 @@
 """The monolithic reference: the plant and controller library code in one loop, no FMI
-(controller/closed_loop.py), run by the co-simulation's own engine with the same
+(controller/closed_loop.py), run by the co-simulation's own loop (cosim/execution.py) with the same
 observers (recorder, divergence guard, progress) and the same event schedule.
 
 At the same step it reproduces the co-simulation to rounding, so the co-simulation's
@@ -13,16 +13,17 @@ from typing import Any
 
 import numpy as np
 
-from ..controller.closed_loop import ClosedLoop
-from ..controller.learning import CONTROLLER_VALUE_NAMES, learning_controller_from_values
-from ..fmi_adapter.names import element_name, element_names
-from ..plant.dynamics import SIMULATION_VALUE_NAMES, duct_simulation_from_values
-from .engine import Execution, run_to_end
-from .manipulators import EventSchedule
-from .observers import DivergenceGuard, Progress, Recorder
-from .results import RunResult
-from .scenario import RunSpec, Scenario
-from .system import Action, event_step, event_timing
+from ...controller.closed_loop import ClosedLoop
+from ...controller.learning import CONTROLLER_VALUE_NAMES, learning_controller_from_values
+from ...fmi_adapter.names import element_name, element_names
+from ...plant.dynamics import SIMULATION_VALUE_NAMES, duct_simulation_from_values
+from ..config.scenario import RunSpec, Scenario
+from ..config.timing import event_step, event_timing
+from ..cosim.execution import Execution, run_to_end
+from ..cosim.manipulators import Action, EventSchedule
+from ..cosim.observers import DivergenceGuard, Progress, Recorder
+from ..cosim.result import RunResult
+from .roles import state_columns
 
 
 def _library_values(scenario: Scenario, role: str, names: tuple[str, ...], ignore: tuple[str, ...] = ()) -> dict:
@@ -101,18 +102,18 @@ def run_monolithic(scenario: Scenario, spec: RunSpec | None = None, progress: bo
     loop = ClosedLoop(plant, ctl, feedback, delay_steps=1 if e.algorithm == "jacobi" else 0)
 
     recorder = _recorder(loop, scenario, e.n_steps // e.output_every + 1, e.output_every)
-    p_name = scenario.roles["plant"]
-    eta = [f"{p_name}.{v}" for v in element_names("eta", n)]
+    state, label = state_columns(scenario.roles, recorder.fields)
     bar = Progress(e.n_steps, spec.name, progress)
-    events = EventSchedule(_disturbance_actions(scenario), {p_name: _PlantInputs(loop)})
+    events = EventSchedule(_disturbance_actions(scenario), {scenario.roles["plant"]: _PlantInputs(loop)})
     execution = Execution(loop, e.start_time, e.step, e.n_steps,
-                          [recorder, DivergenceGuard(recorder, eta, e.max_state_norm, f"{p_name}.eta"), bar], [events])
+                          [recorder, DivergenceGuard(recorder, state, e.max_state_norm, label), bar], [events])
     try:
         with np.errstate(all="ignore"):  # a diverging loop is reported by the guard
             status, error, wall = run_to_end(execution, lambda: recorder.last_time)
     finally:
         bar.close()
     settings = {"step": e.step, "stop_time": e.stop_time, "algorithm": e.algorithm, "mode": "monolithic",
-                "plant_variant": plant.params.heat_release, "events": event_timing(scenario)}
+                "plant_variant": plant.params.heat_release,
+                "events": event_timing(scenario.events, e.start_time, e.step)}
     return RunResult(spec.name, scenario.name, recorder.rows(), status, error, wall, execution.steps, settings,
                      dict(scenario.roles))

@@ -1,40 +1,23 @@
-"""A scenario resolved against its FMUs' model descriptions, once: the variables of every
-component, the scalar connections, the start values, the event schedule and what to
-record. The co-simulation, the SSP export and the tests' C host script all start from
-one :class:`System`; nothing here instantiates an FMU.
+"""A scenario resolved against its FMUs' model descriptions, in one pass: the variables of
+every component, the system structure (scalar connections, stepping order), the start
+values, the event schedule and what to record. The co-simulation, the SSP export, the
+single-FMU export and the tests' C host script all start from one :class:`System`.
+Nothing here builds or instantiates an FMU: the FMU files are given.
 """
 from __future__ import annotations
 
-import logging
-import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
-from .build import BuildOptions, default_fmu_dir, ensure_fmu
-from .components import ComponentError, ModelVariables
-from .master import Connection, MasterError, connect, connect_by_name
-from .scenario import RunSpec, Scenario, ScenarioError, on_grid
-
-log = logging.getLogger("rijke_cosim.events")
+from ..cosim.errors import ComponentError, RunError, StructureError
+from ..cosim.manipulators import Action
+from ..cosim.structure import Connection, SystemStructure, connect, connect_by_name
+from ..cosim.variables import ModelVariables
+from .scenario import RunSpec, Scenario, ScenarioError
+from .timing import event_step, event_timing
 
 RECORDED_TYPES = ("Real", "Integer", "Boolean")
-
-
-class RunError(RuntimeError):
-    """A run could not start (bad variable, unconnected input, FMU that will not load)."""
-
-
-@dataclass(frozen=True)
-class Action:
-    """At communication step ``step`` (before it), set ``component.variable`` to
-    ``value``, or back to what it was before the event (``value`` None, ``restore``)."""
-
-    step: int
-    component: str
-    variable: str
-    value: Any
-    restore: bool = False
 
 
 @dataclass
@@ -45,7 +28,7 @@ class System:
         scenario: the scenario with the run's values applied.
         fmus: component -> FMU file.
         models: component -> :class:`ModelVariables`.
-        connections: scalar connections.
+        structure: the checked connections and the stepping order.
         values: component -> {scalar variable: start value}.
         actions: the event schedule, in step order.
         recorded: (column "component.variable", component, variable) of every recorded output.
@@ -55,55 +38,35 @@ class System:
     scenario: Scenario
     fmus: dict[str, Path]
     models: dict[str, ModelVariables]
-    connections: list[Connection]
+    structure: SystemStructure
     values: dict[str, dict[str, Any]]
     actions: list[Action]
     recorded: list[tuple[str, str, str]]
     event_timing: list[dict[str, Any]]
 
-
-def value_text(kind: str, value: Any) -> str:
-    """A start value as text for a file another tool reads (SSP, an FMU container):
-    Booleans as true/false, Reals exactly (repr), Integers and Enumerations as integers.
-    ``kind`` is the variable's FMI type."""
-    if kind == "Boolean":
-        return "true" if value else "false"
-    if kind == "Real":
-        return repr(float(value))
-    if kind in ("Integer", "Enumeration"):
-        return str(int(value))
-    return str(value)
+    @property
+    def connections(self) -> list[Connection]:
+        return self.structure.connections
 
 
-def fmu_paths(scenario: Scenario, fmu_dir: Path | None = None) -> dict[str, Path]:
-    """Component -> FMU file; built-in models are built on demand when missing or stale."""
-    fmu_dir = Path(fmu_dir) if fmu_dir is not None else default_fmu_dir()
-    options = BuildOptions(**scenario.build_options)
-    suffix = "" if options == BuildOptions() else f"_N{options.modes}_K{options.actuators}_S{options.sensors}"
-    paths = {}
-    for name, spec in scenario.components.items():
-        if spec.fmu is not None:
-            paths[name] = Path(spec.fmu)
-        else:
-            paths[name] = ensure_fmu(spec.model, options, fmu_dir / f"{spec.model}{suffix}.fmu")
-    return paths
-
-
-def resolve(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: Path | None = None) -> System:
-    """The System of one run of ``scenario`` (default: its first run)."""
+def resolve(scenario: Scenario, fmus: Mapping[str, Path], spec: RunSpec | None = None) -> System:
+    """The System of one run of ``scenario`` (default: its first run), its components
+    given as FMU files (``fmus``: component -> .fmu). RunError names what does not fit."""
     spec = spec or scenario.run_specs()[0]
     scenario = scenario.with_values(spec.sets)
-    fmus = fmu_paths(scenario, fmu_dir)
+    e = scenario.experiment
     try:
-        models = {name: ModelVariables(name, path) for name, path in fmus.items()}
-        connections = scenario_connections(scenario, models)
+        models = {name: ModelVariables(name, Path(fmus[name])) for name in scenario.components}
+        structure = SystemStructure(models, scenario_connections(scenario, models),
+                                    list(e.order) if e.order else None)
         values = component_values(scenario, models)
         actions = event_actions(scenario, models)
-        _check_inputs(scenario, models, connections, values, actions)
+        _check_inputs(scenario, models, structure.connections, values, actions)
         recorded = recorded_outputs(scenario, models)
-    except (ComponentError, MasterError, ScenarioError) as exc:
+    except (ComponentError, StructureError, ScenarioError) as exc:
         raise RunError(str(exc)) from exc
-    return System(scenario, fmus, models, connections, values, actions, recorded, event_timing(scenario))
+    timing = event_timing(scenario.events, e.start_time, e.step)
+    return System(scenario, dict(fmus), models, structure, values, actions, recorded, timing)
 
 
 def component_values(scenario: Scenario, models: dict[str, ModelVariables]) -> dict[str, dict[str, Any]]:
@@ -138,38 +101,6 @@ def scenario_connections(scenario: Scenario, models: dict[str, ModelVariables]) 
     except KeyError as exc:
         raise ScenarioError(f"a connection needs by_name = [a, b] or from/to; missing {exc}") from None
     return conns
-
-
-def event_step(time: float, start_time: float, step: float) -> int:
-    """The communication step from which an event at ``time`` acts: the first
-    communication point at or after it."""
-    return math.ceil((time - start_time) / step - 1e-9)
-
-
-def event_timing(scenario: Scenario) -> list[dict[str, Any]]:
-    """Per event, the times it was asked for and the communication points at which it
-    acts (``acts_at``, ``ends_at``): they differ when the step does not divide them, and
-    each such event is logged as a warning once (the run's JSON summary lists them all)."""
-    e = scenario.experiment
-    timing = []
-    for ev in scenario.events:
-        acts_at = e.start_time + event_step(ev.time, e.start_time, e.step) * e.step
-        ends_at = None if ev.until is None else e.start_time + event_step(ev.until, e.start_time, e.step) * e.step
-        timing.append({"set": ev.target, "value": _json_safe(ev.value), "time": ev.time, "acts_at": acts_at,
-                       "until": ev.until, "ends_at": ends_at})
-        if not on_grid(ev.time, e.start_time, e.step) or (ev.until is not None and not on_grid(ev.until, e.start_time, e.step)):
-            asked = f"[{ev.time:g}, {ev.until:g})" if ev.until is not None else f"at t = {ev.time:g}"
-            actual = f"[{acts_at:g}, {ends_at:g})" if ends_at is not None else f"at t = {acts_at:g}"
-            log.warning("event on %s asked for %s acts %s, at communication points of step = %g "
-                        "(event_alignment = \"exact\" refuses such a step)", ev.target, asked, actual, e.step)
-    return timing
-
-
-def _json_safe(value: Any) -> Any:
-    """A value for the JSON summary: a non-finite float as its text ("nan", "inf")."""
-    if isinstance(value, list):
-        return [_json_safe(v) for v in value]
-    return repr(value) if isinstance(value, float) and not math.isfinite(value) else value
 
 
 def event_actions(scenario: Scenario, models: dict[str, ModelVariables]) -> list[Action]:

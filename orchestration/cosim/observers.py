@@ -1,4 +1,4 @@
-"""Observers of a co-simulation (see orchestration/engine.py): they watch, never change.
+"""Observers of a co-simulation (see execution.py): they watch, never change.
 
 - :class:`Recorder`: every output to record, at every ``interval``-th communication
   point, into a preallocated float matrix (one FMI read per component and type);
@@ -13,9 +13,9 @@ from typing import Callable
 import numpy as np
 from tqdm import tqdm
 
-from .components import FMUComponent, contiguous_run
-from .engine import StopRun
-from .results import DIVERGED
+from .component import FMUComponent, contiguous_run
+from .errors import StopRun
+from .execution import DIVERGED
 
 RECORDED_TYPES = {"Real": np.float64, "Integer": np.int32, "Boolean": np.bool_}
 
@@ -52,18 +52,10 @@ class Recorder:
                     for kind in RECORDED_TYPES}
             for group in (mine["Real"], mine["Integer"] + mine["Boolean"]):
                 if group:
-                    readers.append((cls._reader(comp, [v for _, v in group]), len(columns), len(columns) + len(group)))
+                    readers.append((comp.reader([v for _, v in group]), len(columns), len(columns) + len(group)))
                     columns += [(q, RECORDED_TYPES[comp.variables[v].type]) for q, v in group]
         return cls(columns, readers, capacity, interval, fields=[q for q, _, _ in recorded])
 
-    @staticmethod
-    def _reader(comp: FMUComponent, names: list[str]) -> Callable:
-        if names == comp.real_outputs:
-            return comp.output_values
-        if set(names) <= set(comp.real_outputs):
-            indices = comp.output_indices(names)
-            return lambda: comp.output_values()[indices]
-        return comp.channel(names).read
 
     def start(self, t: float) -> None:
         self.observe(0, t)
@@ -91,7 +83,7 @@ class Recorder:
 
 class DivergenceGuard:
     """Ends the run (status ``diverged``) when the Euclidean norm of the recorded columns
-    ``columns`` (e.g. the plant's eta) exceeds ``bound`` or is not a number."""
+    ``columns`` (e.g. a state vector's elements) exceeds ``bound`` or is not a number."""
 
     def __init__(self, recorder: Recorder, columns: list[str], bound: float, label: str):
         self.recorder, self.bound, self.label = recorder, bound, label

@@ -15,14 +15,14 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from .algorithms import ALGORITHMS
+from ..cosim.errors import CosimError, StructureError
+from ..cosim.structure import check_order
+from .choices import ALGORITHM_NAMES, BUILD_KEYS, EVENT_ALIGNMENTS, MODEL_NAMES, PLANT_VARIANT_PARAMETER
 from .schema import SchemaError, check
-
-BUILD_KEYS = ("modes", "actuators", "sensors")
-BUILTIN_MODELS = ("RijkePlant", "LearningController")
+from .timing import on_grid
 
 
-class ScenarioError(ValueError):
+class ScenarioError(CosimError, ValueError):
     """A scenario that cannot run; the message names the offending entry."""
 
 
@@ -130,7 +130,7 @@ class Scenario:
             plant = self.roles.get("plant")
             if plant is None:
                 raise ScenarioError(f"scenario {self.name} has no plant role; --plant-variant cannot apply")
-            all_sets[f"{plant}.heat_release"] = plant_variant
+            all_sets[f"{plant}.{PLANT_VARIANT_PARAMETER}"] = plant_variant
         scenario = scenario.with_values(all_sets)
         validate(scenario)
         return scenario
@@ -179,15 +179,15 @@ def _positive_finite(name: str, value: Any) -> float:
     return value
 
 
-def on_grid(t: float, start_time: float, step: float) -> bool:
-    """True if t is a communication point start_time + n step (to rounding)."""
-    n = (t - start_time) / step
-    return abs(n - round(n)) <= 1e-9 * max(1.0, abs(n))
-
-
 def validate(s: Scenario) -> None:
     """Raise ScenarioError for anything that cannot run (checked before any FMU loads)."""
-    e = s.experiment
+    _validate_experiment(s.experiment)
+    _validate_components(s)
+    _validate_events(s)
+    _validate_connections(s)
+
+
+def _validate_experiment(e: Experiment) -> None:
     if not (math.isfinite(e.start_time)):
         raise ScenarioError(f"start_time must be finite, got {e.start_time!r}")
     step = _positive_finite("step", e.step)
@@ -206,11 +206,20 @@ def validate(s: Scenario) -> None:
         ratio = interval / step
         if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
             raise ScenarioError(f"output_interval = {interval} must be a whole multiple of step = {step}")
-    if e.algorithm not in ALGORITHMS:
-        raise ScenarioError(f"algorithm must be one of {', '.join(ALGORITHMS)}; got {e.algorithm!r}")
+    if e.algorithm not in ALGORITHM_NAMES:
+        raise ScenarioError(f"algorithm must be one of {', '.join(ALGORITHM_NAMES)}; got {e.algorithm!r}")
     _positive_finite("max_state_norm", e.max_state_norm)
-    if e.order is not None and sorted(e.order) != sorted(s.components):
-        raise ScenarioError(f"order {list(e.order)} must name every component once: {', '.join(s.components)}")
+    if e.event_alignment not in EVENT_ALIGNMENTS:
+        raise ScenarioError(f"experiment.event_alignment must be {' or '.join(EVENT_ALIGNMENTS)}, "
+                            f"got {e.event_alignment!r}")
+
+
+def _validate_components(s: Scenario) -> None:
+    if s.experiment.order is not None:
+        try:
+            check_order(s.experiment.order, s.components)
+        except StructureError as exc:
+            raise ScenarioError(str(exc)) from None
     for key in BUILD_KEYS:
         if key in s.shared and (not isinstance(s.shared[key], int) or s.shared[key] < 1):
             raise ScenarioError(f"shared.{key} must be an integer >= 1, got {s.shared[key]!r}")
@@ -219,11 +228,15 @@ def validate(s: Scenario) -> None:
     for c in s.components.values():
         if (c.model is None) == (c.fmu is None):
             raise ScenarioError(f"component {c.name}: give exactly one of model = ... or fmu = ...")
-        if c.model is not None and c.model not in BUILTIN_MODELS:
-            raise ScenarioError(f"component {c.name}: unknown model {c.model!r}; built-in: {', '.join(BUILTIN_MODELS)}")
+        if c.model is not None and c.model not in MODEL_NAMES:
+            raise ScenarioError(f"component {c.name}: unknown model {c.model!r}; built-in: {', '.join(MODEL_NAMES)}")
     for role, comp in s.roles.items():
         if comp not in s.components:
             raise ScenarioError(f"role {role} = {comp!r} is not a component")
+
+
+def _validate_events(s: Scenario) -> None:
+    e = s.experiment
     for i, ev in enumerate(s.events):
         where = f"events[{i}] ({ev.target})"
         if ev.target.partition(".")[0] not in s.components:
@@ -235,11 +248,12 @@ def validate(s: Scenario) -> None:
                                 f"no later than stop_time = {e.stop_time}")
         if e.event_alignment == "exact":
             for label, t in (("time", ev.time), ("until", ev.until)):
-                if t is not None and not on_grid(t, e.start_time, step):
-                    raise ScenarioError(f"{where}: {label} = {t} is no communication point of step = {step} "
+                if t is not None and not on_grid(t, e.start_time, e.step):
+                    raise ScenarioError(f"{where}: {label} = {t} is no communication point of step = {e.step} "
                                         "(event_alignment = \"exact\"; use \"next\" to act at the next one)")
-    if e.event_alignment not in ("next", "exact"):
-        raise ScenarioError(f"experiment.event_alignment must be next or exact, got {e.event_alignment!r}")
+
+
+def _validate_connections(s: Scenario) -> None:
     for c in s.connections:
         for end in ("from", "to"):
             if end in c and c[end].partition(".")[0] not in s.components:
@@ -251,7 +265,7 @@ def validate(s: Scenario) -> None:
 
 def parse_scenario(data: dict[str, Any], source: Path | None = None) -> Scenario:
     """A validated Scenario from TOML-like data (what a scenario file holds; the schema
-    is orchestration/schema.py)."""
+    is schema.py)."""
     try:
         f = check(data, source)
     except SchemaError as exc:
@@ -295,7 +309,7 @@ def parse_scenario(data: dict[str, Any], source: Path | None = None) -> Scenario
 
 
 def scenario_dir() -> Path:
-    return Path(str(resources.files(__package__) / "scenarios"))
+    return Path(str(resources.files(__package__.rpartition(".")[0]) / "scenarios"))
 
 
 def available_scenarios() -> dict[str, Path]:

@@ -12,6 +12,8 @@ matplotlib.rcParams["svg.fonttype"] = "none"  # SVG text stays text: editable, s
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from .roles import state_norm  # noqa: E402
+
 
 def _save(fig, path: Path, atomic: Callable | None, fmt: str = "png", dpi: int = 120) -> Path:
     def write(target: Path) -> None:
@@ -32,7 +34,7 @@ _SYMBOLS = {"eta": r"\eta", "eta_dot": r"\dot{\eta}", "d_hat": r"\hat{d}", "actu
 
 def math_label(name: str) -> str:
     """'eta[2]' -> '$\\eta_{2}$', 'd_hat[1]' -> '$\\hat{d}_{1}$', 'k1' -> '$k_1$' (matplotlib mathtext)."""
-    from ..fmi_adapter.names import element_index
+    from ...fmi_adapter.names import element_index
 
     index = element_index(name)
     base = name[: name.rindex("[")] if index else name
@@ -89,7 +91,7 @@ def _figure(result):
 def _modes(result, plant: str, out_dir: Path, atomic, fmt: str, dpi: int) -> Path:
     """The modes over time, and ||eta|| on a log scale: the settling times marked (a
     controlled run) or the fitted growth rate (a run without controller)."""
-    from ..controller.performance import settling_time
+    from ...controller.performance import settling_time
 
     rows, t = result.rows, result.rows["time"]
     fig, (ax, axn) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True, constrained_layout=True,
@@ -100,7 +102,7 @@ def _modes(result, plant: str, out_dir: Path, atomic, fmt: str, dpi: int) -> Pat
     ax.set_xlabel("")
     _event_windows(ax, result)
     _legend(ax)
-    norm = result.state_norm()
+    norm = state_norm(result)
     axn.semilogy(t, norm, color="k", lw=1.0, label=r"$\|\eta\|$")
     if result.roles.get("controller") is not None and result.complete:
         for fraction, text, style in ((1e-2, "1 %", "--"), (1e-3, "0.1 %", ":")):
@@ -170,14 +172,14 @@ def plot_comparison(results: Sequence, path: Path, atomic: Callable | None = Non
                     dpi: int = 120) -> Path:
     """||eta(t)|| / ||eta(0)|| of several runs on a log scale, each run's 1 % settling time
     marked and its timed events shaded; the settings the runs share in the caption."""
-    from ..controller.performance import settling_time
+    from ...controller.performance import settling_time
 
     fig, ax = plt.subplots(figsize=(9, 4.8), constrained_layout=True)
     for level, text in ((1e-2, "1 %"), (1e-3, "0.1 %")):
         ax.axhline(level, color="grey", lw=0.6, ls="--")
         ax.text(0, level, text, va="bottom", fontsize="small", color="grey")
     for r in results:
-        norm = r.state_norm()
+        norm = state_norm(r)
         if norm is None:
             continue
         t = r.rows["time"]
@@ -269,7 +271,7 @@ def plot_csv(rows: np.ndarray, variables: Sequence[str], path: Path, title: str,
     one panel per variable name (arrays ``x[i]`` share the panel of ``x``).
 
     ``rows``: a structured array with a ``time`` field (fmpy.util.read_csv's result)."""
-    from ..fmi_adapter.names import element_index
+    from ...fmi_adapter.names import element_index
 
     def base(name: str) -> str:
         return name[: name.rindex("[")] if element_index(name) else name

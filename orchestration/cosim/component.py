@@ -1,22 +1,20 @@
 """One FMI 2.0 co-simulation FMU instance, through fmpy's FMU2Slave. FMI only: no physics.
 
-Each FMU file is extracted once per process and the folder reused by every instance.
-Instances are created with logging on and a logger callback, so the FMU's messages
-(including the reason for an fmi2Error) reach the user and the error messages here.
+Instances are created with logging on and a logger callback of their own, so the FMU's
+messages (including the reason for an fmi2Error) reach the user and the error messages
+here. The hot loop reads and writes through :class:`Channel` objects that the component
+makes and calls: preallocated value references and buffers, no per-call conversion.
 """
 from __future__ import annotations
 
-import atexit
 import ctypes
+import functools
 import logging
-import shutil
-
-import numpy as np
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from fmpy import extract, read_model_description
+import numpy as np
+from fmpy import calloc, free
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Slave,
@@ -29,125 +27,16 @@ from fmpy.fmi2 import (
     fmi2True,
     fmi2ValueReference,
 )
-from fmpy import calloc, free
 
-from ..fmi_adapter.names import expand
+from .errors import ComponentError
+from .variables import ModelVariables, Variable, extracted
 
 log = logging.getLogger("rijke_cosim.fmu")
 
 STATUS_NAMES = ("ok", "warning", "discard", "error", "fatal", "pending")
 
-_extracted: dict[tuple[str, float], str] = {}
-
-
-def _cleanup_extracted() -> None:
-    for folder in _extracted.values():
-        shutil.rmtree(folder, ignore_errors=True)
-
-
-atexit.register(_cleanup_extracted)
-
-
-def extracted(path: Path) -> str:
-    """The folder the FMU at ``path`` is extracted to (once per process and file version)."""
-    path = Path(path).resolve()
-    key = (str(path), path.stat().st_mtime)
-    if key not in _extracted:
-        _extracted[key] = extract(str(path))
-    return _extracted[key]
-
-
 _VALUE_TYPES = {"Real": (int, float), "Integer": (int,), "Enumeration": (int,), "Boolean": (bool,), "String": (str,)}
-
-
-class ComponentError(RuntimeError):
-    """An FMU could not be loaded, or an FMI call failed; the message says why."""
-
-
-@dataclass(frozen=True)
-class Variable:
-    """What the master needs of one model variable."""
-
-    name: str
-    value_reference: int
-    type: str  # Real | Integer | Boolean | String | Enumeration
-    causality: str
-    variability: str
-    start: object
-
-
-class ModelVariables:
-    """The variables of one component's FMU, by name, from its model description (read
-    once; no FMU is instantiated).
-
-    Attributes:
-        name: the component (instance) name, for messages.
-        path: the .fmu file.
-        model_description: fmpy's ModelDescription.
-        variables: name -> :class:`Variable`, in model-description order.
-        feedthrough: output -> the inputs it depends on directly (None: unknown, i.e. all).
-        real_outputs: the Real outputs' names, in model-description order.
-    """
-
-    def __init__(self, name: str, path: Path):
-        self.name = name
-        self.path = Path(path)
-        if not self.path.is_file():
-            raise ComponentError(f"{name}: FMU file {self.path} does not exist")
-        try:
-            md = read_model_description(str(self.path))
-        except Exception as exc:  # fmpy raises plain exceptions for unreadable FMUs
-            raise ComponentError(f"{name}: cannot read {self.path}: {exc}") from exc
-        if md.fmiVersion != "2.0" or md.coSimulation is None:
-            raise ComponentError(f"{name}: {self.path} is not an FMI 2.0 co-simulation FMU")
-        self.model_description = md
-        self.variables = {
-            v.name: Variable(v.name, v.valueReference, v.type, v.causality, v.variability, v.start)
-            for v in md.modelVariables
-        }
-        self.feedthrough = {
-            unknown.variable.name: None if unknown.dependencies is None
-            else {d.name for d in unknown.dependencies if d.causality == "input"}
-            for unknown in md.outputs
-        }
-        self.real_outputs = [v.name for v in self.variables.values() if v.causality == "output" and v.type == "Real"]
-
-    def names(self, causality: str) -> list[str]:
-        return [v.name for v in self.variables.values() if v.causality == causality]
-
-    def variable(self, name: str) -> Variable:
-        try:
-            return self.variables[name]
-        except KeyError:
-            raise ComponentError(f"{self.name} has no variable {name!r}") from None
-
-    def has(self, name: str) -> bool:
-        """True if ``name`` is a variable or an array of them."""
-        return bool(expand(name, self.variables))
-
-    def expand(self, name: str) -> list[str]:
-        """``name`` itself, or all elements ``name[1]``, ``name[2]``, ... of an array."""
-        names = expand(name, self.variables)
-        if not names:
-            raise ComponentError(f"{self.name} has no variable {name!r}")
-        return names
-
-    def scalar_values(self, values: dict[str, Any], label: str) -> dict[str, Any]:
-        """{'x_sensor': [..]} -> {'x_sensor[1]': .., ...}; a scalar for an array is broadcast.
-        ``label`` says where the values come from, in messages."""
-        out = {}
-        for name, value in values.items():
-            if not self.has(name):
-                raise ComponentError(f"{label}: {self.name} has no variable {name!r}")
-            names = self.expand(name)
-            if isinstance(value, (list, tuple)):
-                if len(value) != len(names):
-                    raise ComponentError(f"{label}: {self.name}.{name} has {len(names)} elements, "
-                                         f"got {len(value)} values")
-                out.update(zip(names, value))
-            else:
-                out.update({n: value for n in names})
-        return out
+_VALUE_KINDS = {"Real": "a number", "Integer": "an integer", "Enumeration": "an integer", "Boolean": "true or false"}
 
 
 def contiguous_run(indices: Sequence[int]) -> slice | None:
@@ -167,7 +56,9 @@ def _unchecked(function) -> Callable[..., int]:
 
 class Channel:
     """Preallocated value references and values for reading (or, for Reals, writing) the
-    same variables every step, without fmpy's per-call conversions (the hot loop's path).
+    same variables of one instance every step. Made by :meth:`FMUComponent.channel` and
+    used through :meth:`FMUComponent.read` and :meth:`FMUComponent.write`, which check
+    the status and keep the component's output cache right.
 
     A channel holds Reals, or Integers and Booleans together: both are C ints in FMI 2,
     so they share one buffer, filled by one fmi2GetInteger and one fmi2GetBoolean call.
@@ -176,56 +67,40 @@ class Channel:
         names: the variables, in the order of ``values``
         kind: "Real" or "Integer" (Integers and Booleans)
         values: the ctypes array the FMU reads from / writes to
-        array: a numpy view of ``values``
+        array: a numpy view of ``values``, shape (len(names),)
+        gets: (FMI type, call) per FMI get that fills ``values``; each call returns the status
+        set: for Reals, the fmi2SetReal call that takes the values (a ctypes array of
+            this size, or a pointer to as many doubles) and returns the status
     """
 
-    def __init__(self, component: "FMUComponent", names: list[str]):
-        self.component = component
-        types = {component.variable(n).type for n in names}
+    def __init__(self, variables: list[Variable], dll: Any, handle: ctypes.c_void_p):
+        types = {v.type for v in variables}
         self.kind = "Integer" if types and types <= {"Integer", "Boolean"} else "Real"
         if self.kind == "Real" and types - {"Real"}:
-            raise ComponentError(f"{component.name}: a channel holds Reals, or Integers and Booleans: {names}")
+            raise ComponentError(f"a channel holds Reals, or Integers and Booleans: {[v.name for v in variables]}")
         # one run of the buffer per FMI call: Integers, then Booleans
-        runs = {"Real": list(names)} if self.kind == "Real" else {
-            kind: [n for n in names if component.variable(n).type == kind] for kind in ("Integer", "Boolean")}
-        self.names = [n for run in runs.values() for n in run]
-        self.size = len(names)
+        runs = {"Real": list(variables)} if self.kind == "Real" else {
+            kind: [v for v in variables if v.type == kind] for kind in ("Integer", "Boolean")}
+        self.names = [v.name for run in runs.values() for v in run]
         c_type = fmi2Real if self.kind == "Real" else fmi2Integer  # fmi2Boolean is an int too
-        self.values = (c_type * self.size)()
+        self.values = (c_type * len(variables))()
         self.array = np.frombuffer(self.values, dtype=np.float64 if self.kind == "Real" else np.intc)
-        self._gets = []  # (kind, function, arguments) per FMI call
+        self.gets: list[tuple[str, Callable[[], int]]] = []
         start = 0
         for kind, run in runs.items():
             if run:
                 where = ctypes.byref(self.values, start * ctypes.sizeof(c_type))
-                get = _unchecked(getattr(component.fmu.dll, f"fmi2Get{kind}"))
-                self._gets.append((kind, get, (*self._arguments(run), where)))
+                get = _unchecked(getattr(dll, f"fmi2Get{kind}"))
+                self.gets.append((kind, functools.partial(get, *_arguments(handle, run), where)))
                 start += len(run)
-        if self.kind == "Real":
-            self._set, self._set_arguments = _unchecked(component.fmu.dll.fmi2SetReal), self._arguments(names)
+        self.set = (functools.partial(_unchecked(dll.fmi2SetReal), *_arguments(handle, variables))
+                    if self.kind == "Real" else None)
 
-    def _arguments(self, names: list[str]) -> tuple:
-        """(instance, value references, count) of an FMI get or set of ``names``."""
-        c = self.component
-        references = (fmi2ValueReference * len(names))(*(c.variable(n).value_reference for n in names))
-        return c.handle, references, ctypes.c_size_t(len(names))
 
-    def read(self) -> np.ndarray:
-        """Get the variables from the FMU into ``values``; returns the numpy view."""
-        for kind, get, arguments in self._gets:
-            status = get(*arguments)
-            if status > 1:
-                self.component._raise(f"get{kind}", status)
-        return self.array
-
-    def write(self, values) -> None:
-        """Set Real variables from a ctypes array of the same size (e.g. another channel's)
-        or a pointer to ``size`` doubles (see :meth:`FMUComponent.output_pointer`)."""
-        c = self.component
-        c.changes += 1
-        status = self._set(*self._set_arguments, values)
-        if status > 1:
-            c._raise("setReal", status)
+def _arguments(handle: ctypes.c_void_p, variables: list[Variable]) -> tuple:
+    """(instance, value references, count) of an FMI get or set of ``variables``."""
+    references = (fmi2ValueReference * len(variables))(*(v.value_reference for v in variables))
+    return handle, references, ctypes.c_size_t(len(variables))
 
 
 class FMUComponent:
@@ -234,6 +109,7 @@ class FMUComponent:
     Args:
         name: the instance name (used in messages and result columns).
         path: the .fmu file.
+        model: its variables, if already read (else read from ``path``).
     """
 
     def __init__(self, name: str, path: Path, model: ModelVariables | None = None):
@@ -253,13 +129,12 @@ class FMUComponent:
         except Exception as exc:
             raise ComponentError(f"{name}: cannot instantiate {self.path.name}: {self.last_error() or exc}") from exc
         # the instance as a ctypes object and the raw function for the hot loop (see Channel)
-        self.handle = ctypes.c_void_p(self.fmu.component)
+        self._handle = ctypes.c_void_p(self.fmu.component)
         self._raw_do_step = self.fmu.dll.fmi2DoStep
         self.real_outputs = self.model.real_outputs
-        self._outputs = Channel(self, self.real_outputs)
-        # counts the calls that may change an output (see _call); output_values() reads
-        # again after one
-        self.changes = 0
+        self._outputs = self.channel(self.real_outputs)
+        # counts the calls that may change an output; output_values() reads again after one
+        self._changes = 0
         self._outputs_read_at = -1
 
     def _make_callbacks(self) -> fmi2CallbackFunctions:
@@ -287,15 +162,55 @@ class FMUComponent:
         errors = [m for s, m in self.messages if s >= 3]
         return errors[-1] if errors else None
 
+    def _raise(self, what: str, status: int):
+        label = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)
+        reason = self.last_error()  # the FMU's own message says where and why
+        raise ComponentError(f"{self.name}: {reason}" if reason else f"{self.name}: {what} failed with status {label}")
+
+    def _call(self, what: str, function, *args):
+        # any call through fmpy may change an output (a set, a state, a preview in
+        # initialisation mode); the hot loop's calls (write, do_step) count themselves
+        self._changes += 1
+        try:
+            return function(*args)
+        except FMICallException as exc:
+            reason = self.last_error()  # the FMU's own message says where and why
+            raise ComponentError(f"{self.name}: {reason}" if reason else f"{self.name}: {what} failed ({exc})") from exc
+
+    # --- the hot loop: channels and outputs ------------------------------------------
+
+    def channel(self, names: list[str]) -> Channel:
+        """A :class:`Channel` for these variables: Reals, or Integers and Booleans."""
+        try:
+            return Channel([self.variable(n) for n in names], self.fmu.dll, self._handle)
+        except ComponentError as exc:
+            raise ComponentError(f"{self.name}: {exc}") from None
+
+    def read(self, channel: Channel) -> np.ndarray:
+        """Get the channel's variables from the FMU; returns its numpy view (reused)."""
+        for kind, get in channel.gets:
+            status = get()
+            if status > 1:
+                self._raise(f"get{kind}", status)
+        return channel.array
+
+    def write(self, channel: Channel, values) -> None:
+        """Set the channel's Real variables from a ctypes array of its size (e.g. another
+        channel's) or a pointer to as many doubles (see :meth:`output_pointer`)."""
+        self._changes += 1
+        status = channel.set(values)
+        if status > 1:
+            self._raise("setReal", status)
+
     def output_values(self) -> np.ndarray:
         """Every Real output, in the order of ``real_outputs``, shape (len(real_outputs),).
 
         Read from the FMU at most once between two changes (a step, a set, a state
-        restore; see ``changes``), so the master's connections and the recorder share one
-        getReal per component and step. The array is reused: copy what must be kept."""
-        if self._outputs_read_at != self.changes:
-            self._outputs.read()
-            self._outputs_read_at = self.changes
+        restore), so the master's connections and the recorder share one getReal per
+        component and step. The array is reused: copy what must be kept."""
+        if self._outputs_read_at != self._changes:
+            self.read(self._outputs)
+            self._outputs_read_at = self._changes
         return self._outputs.array
 
     def output_indices(self, names: list[str]) -> np.ndarray:
@@ -311,24 +226,22 @@ class FMUComponent:
             return None
         return ctypes.byref(self._outputs.values, run.start * ctypes.sizeof(fmi2Real))
 
-    def _raise(self, what: str, status: int):
-        label = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)
-        reason = self.last_error()  # the FMU's own message says where and why
-        raise ComponentError(f"{self.name}: {reason}" if reason else f"{self.name}: {what} failed with status {label}")
+    def reader(self, names: list[str]) -> Callable[[], np.ndarray]:
+        """A function that returns the current values of these outputs (all Real, or all
+        Integer and Boolean, Integers first), shape (len(names),). Real outputs come from
+        :meth:`output_values`, which the connections share."""
+        if names == self.real_outputs:
+            return self.output_values
+        if set(names) <= set(self.real_outputs):
+            indices = self.output_indices(names)
+            return lambda: self.output_values()[indices]
+        return functools.partial(self.read, self.channel(names))
 
-    def channel(self, names: list[str]) -> Channel:
-        """A :class:`Channel` for these variables: Reals, or Integers and Booleans."""
-        return Channel(self, names)
-
-    def _call(self, what: str, function, *args):
-        # any call through fmpy may change an output (a set, a state, a preview in
-        # initialisation mode); the hot loop's calls (Channel, do_step) count themselves
-        self.changes += 1
-        try:
-            return function(*args)
-        except FMICallException as exc:
-            reason = self.last_error()  # the FMU's own message says where and why
-            raise ComponentError(f"{self.name}: {reason}" if reason else f"{self.name}: {what} failed ({exc})") from exc
+    def do_step(self, t: float, h: float) -> None:
+        self._changes += 1
+        status = self._raw_do_step(self._handle, t, h, fmi2True)
+        if status > 1:
+            self._raise(f"doStep at t = {t:g}", status)
 
     # --- variables ---------------------------------------------------------------------
 
@@ -348,8 +261,7 @@ class FMUComponent:
         vr = [var.value_reference]
         allowed = _VALUE_TYPES.get(var.type, (str,))
         if not isinstance(value, allowed) or (isinstance(value, bool) and bool not in allowed):
-            kind = {"Real": "a number", "Integer": "an integer", "Enumeration": "an integer",
-                    "Boolean": "true or false"}.get(var.type, "a string")
+            kind = _VALUE_KINDS.get(var.type, "a string")
             raise ComponentError(f"{self.name}.{name} ({var.type} {var.causality}) takes {kind}, not {value!r}")
         if var.type == "Real":
             self._call(f"setting {name}", self.fmu.setReal, vr, [float(value)])
@@ -386,12 +298,6 @@ class FMUComponent:
 
     def exit_initialization(self) -> None:
         self._call("exitInitializationMode", self.fmu.exitInitializationMode)
-
-    def do_step(self, t: float, h: float) -> None:
-        self.changes += 1
-        status = self._raw_do_step(self.handle, t, h, fmi2True)
-        if status > 1:
-            self._raise(f"doStep at t = {t:g}", status)
 
     def get_state(self):
         return self._call("getFMUstate", self.fmu.getFMUstate)

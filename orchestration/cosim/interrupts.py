@@ -36,7 +36,7 @@ def deferred_interrupt() -> Iterator[InterruptFlag]:
         flag.requested = True
 
     # it raises nothing, so the FMUs' slaves need not defer it when it lands in their code
-    # (fmi_adapter/slave.py): the run learns of the signal at once, not at a later doStep
+    # (fmi_adapter/guard.py): the run learns of the signal at once, not at a later doStep
     handler.raises_nothing = True
     signal.signal(signal.SIGINT, handler)
     try:

@@ -1,0 +1,57 @@
+"""The model description pythonfmu writes, completed: units, the capability flags these
+FMUs have, and an honest ModelStructure (output dependencies as declared, and the
+initial unknowns FMI 2 requires)."""
+from __future__ import annotations
+
+from xml.etree.ElementTree import Element, SubElement
+
+from pythonfmu import Fmi2Causality
+from pythonfmu.enums import Fmi2Initial
+
+from .declarations import SI_UNITS, Declarations
+
+
+def complete(root: Element, variables: list, declared: Declarations) -> Element:
+    """``root`` (pythonfmu's modelDescription element) with units, flags and the
+    ModelStructure of ``variables`` (in value-reference order) as ``declared``."""
+    cosimulation = root.find("CoSimulation")
+    cosimulation.set("maxOutputDerivativeOrder", "0")
+    cosimulation.set("providesDirectionalDerivative", "false")
+    _add_units(root, declared.units)
+    _model_structure(root.find("ModelStructure"), variables, declared.output_dependencies)
+    return root
+
+
+def _model_structure(structure: Element, variables: list, dependencies: dict[str, list[str]]) -> None:
+    for child in list(structure):
+        structure.remove(child)
+    index = {v.name: i + 1 for i, v in enumerate(variables)}
+    outputs = [v for v in variables if v.causality == Fmi2Causality.output]
+    if outputs:
+        node = SubElement(structure, "Outputs")
+        for v in outputs:
+            deps = " ".join(str(index[n]) for n in dependencies.get(v.name, []))
+            SubElement(node, "Unknown", index=str(index[v.name]), dependencies=deps)
+    initial_unknowns = [
+        v for v in variables
+        if v.causality == Fmi2Causality.calculatedParameter
+        or (v.causality == Fmi2Causality.output and v.initial != Fmi2Initial.exact)
+    ]
+    if initial_unknowns:
+        node = SubElement(structure, "InitialUnknowns")
+        for v in initial_unknowns:  # no 'dependencies': they may depend on every known
+            SubElement(node, "Unknown", index=str(index[v.name]))
+
+
+def _add_units(root: Element, units: dict[str, str]) -> None:
+    """UnitDefinitions (after CoSimulation, as the schema orders them) and each Real's unit."""
+    definitions = Element("UnitDefinitions")
+    for unit in sorted(set(units.values())):
+        SubElement(SubElement(definitions, "Unit", name=unit), "BaseUnit",
+                   {k: str(v) for k, v in SI_UNITS[unit].items()})
+    position = list(root).index(root.find("CoSimulation")) + 1
+    root.insert(position, definitions)
+    for scalar in root.find("ModelVariables"):
+        unit = units.get(scalar.get("name"))
+        if unit is not None:
+            scalar.find("Real").set("unit", unit)

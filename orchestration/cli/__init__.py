@@ -1,0 +1,84 @@
+"""The ``rijke-cosim`` command line: one module per command, each registering its own
+options next to its handler (common.py holds what several share).
+
+This module imports little, so that the process is ready for Ctrl-C at once; the modules
+a command needs (its ``REQUIRES``) are imported while SIGINT is only a flag, honoured
+right after: a KeyboardInterrupt raised inside a library's import could leave it half
+imported, or be swallowed by it.
+
+Errors are one line on stderr and a non-zero exit, never a traceback: a
+:class:`CosimError`'s own exit code and label (2 for bad input, 1 for a failure while
+working), 2 for any other bad value or file, 130 for Ctrl-C, 1 for anything else.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+
+from ... import __version__
+from ..cosim.errors import EXIT_FAILED, EXIT_USAGE, CosimError
+from ..cosim.interrupts import deferred_interrupt
+from . import build, export_fmu, export_ssp, listing, max_step, paper, plot, run, sweep
+
+COMMANDS = (build, run, max_step, export_ssp, export_fmu, sweep, plot, listing, paper)
+"""The commands' modules, in the order ``--help`` lists them."""
+
+
+def make_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="rijke-cosim",
+        description="FMI co-simulation of a Rijke-tube thermoacoustic plant and a learning-enabled controller.",
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    commands = parser.add_subparsers(dest="command", required=True)
+    for command in COMMANDS:
+        command.register(commands)
+    return parser
+
+
+def _configure_logging() -> None:
+    """FMU warnings to stderr, one line each, prefixed like every other message."""
+    logger = logging.getLogger("rijke_cosim")
+    if not logger.handlers:
+        handler = logging.StreamHandler()
+        handler.setFormatter(logging.Formatter("rijke-cosim: %(levelname)s: %(message)s"))
+        logger.addHandler(handler)
+        logger.setLevel(logging.WARNING)
+        logger.propagate = False
+
+
+def _prepare(argv: list[str] | None) -> argparse.Namespace:
+    """The parsed command line, with the modules its command requires imported."""
+    with deferred_interrupt() as interrupt:
+        args = make_parser().parse_args(argv)
+        _configure_logging()
+        for module in args.requires:
+            importlib.import_module(module, __package__)
+    if interrupt.requested:
+        raise KeyboardInterrupt
+    return args
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        args = _prepare(argv)
+        return args.func(args)
+    except CosimError as exc:
+        print(f"rijke-cosim: {exc.label}: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except (ValueError, OSError) as exc:
+        print(f"rijke-cosim: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt as exc:
+        detail = f" ({exc}); partial results were written" if str(exc) else ""
+        print(f"rijke-cosim: interrupted{detail}", file=sys.stderr)
+        return 130
+    except Exception as exc:  # noqa: BLE001 - one line, never a traceback
+        print(f"rijke-cosim: failed: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,31 @@
+"""``rijke-cosim build``: both FMUs, of the sizes asked for."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from .common import positive_int
+
+REQUIRES = ("..build",)
+"""The modules its handler imports (main imports them first, see __init__.py)."""
+
+
+def register(commands) -> None:
+    b = commands.add_parser("build", help="build the FMUs into fmus/", description="Build both FMUs.")
+    b.add_argument("--modes", type=positive_int, default=2, help="number of acoustic modes N (default 2)")
+    b.add_argument("--actuators", type=positive_int, default=None, help="number of actuators K (default N)")
+    b.add_argument("--sensors", type=positive_int, default=4, help="number of sensors S >= N (default 4)")
+    b.add_argument("--out", default="fmus", help="folder for the FMUs (default fmus/)")
+    b.set_defaults(func=handle, requires=REQUIRES)
+
+
+def handle(args: argparse.Namespace) -> int:
+    from ..build import RECIPES, BuildOptions, build_fmu
+
+    options = BuildOptions(args.modes, args.actuators or args.modes, args.sensors)
+    options.validate()
+    out = Path(args.out)
+    for model in RECIPES:
+        path = build_fmu(model, options, out / f"{model}.fmu")
+        print(f"built {path} (N={options.modes}, K={options.actuators}, S={options.sensors})")
+    return 0

@@ -1,0 +1,96 @@
+"""What several commands share: their options (one help text each), reading the scenario
+a command names with its overrides, and the one-line report of a run."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ..cosim.errors import CosimError
+
+FIGURE_FORMATS = ("png", "pdf", "svg")
+
+
+class CommandError(CosimError):
+    """A user-facing error of the command line itself (a malformed option): one line."""
+
+
+def positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
+    return value
+
+
+def add_figure_options(p: argparse.ArgumentParser, dpi: int = 120) -> None:
+    p.add_argument("--format", choices=FIGURE_FORMATS, default="png", help="format of the figures (default png)")
+    p.add_argument("--dpi", type=positive_int, default=dpi, help=f"resolution of PNG figures (default {dpi})")
+
+
+def scenario_options() -> dict[str, dict]:
+    """The options of the commands that take a scenario, by name (one help text each)."""
+    from ..config.choices import ALGORITHM_NAMES, PLANT_VARIANTS
+
+    return {
+        "step": dict(type=float, help="communication step h (nondimensional; default: the scenario's)"),
+        "stop-time": dict(type=float, help="stop time (nondimensional; default: the scenario's)"),
+        "algorithm": dict(choices=list(ALGORITHM_NAMES), help="co-simulation algorithm (default: the scenario's)"),
+        "plant-variant": dict(choices=list(PLANT_VARIANTS),
+                              help="heat-release model of the plant role (default: the scenario's)"),
+        "set": dict(action="append", default=[], metavar="COMPONENT.NAME=VALUE",
+                    help="set a parameter or start value (TOML value; repeatable); shared.NAME for a shared value"),
+        "fmu-dir": dict(default=None, help="where the FMUs are built and found (default fmus/)"),
+    }
+
+
+def add_scenario_options(parser: argparse.ArgumentParser, *names: str) -> None:
+    """The scenario argument and the named overrides, with one help text each everywhere."""
+    parser.add_argument("scenario", help="a shipped scenario (see 'list') or a .toml file")
+    for name in names:
+        add_option(parser, name)
+
+
+def add_option(parser: argparse.ArgumentParser, name: str) -> None:
+    """One of :func:`scenario_options` (e.g. ``fmu-dir`` for a command without a scenario)."""
+    parser.add_argument(f"--{name}", **scenario_options()[name])
+
+
+def parse_sets(pairs: list[str]) -> dict:
+    from ..config.scenario import parse_value
+
+    sets = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            raise CommandError(f"--set {pair!r}: write component.variable=value")
+        sets[key.strip()] = parse_value(value.strip())
+    return sets
+
+
+def scenario_of(args):
+    """The scenario named on the command line, with the overrides of the options the
+    command has (see add_scenario_options)."""
+    from ..config.scenario import load_scenario
+
+    return load_scenario(args.scenario).with_overrides(
+        step=getattr(args, "step", None), stop_time=getattr(args, "stop_time", None),
+        algorithm=getattr(args, "algorithm", None), plant_variant=getattr(args, "plant_variant", None),
+        sets=parse_sets(getattr(args, "set", [])))
+
+
+def print_result(result, out_dir: Path, figure_format: str = "png") -> None:
+    """The run's line (rijke/summary.py), its error also on stderr, and where its files are."""
+    from ..rijke.summary import summary_line
+
+    print(summary_line(result))
+    if result.error:  # also on stderr, where errors go
+        print(f"rijke-cosim: {result.name}: {result.error}", file=sys.stderr)
+    print(f"  results in {out_dir}/{result.name}.{{csv,json}} and {result.name}_*.{figure_format}")
+
+
+def progress_wanted() -> bool:
+    """A progress bar only where someone watches: stderr is a terminal."""
+    return sys.stderr.isatty()

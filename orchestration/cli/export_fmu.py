@@ -1,0 +1,28 @@
+"""``rijke-cosim export-fmu``: one run of a scenario as a single co-simulation FMU."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from .common import add_scenario_options, scenario_of
+
+REQUIRES = ("..container",)
+"""The modules its handler imports (main imports them first, see __init__.py)."""
+
+
+def register(commands) -> None:
+    f = commands.add_parser("export-fmu", help="write a scenario's closed loop as one co-simulation FMU",
+                            description="Write one run of a scenario (plant and controller, wired and "
+                                        "parameterised) as a single FMI 2.0 co-simulation FMU, stepped "
+                                        "Gauss-Seidel like 'run'; any FMI tool runs it with its DefaultExperiment.")
+    add_scenario_options(f, "step", "stop-time", "plant-variant", "set", "fmu-dir")
+    f.add_argument("-o", "--output", required=True, help="the .fmu file to write")
+    f.add_argument("--run", help="the run to export, for a scenario with several (e.g. case3's case3_s1.25)")
+    f.set_defaults(func=handle, requires=REQUIRES)
+
+
+def handle(args: argparse.Namespace) -> int:
+    from ..container import export_fmu
+
+    print(f"wrote {export_fmu(scenario_of(args), Path(args.output), args.run, fmu_dir=args.fmu_dir)}")
+    return 0

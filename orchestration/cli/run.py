@@ -1,0 +1,35 @@
+"""``rijke-cosim run``: every run of a scenario, its files in results/<scenario>/."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..cosim.errors import EXIT_FAILED
+from .common import add_figure_options, add_option, add_scenario_options, print_result, progress_wanted, scenario_of
+
+REQUIRES = ("..run", "..results", "..rijke.summary", "..rijke.plots")
+"""The modules its handler imports (main imports them first, see __init__.py)."""
+
+
+def register(commands) -> None:
+    r = commands.add_parser("run", help="co-simulate a scenario; write CSV, JSON and PNG results",
+                            description="Co-simulate every run of a scenario; write CSV, JSON and PNG results.")
+    add_scenario_options(r, "step", "stop-time", "algorithm", "plant-variant", "set")
+    r.add_argument("--out", help="output folder (default results/<scenario>)")
+    add_figure_options(r)
+    r.add_argument("--monolithic", action="store_true",
+                   help="run the library code in one loop without FMI (the coupling-error reference)")
+    add_option(r, "fmu-dir")
+    r.set_defaults(func=handle, requires=REQUIRES)
+
+
+def handle(args: argparse.Namespace) -> int:
+    from ..run import run
+
+    scenario = scenario_of(args)
+    out_dir = Path(args.out) if args.out else Path("results") / scenario.name
+    results = run(scenario, out_dir, mode="monolithic" if args.monolithic else "cosimulation",
+                  fmu_dir=args.fmu_dir, progress=progress_wanted(), figure_format=args.format, dpi=args.dpi)
+    for result in results:
+        print_result(result, out_dir, args.format)
+    return 0 if all(r.complete for r in results) else EXIT_FAILED

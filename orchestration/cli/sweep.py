@@ -1,0 +1,41 @@
+"""``rijke-cosim sweep``: a grid or Monte Carlo study on Dask, its table and figures."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from .common import add_option, positive_int, progress_wanted
+
+REQUIRES = ("..sweep", "..config.study", "..rijke.plots")
+"""The modules its handler imports (main imports them first, see __init__.py)."""
+
+
+def register(commands) -> None:
+    w = commands.add_parser("sweep", help="run a parameter study (grid or Monte Carlo) on Dask",
+                            description="Run a grid or seeded Monte Carlo study on a Dask cluster; append each "
+                                        "run's row to the study's table as it finishes.")
+    w.add_argument("study", help="a shipped study (see 'list') or a .toml file")
+    w.add_argument("--workers", type=positive_int, default=2, help="local worker processes (default 2)")
+    w.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://127.0.0.1:8786")
+    w.add_argument("--out", help="output folder (default results/<study>)")
+    w.add_argument("--resume", action="store_true", help="skip the runs already in the table")
+    add_option(w, "fmu-dir")
+    w.set_defaults(func=handle, requires=REQUIRES)
+
+
+def handle(args: argparse.Namespace) -> int:
+    from ..config.study import load_study
+    from ..sweep import plot_study, read_table, run_study
+
+    study = load_study(args.study)
+    out_dir = Path(args.out) if args.out else Path("results") / study.name
+    table = run_study(study, out_dir, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                      fmu_dir=args.fmu_dir, progress=progress_wanted())
+    rows = read_table(table)
+    converged = sum(1 for r in rows if r.get("converged_0.1pct") is True)
+    failed = sum(1 for r in rows if r.get("status") not in ("complete",))
+    print(f"{study.name}: {len(rows)} runs, {converged} converged to 0.1 %, {failed} failed or diverged")
+    print(f"  table: {table}")
+    for f in plot_study(study, table):
+        print(f"  figure: {f}")
+    return 0

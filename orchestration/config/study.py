@@ -1,0 +1,144 @@
+"""Study files (TOML, see ``orchestration/sweeps/``) -> a :class:`Study`: a base scenario
+and the runs to make of it, a grid or a seeded Monte Carlo sample over any of
+
+- ``step``, ``stop_time``, ``algorithm``, ``plant_variant``: the run overrides;
+- ``disturbance``: the value of every timed event of the scenario (Case 2's pulse);
+- ``component.variable`` and ``shared.name``: any parameter or start value.
+
+Running them (on Dask) is sweep.py's; this module only reads and checks.
+"""
+from __future__ import annotations
+
+import itertools
+import tomllib
+from dataclasses import dataclass, field, replace
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..cosim.errors import CosimError
+from .choices import RUN_OVERRIDES
+from .scenario import Scenario, ScenarioError
+from .schema import SchemaError, StudyFile, check
+
+
+class StudyError(CosimError, ValueError):
+    """A study that cannot run; the message names the entry."""
+
+
+@dataclass(frozen=True)
+class Study:
+    """A base scenario and the runs to make of it: (run id, {key: value}) pairs."""
+
+    name: str
+    description: str
+    scenario: str
+    runs: tuple[tuple[str, dict[str, Any]], ...]
+    keys: tuple[str, ...]
+    overrides: dict[str, Any] = field(default_factory=dict)  # applied to every run
+    plots: tuple[dict[str, Any], ...] = ()
+    source: Path | None = None
+
+
+def _check_key(key: str, where: str) -> None:
+    if key in RUN_OVERRIDES or key == "disturbance":
+        return
+    component, _, variable = key.partition(".")
+    if not component or not variable:
+        raise StudyError(f"{where}: {key!r} is not {', '.join(RUN_OVERRIDES)}, disturbance, component.variable "
+                         "or shared.name")
+
+
+def _grid(spec: dict[str, list]) -> list[dict[str, Any]]:
+    keys = list(spec)
+    for key in keys:
+        _check_key(key, "grid")
+        if not isinstance(spec[key], list) or not spec[key]:
+            raise StudyError(f"grid: {key} needs a non-empty list of values")
+    return [dict(zip(keys, values)) for values in itertools.product(*(spec[k] for k in keys))]
+
+
+def _draw(key: str, law: dict[str, Any], rng: np.random.Generator) -> Any:
+    if not isinstance(law, dict) or len(law) != 1:
+        raise StudyError(f"monte_carlo: {key} needs one of uniform = [lo, hi], normal = [mean, std], choice = [...]")
+    kind, args = next(iter(law.items()))
+    if kind == "uniform":
+        lo, hi = args
+        return float(rng.uniform(lo, hi))
+    if kind == "normal":
+        mean, std = args
+        return float(rng.normal(mean, std))
+    if kind == "choice":
+        return args[int(rng.integers(len(args)))]
+    raise StudyError(f"monte_carlo: {key}: unknown distribution {kind!r} (uniform, normal, choice)")
+
+
+def _monte_carlo(spec: dict[str, Any]) -> list[dict[str, Any]]:
+    try:
+        samples, seed, laws = int(spec["samples"]), int(spec["seed"]), dict(spec["parameters"])
+    except KeyError as exc:
+        raise StudyError(f"monte_carlo needs samples, seed and [monte_carlo.parameters]; missing {exc}") from None
+    if samples < 1:
+        raise StudyError(f"monte_carlo: samples must be >= 1, got {samples}")
+    for key in laws:
+        _check_key(key, "monte_carlo")
+    rng = np.random.default_rng(seed)  # one stream, drawn in file order: reproducible
+    return [{key: _draw(key, law, rng) for key, law in laws.items()} for _ in range(samples)]
+
+
+def parse_study(data: dict[str, Any], source: Path | None = None) -> Study:
+    """A Study from TOML-like data, checked against the schema (schema.py)."""
+    try:
+        f = check(data, source, StudyFile)
+    except SchemaError as exc:
+        raise StudyError(str(exc)) from None
+    if f.grid is not None:
+        points, prefix = _grid(f.grid), "grid"
+    else:
+        mc = f.monte_carlo
+        points, prefix = _monte_carlo({"samples": mc.samples, "seed": mc.seed, "parameters": {
+            key: {law: getattr(dist, law) for law in ("uniform", "normal", "choice") if getattr(dist, law) is not None}
+            for key, dist in mc.parameters.items()}}), "mc"
+    for key in f.set:
+        _check_key(key, "set")
+    return Study(
+        name=f.name, description=f.description, scenario=f.scenario,
+        runs=tuple((f"{prefix}-{i:05d}", p) for i, p in enumerate(points)),
+        keys=tuple(points[0]) if points else (), overrides=dict(f.set),
+        plots=tuple(plot.model_dump(exclude_none=True) for plot in f.plots), source=source,
+    )
+
+
+def study_dir() -> Path:
+    return Path(str(resources.files(__package__.rpartition(".")[0]) / "sweeps"))
+
+
+def available_studies() -> dict[str, Path]:
+    return {p.stem: p for p in sorted(study_dir().glob("*.toml"))}
+
+
+def load_study(name_or_path: str | Path) -> Study:
+    """A shipped study by name, or a TOML file by path."""
+    path = Path(name_or_path)
+    if not (path.suffix == ".toml" and path.exists()):
+        shipped = available_studies()
+        if str(name_or_path) not in shipped:
+            raise StudyError(f"unknown study {str(name_or_path)!r}; shipped: {', '.join(shipped)} (or a .toml path)")
+        path = shipped[str(name_or_path)]
+    try:
+        return parse_study(tomllib.loads(path.read_text()), path)
+    except tomllib.TOMLDecodeError as exc:
+        raise StudyError(f"{path}: {exc}") from None
+
+
+def apply(scenario: Scenario, values: dict[str, Any]) -> Scenario:
+    """The scenario with one run's values (see the module docstring for the keys)."""
+    run_args = {k: values[k] for k in RUN_OVERRIDES if k in values}
+    sets = {k: v for k, v in values.items() if k not in RUN_OVERRIDES and k != "disturbance"}
+    if "disturbance" in values:
+        if not scenario.events:
+            raise ScenarioError(f"scenario {scenario.name} has no events for 'disturbance' to scale")
+        scenario = replace(scenario, events=tuple(replace(ev, value=values["disturbance"]) for ev in scenario.events))
+    return scenario.with_overrides(sets=sets, **run_args)

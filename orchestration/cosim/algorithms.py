@@ -1,0 +1,62 @@
+"""Co-simulation algorithms: how the components step and when they exchange values.
+
+An algorithm is made from the system structure and the instantiated components; it owns
+the links it transfers and steps every component from t to t + h in ``step(t, h)``. A
+new algorithm is a new class in :data:`ALGORITHMS`, not a branch in the master.
+"""
+from __future__ import annotations
+
+from typing import Mapping, Protocol
+
+from .component import FMUComponent
+from .links import Links
+from .structure import SystemStructure
+
+
+class Algorithm(Protocol):
+    name: str
+    links: Links
+
+    def step(self, t: float, h: float) -> None:
+        """One communication step of every component from t to t + h."""
+
+
+class GaussSeidel:
+    """Components step one after another in the structure's order; each first takes its
+    inputs from the newest outputs of its sources. A component whose outputs depend
+    directly on its inputs, stepped before the one it feeds, so sees that one's outputs
+    of t_n in its step from t_n."""
+
+    name = "gauss-seidel"
+
+    def __init__(self, structure: SystemStructure, components: Mapping[str, FMUComponent]):
+        self.links = Links(structure, components)
+        # each component in stepping order with the links into it
+        self.plan = [(components[name], self.links.into[name]) for name in structure.order]
+
+    def step(self, t: float, h: float) -> None:
+        for component, links_into in self.plan:
+            for link in links_into:
+                link.transfer()
+            component.do_step(t, h)
+
+
+class Jacobi:
+    """Every component steps from the outputs at t_n (exchanged after the last step),
+    then all connections are exchanged: a one-step delay on every connection with
+    direct feedthrough."""
+
+    name = "jacobi"
+
+    def __init__(self, structure: SystemStructure, components: Mapping[str, FMUComponent]):
+        self.links = Links(structure, components)
+        self.stepping = [components[name] for name in structure.order]
+
+    def step(self, t: float, h: float) -> None:
+        for component in self.stepping:
+            component.do_step(t, h)
+        self.links.transfer_all()
+
+
+ALGORITHMS: dict[str, type] = {algorithm.name: algorithm for algorithm in (GaussSeidel, Jacobi)}
+"""The algorithms by the name a scenario's ``algorithm`` gives."""

@@ -1,0 +1,51 @@
+"""What a run produced: its samples (fmpy's result format, columns
+``component.variable``), how it ended and what its summary needs to know."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ...fmi_adapter.names import expand
+from .execution import COMPLETE
+
+
+@dataclass
+class RunResult:
+    """One run: its samples, its status, and what the summary needs to know.
+
+    Attributes:
+        name: the run's name (file stem)
+        scenario: the scenario's name
+        rows: structured array with a 'time' field and one field per recorded variable
+        status: "complete", "failed", "diverged" or "interrupted"
+        error: why it stopped early ("" when complete)
+        wall_time: seconds spent stepping
+        steps: communication steps taken
+        settings: step, algorithm, ... (copied into the summary)
+        roles: role -> component name
+    """
+
+    name: str
+    scenario: str
+    rows: np.ndarray
+    status: str = COMPLETE
+    error: str = ""
+    wall_time: float = 0.0
+    steps: int = 0
+    settings: dict[str, Any] = field(default_factory=dict)
+    roles: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def complete(self) -> bool:
+        return self.status == COMPLETE
+
+    def columns(self, prefix: str) -> list[str]:
+        """The fields ``prefix[1]``, ``prefix[2]``, ... (an array), in index order."""
+        return [n for n in expand(prefix, self.rows.dtype.names) if n != prefix]
+
+    def matrix(self, prefix: str) -> np.ndarray:
+        """The array variable ``prefix`` as shape (rows, elements)."""
+        cols = self.columns(prefix)
+        return np.column_stack([self.rows[c] for c in cols]) if cols else np.empty((len(self.rows), 0))

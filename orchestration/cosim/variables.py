@@ -1,0 +1,133 @@
+"""What the master knows of a component before it exists: its variables, read from the
+FMU's model description (no FMU is instantiated here), and the folder each FMU file is
+extracted to (once per process and file version)."""
+from __future__ import annotations
+
+import atexit
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from fmpy import extract, read_model_description
+
+from ...fmi_adapter.names import expand
+from .errors import ComponentError
+
+_extracted: dict[tuple[str, float], str] = {}
+
+
+def _cleanup_extracted() -> None:
+    for folder in _extracted.values():
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+atexit.register(_cleanup_extracted)
+
+
+def extracted(path: Path) -> str:
+    """The folder the FMU at ``path`` is extracted to (once per process and file version)."""
+    path = Path(path).resolve()
+    key = (str(path), path.stat().st_mtime)
+    if key not in _extracted:
+        _extracted[key] = extract(str(path))
+    return _extracted[key]
+
+
+@dataclass(frozen=True)
+class Variable:
+    """What the master needs of one model variable."""
+
+    name: str
+    value_reference: int
+    type: str  # Real | Integer | Boolean | String | Enumeration
+    causality: str
+    variability: str
+    start: object
+
+
+class ModelVariables:
+    """The variables of one component's FMU, by name, from its model description (read
+    once; no FMU is instantiated).
+
+    Attributes:
+        name: the component (instance) name, for messages.
+        path: the .fmu file.
+        model_description: fmpy's ModelDescription.
+        variables: name -> :class:`Variable`, in model-description order.
+        feedthrough: output -> the inputs it depends on directly (None: unknown, i.e. all).
+        real_outputs: the Real outputs' names, in model-description order.
+    """
+
+    def __init__(self, name: str, path: Path):
+        self.name = name
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise ComponentError(f"{name}: FMU file {self.path} does not exist")
+        try:
+            md = read_model_description(str(self.path))
+        except Exception as exc:  # fmpy raises plain exceptions for unreadable FMUs
+            raise ComponentError(f"{name}: cannot read {self.path}: {exc}") from exc
+        if md.fmiVersion != "2.0" or md.coSimulation is None:
+            raise ComponentError(f"{name}: {self.path} is not an FMI 2.0 co-simulation FMU")
+        self.model_description = md
+        self.variables = {
+            v.name: Variable(v.name, v.valueReference, v.type, v.causality, v.variability, v.start)
+            for v in md.modelVariables
+        }
+        self.feedthrough = {
+            unknown.variable.name: None if unknown.dependencies is None
+            else {d.name for d in unknown.dependencies if d.causality == "input"}
+            for unknown in md.outputs
+        }
+        self.real_outputs = [v.name for v in self.variables.values() if v.causality == "output" and v.type == "Real"]
+
+    def names(self, causality: str) -> list[str]:
+        return [v.name for v in self.variables.values() if v.causality == causality]
+
+    def variable(self, name: str) -> Variable:
+        try:
+            return self.variables[name]
+        except KeyError:
+            raise ComponentError(f"{self.name} has no variable {name!r}") from None
+
+    def has(self, name: str) -> bool:
+        """True if ``name`` is a variable or an array of them."""
+        return bool(expand(name, self.variables))
+
+    def expand(self, name: str) -> list[str]:
+        """``name`` itself, or all elements ``name[1]``, ``name[2]``, ... of an array."""
+        names = expand(name, self.variables)
+        if not names:
+            raise ComponentError(f"{self.name} has no variable {name!r}")
+        return names
+
+    def scalar_values(self, values: dict[str, Any], label: str) -> dict[str, Any]:
+        """{'x': [..]} -> {'x[1]': .., ...}; a scalar for an array is broadcast.
+        ``label`` says where the values come from, in messages."""
+        out = {}
+        for name, value in values.items():
+            if not self.has(name):
+                raise ComponentError(f"{label}: {self.name} has no variable {name!r}")
+            names = self.expand(name)
+            if isinstance(value, (list, tuple)):
+                if len(value) != len(names):
+                    raise ComponentError(f"{label}: {self.name}.{name} has {len(names)} elements, "
+                                         f"got {len(value)} values")
+                out.update(zip(names, value))
+            else:
+                out.update({n: value for n in names})
+        return out
+
+
+def value_text(kind: str, value: Any) -> str:
+    """A start value as text for a file another tool reads (SSP, an FMU container):
+    Booleans as true/false, Reals exactly (repr), Integers and Enumerations as integers.
+    ``kind`` is the variable's FMI type."""
+    if kind == "Boolean":
+        return "true" if value else "false"
+    if kind == "Real":
+        return repr(float(value))
+    if kind in ("Integer", "Enumeration"):
+        return str(int(value))
+    return str(value)
