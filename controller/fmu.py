@@ -20,7 +20,7 @@ from ..fmi_adapter.names import element_name
 from ..fmi_adapter.build_config import build_sizes
 from ..fmi_adapter.slave import GuardedSlave, SlaveError
 from .estimation import modal_estimator
-from .learning import CONTROLLER_VALUE_NAMES, LearningSettings, learning_controller_from_values
+from .learning import CONTROLLER_OUTPUTS, CONTROLLER_VALUE_NAMES, LearningSettings, learning_controller_from_values
 from .learning import LearningController as SampledController
 from ..plant.fmu import register_duct_parameters
 from ..plant.parameters import duct_parameters
@@ -98,21 +98,27 @@ class LearningController(GuardedSlave):
         return pressure, velocity, eta, eta_dot
 
     def _declare_outputs(self, n: int, k: int) -> list[str]:
-        self.actuator = np.zeros(k)
-        actuator = self.add_array("actuator", k, "output", lambda i: f"Command u_{i} to actuator {i}, held over the step [-]")
-        self.k1, self.k2 = 1.0, 1.0
-        self.add_scalar("k1", "real", "output", "Learnt gain k1 [-]")
-        self.add_scalar("k2", "real", "output", "Learnt gain k2 [-]")
-        self.d_hat = np.zeros(n)
-        self.add_array("d_hat", n, "output", lambda j: f"Disturbance estimate d_hat_{j} [-]")
-        self.cost = 0.0
-        self.add_scalar("cost", "real", "output", "Cost C = c^T c / 2 at the last learning update [-]")
-        self.stability_condition_met = False
-        self.add_scalar("stability_condition_met", "boolean", "output",
-                        "Paper eq. (30) holds for the initial gains (necessary, not sufficient)")
-        self.add_scalar("held_commands", "integer", "output",
-                        "Steps whose feedback was non-finite and whose command was held (on_bad_input = 'hold')")
-        return actuator
+        """The outputs in the order of CONTROLLER_OUTPUTS (the monolithic reference's
+        columns); returns the actuator's element names."""
+        declared = {
+            "actuator": lambda: self.add_array("actuator", k, "output",
+                                               lambda i: f"Command u_{i} to actuator {i}, held over the step [-]"),
+            "k1": lambda: self.add_scalar("k1", "real", "output", "Learnt gain k1 [-]"),
+            "k2": lambda: self.add_scalar("k2", "real", "output", "Learnt gain k2 [-]"),
+            "d_hat": lambda: self.add_array("d_hat", n, "output", lambda j: f"Disturbance estimate d_hat_{j} [-]"),
+            "cost": lambda: self.add_scalar("cost", "real", "output",
+                                            "Cost C = c^T c / 2 at the last learning update [-]"),
+            "stability_condition_met": lambda: self.add_scalar(
+                "stability_condition_met", "boolean", "output",
+                "Paper eq. (30) holds for the initial gains (necessary, not sufficient)"),
+            "held_commands": lambda: self.add_scalar(
+                "held_commands", "integer", "output",
+                "Steps whose feedback was non-finite and whose command was held (on_bad_input = 'hold')"),
+        }
+        self.actuator, self.d_hat = np.zeros(k), np.zeros(n)
+        self.k1, self.k2, self.cost, self.stability_condition_met = 1.0, 1.0, 0.0, False
+        names = {name: declared[name]() for name in CONTROLLER_OUTPUTS}
+        return names["actuator"]
 
     def initialize(self) -> None:
         for name, allowed in (("feedback", FEEDBACK_MODES), ("on_bad_input", BAD_INPUT_POLICIES)):

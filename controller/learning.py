@@ -247,6 +247,11 @@ class LearningController:
         self.command = np.array(state["command"], dtype=float)
 
 
+CONTROLLER_OUTPUTS = ("actuator", "k1", "k2", "d_hat", "cost", "stability_condition_met", "held_commands")
+"""The controller's outputs, in the order its FMU declares them (controller/fmu.py loops
+over this): actuator[k] (k = 1..K), k1, k2, d_hat[j] (j = 1..N), cost, the stability
+condition (Boolean) and the count of held commands (Integer)."""
+
 CONTROLLER_VALUE_NAMES = (
     *(n for n in DUCT_VALUE_NAMES if n != "heat_release"),
     "mass_scale", *(f.name for f in fields(LearningSettings)), "k1_start", "k2_start", "d_hat_start",

@@ -443,6 +443,18 @@ class DuctSimulation:
             )
 
 
+PLANT_OUTPUTS = ("pressure", "velocity", "eta", "eta_dot", "acoustic_energy")
+"""The plant's outputs, in the order its FMU declares them (plant/fmu.py loops over
+this): pressure[i], velocity[i] (i = 1..S), eta[j], eta_dot[j] (j = 1..N), acoustic_energy."""
+
+
+def plant_outputs(sim: DuctSimulation) -> dict[str, Any]:
+    """The values of :data:`PLANT_OUTPUTS` now: arrays of shape (S,) or (N,), one float."""
+    pressure, velocity = sim.measure()
+    return {"pressure": pressure, "velocity": velocity, "eta": sim.eta, "eta_dot": sim.eta_dot,
+            "acoustic_energy": sim.acoustic_energy()}
+
+
 SIMULATION_VALUE_NAMES = DUCT_VALUE_NAMES + ("eta_start", "eta_dot_start", "max_internal_step", "noise_std", "noise_seed")
 """The names (as the plant FMU names its parameters) that :func:`duct_simulation_from_values` takes."""
 

@@ -13,7 +13,8 @@ from pythonfmu.default_experiment import DefaultExperiment
 
 from ..fmi_adapter.build_config import build_sizes
 from ..fmi_adapter.slave import GuardedSlave
-from .dynamics import DEFAULT_MAX_STEP, SIMULATION_VALUE_NAMES, DuctSimulation, duct_simulation_from_values
+from .dynamics import (DEFAULT_MAX_STEP, PLANT_OUTPUTS, SIMULATION_VALUE_NAMES, DuctSimulation,
+                       duct_simulation_from_values)
 from .parameters import CONSTANT_DESCRIPTIONS, CONSTANT_UNITS, DuctParameters, default_initial_eta, duct_parameters
 
 def register_duct_parameters(slave: GuardedSlave, defaults: DuctParameters, note: str = "") -> None:
@@ -82,19 +83,27 @@ class RijkePlant(GuardedSlave):
         self.add_array("disturbance", n, "input",
                        lambda j: f"External disturbance acceleration d_{j} added to the equation of mode {j} [-]")
 
-        self.pressure = np.zeros(s)
-        self.add_array("pressure", s, "output", lambda i: f"Acoustic pressure p at sensor {i} [-]", in_place=True)
-        self.velocity = np.zeros(s)
-        self.add_array("velocity", s, "output", lambda i: f"Acoustic velocity v at sensor {i} [-]", in_place=True)
-        self.eta = np.zeros(n)
-        self.add_array("eta", n, "output", lambda j: f"Modal amplitude eta_{j} [-]", in_place=True)
-        self.eta_dot = np.zeros(n)
-        self.add_array("eta_dot", n, "output", lambda j: f"Modal rate d eta_{j}/dt [-]", in_place=True)
-        self.acoustic_energy = 0.0
-        self.add_scalar("acoustic_energy", "real", "output",
-                        "Acoustic energy in the duct, integral of (p^2 + v^2)/2 over x [-]")
+        self._declare_outputs(n, s)
         # Every output is a function of the state only: no direct feedthrough from
         # actuator or disturbance inputs (the default of declare_dependencies).
+
+    def _declare_outputs(self, n: int, s: int) -> None:
+        """The outputs in the order of PLANT_OUTPUTS (the monolithic reference's columns)."""
+        arrays = {
+            "pressure": (s, lambda i: f"Acoustic pressure p at sensor {i} [-]"),
+            "velocity": (s, lambda i: f"Acoustic velocity v at sensor {i} [-]"),
+            "eta": (n, lambda j: f"Modal amplitude eta_{j} [-]"),
+            "eta_dot": (n, lambda j: f"Modal rate d eta_{j}/dt [-]"),
+        }
+        for name in PLANT_OUTPUTS:
+            if name in arrays:
+                size, text = arrays[name]
+                setattr(self, name, np.zeros(size))
+                self.add_array(name, size, "output", text, in_place=True)
+            else:
+                setattr(self, name, 0.0)
+                self.add_scalar(name, "real", "output", "Acoustic energy in the duct, integral of (p^2 + v^2)/2 "
+                                "over x [-]")
 
     def initialize(self) -> None:
         values = {name: getattr(self, name) for name in SIMULATION_VALUE_NAMES}

@@ -33,9 +33,11 @@ def test_cosimulation_equals_the_monolithic_loop_at_the_same_step(algorithm, var
     scenario = load_scenario("case2").with_overrides(algorithm=algorithm, stop_time=15.0, plant_variant=variant)
     cosim = run(scenario, fmu_dir=fmus)[0]
     mono = run(scenario, mode="monolithic")[0]
-    for name in ("plant.eta", "controller.actuator", "controller.d_hat"):
-        np.testing.assert_allclose(cosim.matrix(name), mono.matrix(name), rtol=1e-13, atol=1e-12, err_msg=name)
-    np.testing.assert_allclose(cosim.rows["controller.k1"], mono.rows["controller.k1"], rtol=1e-13)
+    # the same columns in the same order and of the same types, so the files compare column by column
+    assert mono.rows.dtype == cosim.rows.dtype
+    for name in cosim.rows.dtype.names:
+        np.testing.assert_allclose(cosim.rows[name].astype(float), mono.rows[name].astype(float), rtol=1e-13,
+                                   atol=1e-12, err_msg=name)
 
 
 def max_error_on(result, reference, every):

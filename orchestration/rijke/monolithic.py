@@ -14,9 +14,9 @@ from typing import Any
 import numpy as np
 
 from ...controller.closed_loop import ClosedLoop
-from ...controller.learning import CONTROLLER_VALUE_NAMES, learning_controller_from_values
-from ...fmi_adapter.names import element_name, element_names
-from ...plant.dynamics import SIMULATION_VALUE_NAMES, duct_simulation_from_values
+from ...controller.learning import CONTROLLER_OUTPUTS, CONTROLLER_VALUE_NAMES, learning_controller_from_values
+from ...fmi_adapter.names import element_names
+from ...plant.dynamics import PLANT_OUTPUTS, SIMULATION_VALUE_NAMES, duct_simulation_from_values, plant_outputs
 from ..config.scenario import RunSpec, Scenario
 from ..config.timing import event_step, event_timing
 from ..cosim.execution import Execution, run_to_end
@@ -66,22 +66,29 @@ def _disturbance_actions(scenario: Scenario) -> list[Action]:
 
 
 def _recorder(loop: ClosedLoop, scenario: Scenario, capacity: int, interval: int) -> Recorder:
-    """The co-simulation's columns of the plant's modes and the controller's outputs."""
-    p, c = scenario.roles["plant"], scenario.roles["controller"]
-    n, k = loop.plant.params.n_modes, loop.plant.params.n_actuators
-    modes = [v for j in range(1, n + 1) for v in (element_name("eta", j), element_name("eta_dot", j))]
-    names = ([f"{p}.{v}" for v in modes]
-             + [f"{c}.{v}" for v in element_names("actuator", k) + ["k1", "k2"] + element_names("d_hat", n)
-                + ["cost", "stability_condition_met"]])
-    columns = [(name, np.bool_ if name.endswith("_met") else np.float64) for name in names]
+    """The co-simulation's columns, in its order (components as the scenario lists them,
+    each's outputs as its FMU declares them: PLANT_OUTPUTS, CONTROLLER_OUTPUTS)."""
+    n, s = loop.plant.params.n_modes, loop.plant.params.n_sensors
+    sizes = {"pressure": s, "velocity": s, "eta": n, "eta_dot": n, "actuator": loop.plant.params.n_actuators,
+             "d_hat": n}
+    kinds = {"stability_condition_met": np.bool_, "held_commands": np.int32}
+    outputs = {scenario.roles["plant"]: PLANT_OUTPUTS, scenario.roles["controller"]: CONTROLLER_OUTPUTS}
+    columns = [(f"{component}.{element}", kinds.get(name, np.float64))
+               for component in scenario.components for name in outputs[component]
+               for element in (element_names(name, sizes[name]) if name in sizes else [name])]
     ctl = loop.controller
     stability = float(ctl.stability_condition_met)
 
-    def read() -> list[float]:
+    def controller_outputs() -> dict:
         learning = ctl.learning
-        modal = np.column_stack((loop.plant.eta, loop.plant.eta_dot)).ravel().tolist()  # eta[j], eta_dot[j], ...
-        return [*modal, *loop.command.tolist(), learning.k1,
-                learning.k2, *learning.d_hat.tolist(), ctl.last_cost, stability]
+        return {"actuator": loop.command, "k1": learning.k1, "k2": learning.k2, "d_hat": learning.d_hat,
+                "cost": ctl.last_cost, "stability_condition_met": stability, "held_commands": 0.0}
+
+    def read() -> list[float]:
+        values = {scenario.roles["plant"]: plant_outputs(loop.plant),
+                  scenario.roles["controller"]: controller_outputs()}
+        return [x for component in scenario.components for name in outputs[component]
+                for x in np.atleast_1d(values[component][name]).tolist()]
 
     return Recorder(columns, [(read, 0, len(columns))], capacity, interval)
 
