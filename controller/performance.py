@@ -28,14 +28,15 @@ def _finite_or_none(x: float | None) -> float | None:
 
 def modal_figures(time: np.ndarray, eta: np.ndarray, complete: bool) -> dict[str, Any]:
     """||eta|| at the start and the end, the settling times to 1 % and 0.1 % of
-    ||eta(0)|| and whether it converged to 0.1 %; ``eta`` has shape (rows, N). A run
-    that stopped early has not settled (None)."""
+    ||eta(0)|| and whether it converged to 0.1 %; ``eta`` has shape (rows, N). The
+    settling times are those the samples show (None: still above at the last sample), so
+    a run that stopped early keeps what it reached; it has not converged, though."""
     norm = np.linalg.norm(eta, axis=1)
     return {
         "eta_norm_initial": float(norm[0]),
         "eta_norm_final": _finite_or_none(norm[-1]),
-        "settling_time_1pct": _finite_or_none(settling_time(time, norm, 1e-2)) if complete else None,
-        "settling_time_0.1pct": _finite_or_none(settling_time(time, norm, 1e-3)) if complete else None,
+        "settling_time_1pct": _finite_or_none(settling_time(time, norm, 1e-2)),
+        "settling_time_0.1pct": _finite_or_none(settling_time(time, norm, 1e-3)),
         "converged_0.1pct": bool(complete and norm[-1] < 1e-3 * norm[0]),
     }
 

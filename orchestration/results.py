@@ -28,22 +28,45 @@ def _umask() -> int:
     return mask
 
 
+LOCK_NAME = ".rijke-cosim.lock"
+
+
 @contextmanager
 def output_lock(out_dir: Path) -> Iterator[None]:
     """Hold ``out_dir`` for one run: a second run that targets it meanwhile is refused
-    (an advisory lock on ``out_dir/.rijke-cosim.lock``, released when the run ends)."""
+    (an advisory lock on ``out_dir/.rijke-cosim.lock``). When the run ends the lock file
+    goes, and so do ``out_dir`` and the folders above it that this created, if nothing was
+    written there (a refused command leaves nothing behind)."""
     out_dir = Path(out_dir)
+    created = [folder for folder in (out_dir, *out_dir.parents) if not folder.exists()]  # innermost first
     out_dir.mkdir(parents=True, exist_ok=True)
-    with open(out_dir / ".rijke-cosim.lock", "a") as handle:
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise OutputBusy(f"{out_dir} is in use by another rijke-cosim run; wait for it or choose another "
-                             "--out") from None
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
+    lock = out_dir / LOCK_NAME
+    try:
+        with open(lock, "a") as handle:
+            _take(handle, lock, out_dir)
+            try:
+                yield
+            finally:
+                lock.unlink(missing_ok=True)  # while still held: a run that opened it before cannot win it
+                fcntl.flock(handle, fcntl.LOCK_UN)
+    finally:
+        for folder in created:
+            try:
+                folder.rmdir()  # only if empty
+            except OSError:
+                break
+
+
+def _take(handle, lock: Path, out_dir: Path) -> None:
+    """Lock ``handle``, the open ``lock`` file; OutputBusy if another run holds it, or
+    held it and removed the file meanwhile (the path then names another file)."""
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        same = lock.exists() and os.stat(lock).st_ino == os.fstat(handle.fileno()).st_ino
+    except BlockingIOError:
+        same = False
+    if not same:
+        raise OutputBusy(f"{out_dir} is in use by another rijke-cosim run; wait for it or choose another --out")
 
 
 class OutputBusy(CosimError, RuntimeError):

@@ -317,6 +317,19 @@ def available_scenarios() -> dict[str, Path]:
     return {p.stem: p for p in sorted(scenario_dir().glob("*.toml"))}
 
 
+def read_toml(path: Path, error: type[Exception]) -> dict[str, Any]:
+    """The TOML data of ``path``; ``error`` names the file for anything that is not
+    readable TOML text (a missing or unreadable file, bytes that are not UTF-8, bad TOML)."""
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{path}: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: not a UTF-8 text file ({exc.reason} at byte {exc.start})") from None
+    except OSError as exc:
+        raise error(f"{path}: cannot read it ({exc.strerror or exc})") from None
+
+
 def _merge(base: dict, override: dict) -> dict:
     """``override`` on top of ``base``: tables merge key by key, everything else replaces."""
     merged = dict(base)
@@ -330,10 +343,7 @@ def _read(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
     path = path.resolve()
     if path in seen:
         raise ScenarioError(f"{path}: 'extends' loops back to {seen[0].name}")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: {exc}") from None
+    data = read_toml(path, ScenarioError)
     base = data.pop("extends", None)
     if base is None:
         return data

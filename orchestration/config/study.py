@@ -10,7 +10,6 @@ Running them (on Dask) is sweep.py's; this module only reads and checks.
 from __future__ import annotations
 
 import itertools
-import tomllib
 from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
@@ -20,7 +19,7 @@ import numpy as np
 
 from ..cosim.errors import CosimError
 from .choices import RUN_OVERRIDES
-from .scenario import Scenario, ScenarioError
+from .scenario import Scenario, ScenarioError, read_toml
 from .schema import SchemaError, StudyFile, check
 
 
@@ -127,10 +126,7 @@ def load_study(name_or_path: str | Path) -> Study:
         if str(name_or_path) not in shipped:
             raise StudyError(f"unknown study {str(name_or_path)!r}; shipped: {', '.join(shipped)} (or a .toml path)")
         path = shipped[str(name_or_path)]
-    try:
-        return parse_study(tomllib.loads(path.read_text()), path)
-    except tomllib.TOMLDecodeError as exc:
-        raise StudyError(f"{path}: {exc}") from None
+    return parse_study(read_toml(path, StudyError), path)
 
 
 def apply(scenario: Scenario, values: dict[str, Any]) -> Scenario:
