@@ -128,7 +128,7 @@ def run_study(
     todo = [(run_id, values) for run_id, values in study.runs if run_id not in done]
     if resume:
         torn = f"; dropped {dropped} torn row{'s' if dropped != 1 else ''}, run again" if dropped else ""
-        log.warning("resume: %d of %d runs are in %s, %d to run%s", len(study.runs) - len(todo), len(study.runs),
+        log.info("resume: %d of %d runs are in %s, %d to run%s", len(study.runs) - len(todo), len(study.runs),
                     table, len(todo), torn)
 
     client, cluster = _client(scheduler, workers)
@@ -164,8 +164,11 @@ def _client(scheduler: str | None, workers: int):
     # the workers ignore Ctrl-C (it is inherited): the sweep ends in this process, once
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
+        # no dashboard; the scheduler's own HTTP server (it always has one) on a free
+        # loopback port, so that a busy 8787 costs no warning
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=40)
+                               dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                               silence_logs=40)
     finally:
         signal.signal(signal.SIGINT, previous)
     return Client(cluster), cluster

@@ -11,6 +11,17 @@ from fmpy.util import read_csv
 from rijke_cosim.orchestration.cli import main
 
 
+@pytest.fixture(autouse=True)
+def in_a_temporary_folder(tmp_path, monkeypatch):
+    """Commands without --out write to results/ in the current folder: the test's own."""
+    monkeypatch.chdir(tmp_path)
+
+
+def assert_nothing_left(folder: Path) -> None:
+    """A refused command leaves no results folder and no lock file behind."""
+    assert not (folder / "results").exists() and not list(folder.rglob(".rijke-cosim.lock"))
+
+
 def cli(capsys, *args):
     code = main(list(args))
     out, err = capsys.readouterr()
@@ -57,13 +68,14 @@ controller = "controller"
         (["run", "case1", "--set", "plant.no_such_parameter=1"], "plant has no variable 'no_such_parameter'"),
         (["run", "case1", "--set", "plant.eta=1"], "plant.eta[1] is an output"),
         (["run", "case1", "--set", "x_f"], "write component.variable=value"),
-        (["run", "case1", "--set", "plant.x_f=3"], "plant: exitInitializationMode: x_f must lie in the open interval"),
+        (["run", "case1", "--set", "shared.x_f=3"], "plant: exitInitializationMode: x_f must lie in the open interval"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(capsys, fmu_dir, args, needle):
     code, _, err = cli(capsys, *args, "--fmu-dir", str(fmu_dir), "--out", str(fmu_dir / "unused"))
     assert code == 2
     assert_one_line_error(err, needle)
+    assert not (fmu_dir / "unused").exists()
 
 
 def test_output_interval_must_be_a_multiple_of_the_step(capsys, tmp_path, fmu_dir):
@@ -71,6 +83,7 @@ def test_output_interval_must_be_a_multiple_of_the_step(capsys, tmp_path, fmu_di
     code, _, err = cli(capsys, "run", path, "--fmu-dir", str(fmu_dir))
     assert code == 2
     assert_one_line_error(err, "must be a whole multiple of step")
+    assert_nothing_left(tmp_path)
 
 
 def test_bad_connection_and_unconnected_input(capsys, tmp_path, fmu_dir):
@@ -82,6 +95,7 @@ def test_bad_connection_and_unconnected_input(capsys, tmp_path, fmu_dir):
     code, _, err = cli(capsys, "run", loose, "--fmu-dir", str(fmu_dir))
     assert code == 2
     assert_one_line_error(err, "unconnected input plant.disturbance[1]")
+    assert_nothing_left(tmp_path)
 
 
 def test_fmu_that_does_not_load(capsys, tmp_path, fmu_dir):
@@ -90,6 +104,7 @@ def test_fmu_that_does_not_load(capsys, tmp_path, fmu_dir):
     code, _, err = cli(capsys, "run", path, "--fmu-dir", str(fmu_dir))
     assert code == 2
     assert_one_line_error(err, "x: cannot read")
+    assert_nothing_left(tmp_path)
 
 
 def test_fmu_error_mid_run_exits_1_and_writes_partial_results(capsys, tmp_path, fmu_dir):
@@ -144,6 +159,7 @@ def test_ctrl_c_during_a_run_keeps_its_partial_results_every_time(tmp_path):
     subprocess.run([str(exe), "run", "case1", "--stop-time", "10", "--out", str(tmp_path / "reference")],
                    cwd=tmp_path, check=True, capture_output=True)
     reference = read_csv(str(tmp_path / "reference" / "case1.csv"))
+    settled = json.loads((tmp_path / "reference" / "case1.json").read_text())["settling_time_1pct"]
     for attempt in range(5):
         out = tmp_path / f"out{attempt}"
         proc = subprocess.Popen([str(exe), "run", "case1", "--stop-time", "5000", "--out", str(out)], cwd=tmp_path,
@@ -157,6 +173,8 @@ def test_ctrl_c_during_a_run_keeps_its_partial_results_every_time(tmp_path):
         assert summary["complete"] is False and summary["status"] == "interrupted"
         rows = read_csv(str(out / "case1.csv"))
         assert len(rows) > 10 and rows["time"][-1] == pytest.approx(summary["time_reached"])
+        if summary["time_reached"] > 10:  # past the undisturbed run's end: it had settled, and says so
+            assert summary["settling_time_1pct"] == settled == pytest.approx(5.88, abs=0.005)
         # row by row what an undisturbed run computes (the first 10 time units of it)
         n = min(len(rows), len(reference))
         for name in reference.dtype.names:
@@ -197,3 +215,39 @@ def test_ctrl_c_while_the_fmus_load_ends_the_run_cleanly(tmp_path):
         assert proc.returncode == 130, f"after {delay} s: exit {proc.returncode}\n{stderr}"
         lines = stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("rijke-cosim: interrupted"), stderr
+
+
+def test_a_parameter_set_on_one_side_only_is_said_in_one_line(fmu_dir):
+    # the controller has x_sensor too (its model of the sensors); shared.x_sensor sets both
+    exe = str(Path(sys.executable).with_name("rijke-cosim"))
+    common = ["--stop-time", "0.1", "--fmu-dir", str(fmu_dir)]
+    proc = subprocess.run([exe, "run", "case1", "--set", "plant.x_sensor=[0.1,0.3,0.6,0.9]", "--out", "one", *common],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr.splitlines() == [
+        "rijke-cosim: WARNING: plant.x_sensor = [0.1, 0.3, 0.6, 0.9] is given to plant only; "
+        "controller keeps its own x_sensor (shared.x_sensor sets both)"]
+    proc = subprocess.run([exe, "run", "case1", "--set", "shared.x_sensor=[0.1,0.3,0.6,0.9]", "--out", "both", *common],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0 and proc.stderr == ""
+
+
+def test_a_file_that_is_not_text_is_named(capsys, tmp_path):
+    (tmp_path / "binary.toml").write_bytes(b"\xff\xfe name = 1")
+    for command in ("run", "sweep"):
+        code, _, err = cli(capsys, command, str(tmp_path / "binary.toml"))
+        assert code == 2
+        assert_one_line_error(err, f"{tmp_path / 'binary.toml'}: not a UTF-8 text file")
+    assert_nothing_left(tmp_path)
+
+
+def test_builds_of_other_sizes_sit_beside_the_default_ones_where_runs_find_them(capsys, tmp_path):
+    fmus = tmp_path / "fmus"
+    code, out, _ = cli(capsys, "build", "--modes", "3", "--out", str(fmus))
+    assert code == 0 and sorted(p.name for p in fmus.glob("*.fmu")) == [
+        "LearningController_N3_K3_S4.fmu", "RijkePlant_N3_K3_S4.fmu"]
+    built = {p: p.stat().st_mtime_ns for p in fmus.glob("*.fmu")}
+    code, _, err = cli(capsys, "run", "case1", "--stop-time", "0.1", "--set", "shared.modes=3",
+                       "--set", "shared.actuators=3", "--fmu-dir", str(fmus), "--out", "n3")
+    assert code == 0, err
+    assert {p: p.stat().st_mtime_ns for p in fmus.glob("*.fmu")} == built  # used as built, not rebuilt

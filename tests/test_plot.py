@@ -46,12 +46,24 @@ def test_plot_reads_the_booleans_fmpys_writer_puts_as_true_false(tmp_path):
 def test_plot_names_a_missing_column_or_an_unreadable_file(tmp_path):
     (tmp_path / "r.csv").write_text('"time","x[1]","x[2]"\n0,1,2\n1,2,3\n')
     proc = plot("r.csv", "--variables", "y", cwd=tmp_path)
-    assert proc.returncode == 2 and proc.stderr.strip() == "rijke-cosim: error: r.csv has no column 'y'; it has x[1], x[2]"
+    assert proc.returncode == 2 and proc.stderr.strip() == "rijke-cosim: error: r.csv has no column 'y'; its columns: x[1], x[2]"
     (tmp_path / "bad.csv").write_text("not a result\n")
     proc = plot("bad.csv", cwd=tmp_path)
     assert proc.returncode == 2 and "cannot read it as a result CSV" in proc.stderr and "Traceback" not in proc.stderr
     proc = plot("r.csv", cwd=tmp_path)  # every column by default
     assert proc.returncode == 0 and (tmp_path / "r.png").is_file()
+
+
+def test_a_variable_is_found_without_its_component_when_only_one_has_it(tmp_path):
+    many = ", ".join(f'"a.z{i}"' for i in range(20))
+    (tmp_path / "r.csv").write_text(f'"time","plant.eta[1]","plant.eta[2]","a.k","b.k",{many}\n'
+                                    f'0,1,2,3,4,{",".join("0" * 20)}\n1,2,3,4,5,{",".join("1" * 20)}\n')
+    proc = plot("r.csv", "--variables", "eta", "-o", "eta.png", cwd=tmp_path)
+    assert proc.returncode == 0 and (tmp_path / "eta.png").is_file(), proc.stderr
+    proc = plot("r.csv", "--variables", "k", cwd=tmp_path)  # two components have k
+    assert proc.returncode == 2 and "write one of a.k, b.k" in proc.stderr
+    proc = plot("r.csv", "--variables", "nothing", cwd=tmp_path)  # every column named, none cut off
+    assert proc.returncode == 2 and '"a.z19"'.strip('"') in proc.stderr and "..." not in proc.stderr
 
 
 def test_run_figures_are_captioned_and_mark_what_a_reader_needs(tmp_path, fmu_dir):

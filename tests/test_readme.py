@@ -77,3 +77,15 @@ def test_the_fmusim_command_line_runs_in_an_empty_environment(folder):
         subprocess.run(command.replace(" fmusim ", f" {fmusim} "), shell=True, cwd=folder, check=True,
                        capture_output=True)
     assert len(read_csv(str(folder / "plant.csv"))) == 5001
+
+
+def test_the_event_alignment_example_warns_as_printed(folder):
+    [block] = [b for b in blocks("sh") if "--step 0.03" in b]
+    [command] = commands(block)
+    [printed] = [line.removeprefix("# ") for line in block.splitlines() if line.startswith("# rijke-cosim:")]
+    done = subprocess.run(command.replace(".venv/bin/", f"{BIN}/"), shell=True, cwd=folder, capture_output=True,
+                          text=True)
+    assert done.returncode == 0, done.stderr
+    assert printed.removesuffix(", ...") in done.stderr
+    summary = (folder / "results" / "case2_h003" / "case2.json").read_text()
+    assert '"acts_at": 10.02' in summary and '"ends_at": 11.01' in summary

@@ -159,7 +159,7 @@ def test_resume_drops_a_torn_last_row_and_runs_it_again(tmp_path, fmu_dir, caplo
     last = whole.splitlines()[-1]
     table.write_text(whole[: len(whole) - len(last) // 2 - 1])  # the last row half written, no newline
     before = {k: v for k, v in rows_by_id_whole(table).items()}
-    with caplog.at_level("WARNING", logger="rijke_cosim.sweep"):
+    with caplog.at_level("INFO", logger="rijke_cosim.sweep"):
         run_study(study, tmp_path, workers=1, resume=True, fmu_dir=fmu_dir)
     assert "resume: 3 of 4 runs are in" in caplog.text and "1 to run; dropped 1 torn row, run again" in caplog.text
     after = rows_by_id(table)

@@ -38,15 +38,30 @@ def make_parser() -> argparse.ArgumentParser:
     return parser
 
 
+NOTES = ("rijke_cosim.sweep",)
+"""Loggers whose INFO messages the user sees (as notes, without a level); FMUs log much
+at INFO, so elsewhere only warnings and errors are shown."""
+
+
+class _Format(logging.Formatter):
+    """'rijke-cosim: WARNING: ...' for warnings and errors, 'rijke-cosim: ...' for notes."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        level = f"{record.levelname}: " if record.levelno >= logging.WARNING else ""
+        return f"rijke-cosim: {level}{record.getMessage()}"
+
+
 def _configure_logging() -> None:
-    """FMU warnings to stderr, one line each, prefixed like every other message."""
+    """Messages to stderr, one line each, prefixed like every other message."""
     logger = logging.getLogger("rijke_cosim")
     if not logger.handlers:
         handler = logging.StreamHandler()
-        handler.setFormatter(logging.Formatter("rijke-cosim: %(levelname)s: %(message)s"))
+        handler.setFormatter(_Format())
         logger.addHandler(handler)
         logger.setLevel(logging.WARNING)
         logger.propagate = False
+        for name in NOTES:
+            logging.getLogger(name).setLevel(logging.INFO)
 
 
 def _prepare(argv: list[str] | None) -> argparse.Namespace:

@@ -20,12 +20,12 @@ def register(commands) -> None:
 
 
 def handle(args: argparse.Namespace) -> int:
-    from ..build import RECIPES, BuildOptions, build_fmu
+    from ..build import RECIPES, BuildOptions, build_fmu, fmu_file_name
 
     options = BuildOptions(args.modes, args.actuators or args.modes, args.sensors)
     options.validate()
     out = Path(args.out)
     for model in RECIPES:
-        path = build_fmu(model, options, out / f"{model}.fmu")
+        path = build_fmu(model, options, out / fmu_file_name(model, options))  # the name runs look for
         print(f"built {path} (N={options.modes}, K={options.actuators}, S={options.sensors})")
     return 0

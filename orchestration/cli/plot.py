@@ -23,7 +23,6 @@ def register(commands) -> None:
 
 
 def handle(args: argparse.Namespace) -> int:
-    from ...fmi_adapter.names import expand
     from ..results import atomic_write, read_result_csv
     from ..rijke.plots import plot_csv
 
@@ -35,11 +34,29 @@ def handle(args: argparse.Namespace) -> int:
     names = [n for n in rows.dtype.names if n != "time"]
     wanted = []
     for name in args.variables or names:
-        found = expand(name, names)
-        if not found:
-            raise CommandError(f"{source} has no column {name!r}; it has {', '.join(names[:12])}"
-                               f"{' ...' if len(names) > 12 else ''}")
-        wanted += found
+        wanted += _columns(name, names, source)
     out = Path(args.output) if args.output else source.with_suffix(f".{args.format}")
     print(f"wrote {plot_csv(rows, wanted, out, source.name, args.format, args.dpi, atomic_write)}")
     return 0
+
+
+def _columns(name: str, names: list[str], source: Path) -> list[str]:
+    """The columns ``name`` stands for: itself or its elements ``name[i]``, written with
+    or without its component (``eta`` for ``plant.eta[1]``, ... when only one component
+    has it); CommandError names every column there is, or the components to choose from."""
+    from ...fmi_adapter.names import expand
+
+    found = expand(name, names)
+    if found:
+        return found
+    by_component: dict[str, list[str]] = {}
+    for column in names:
+        component, dot, variable = column.partition(".")
+        if dot and expand(name, [variable]):
+            by_component.setdefault(component, []).append(column)
+    if len(by_component) == 1:
+        return next(iter(by_component.values()))
+    if by_component:
+        raise CommandError(f"{source}: {name!r} is a column of several components; write one of "
+                           f"{', '.join(f'{c}.{name}' for c in by_component)}")
+    raise CommandError(f"{source} has no column {name!r}; its columns: {', '.join(names)}")

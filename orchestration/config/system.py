@@ -6,6 +6,7 @@ Nothing here builds or instantiates an FMU: the FMU files are given.
 """
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
@@ -16,6 +17,8 @@ from ..cosim.structure import Connection, SystemStructure, connect, connect_by_n
 from ..cosim.variables import ModelVariables
 from .scenario import RunSpec, Scenario, ScenarioError
 from .timing import event_step, event_timing
+
+log = logging.getLogger("rijke_cosim.config")
 
 RECORDED_TYPES = ("Real", "Integer", "Boolean")
 
@@ -60,6 +63,7 @@ def resolve(scenario: Scenario, fmus: Mapping[str, Path], spec: RunSpec | None =
         structure = SystemStructure(models, scenario_connections(scenario, models),
                                     list(e.order) if e.order else None)
         values = component_values(scenario, models)
+        _warn_one_sided(scenario, models)
         actions = event_actions(scenario, models)
         _check_inputs(scenario, models, structure.connections, values, actions)
         recorded = recorded_outputs(scenario, models)
@@ -87,6 +91,20 @@ def component_values(scenario: Scenario, models: dict[str, ModelVariables]) -> d
             if causality not in ("parameter", "input"):
                 raise RunError(f"{name}.{var} is an {causality}; only parameters and inputs can be given values")
     return values
+
+
+def _warn_one_sided(scenario: Scenario, models: dict[str, ModelVariables]) -> None:
+    """One warning line per parameter given to one component only (its parameters, a
+    --set) that another component has too and keeps at its own value: a plant and a
+    controller that disagree may be what a robustness study wants, but should be said."""
+    for name, spec in scenario.components.items():
+        for key, value in spec.parameters.items():
+            others = [other for other, model in models.items()
+                      if other != name and model.has(key) and key not in scenario.components[other].parameters
+                      and all(model.variable(v).causality == "parameter" for v in model.expand(key))]
+            for other in others:
+                log.warning("%s.%s = %r is given to %s only; %s keeps its own %s (shared.%s sets both)",
+                            name, key, value, name, other, key, key)
 
 
 def scenario_connections(scenario: Scenario, models: dict[str, ModelVariables]) -> list[Connection]:
