@@ -36,7 +36,9 @@ def handle(args: argparse.Namespace) -> int:
     for name in args.variables or names:
         wanted += _columns(name, names, source)
     out = Path(args.output) if args.output else source.with_suffix(f".{args.format}")
-    print(f"wrote {plot_csv(rows, wanted, out, source.name, args.format, args.dpi, atomic_write)}")
+    figure = plot_csv(rows, wanted, out, source.name, args.format, args.dpi, atomic_write,
+                      skip_constant=not args.variables)  # what was asked for is drawn, constant or not
+    print(f"wrote {figure}")
     return 0
 
 

@@ -64,8 +64,8 @@ def _legend(ax) -> None:
 
 
 def _lines(ax, t, columns: dict[str, np.ndarray], ylabel: str, title: str) -> None:
-    for label, values in columns.items():
-        ax.plot(t, values, label=math_label(label), lw=1.0)
+    for i, (label, values) in enumerate(columns.items()):  # the first on top: a larger later one hides nothing
+        ax.plot(t, values, label=math_label(label), lw=1.0, zorder=3 - i / max(1, len(columns)), alpha=0.9)
     ax.set_xlabel("time $t$ [-]")
     ax.set_ylabel(ylabel)
     ax.set_title(title)
@@ -104,22 +104,47 @@ def _modes(result, plant: str, out_dir: Path, atomic, fmt: str, dpi: int) -> Pat
     _legend(ax)
     norm = state_norm(result)
     axn.semilogy(t, norm, color="k", lw=1.0, label=r"$\|\eta\|$")
-    if result.roles.get("controller") is not None and result.complete:
+    _log_floor(axn, norm)
+    if result.roles.get("controller") is not None:
         for fraction, text, style in ((1e-2, "1 %", "--"), (1e-3, "0.1 %", ":")):
             settled = settling_time(t, norm, fraction)
             axn.axhline(fraction * norm[0], color="0.5", lw=0.6, ls=style)
             if np.isfinite(settled):
                 axn.axvline(settled, color="tab:blue", lw=0.8, ls=style,
                             label=f"settled to {text} at $t$ = {settled:.2f}")
-    elif result.roles.get("controller") is None and len(t) > 2 and np.all(norm > 0):
-        rate, offset = np.polyfit(t, np.log(norm), 1)
-        axn.semilogy(t, np.exp(offset + rate * t), color="tab:orange", lw=0.8, ls="--",
-                     label=rf"fit $e^{{\sigma t}}$, $\sigma$ = {rate:.3f}")
+    elif len(t) > 2 and np.all(norm > 0):
+        _growth_or_bound(axn, t, norm)
     axn.set_xlabel("time $t$ [-]")
     axn.set_ylabel(r"$\|\eta\|$ [-]")
     axn.grid(True, which="both", alpha=0.3)
     _legend(axn)
     return _save(fig, out_dir / f"{result.name}_modes.{fmt}", atomic, fmt, dpi)
+
+
+def _log_floor(ax, values: np.ndarray) -> None:
+    """A log axis that ends at round-off (1e-16 of the largest value): a norm that
+    underflows to 0, or to 1e-300, would stretch it over hundreds of decades."""
+    top = float(np.nanmax(values)) if np.any(np.isfinite(values)) else 0.0
+    positive = values[np.isfinite(values) & (values > 0)]
+    if top > 0 and positive.size:
+        ax.set_ylim(max(float(positive.min()) / 2, 1e-16 * top), 2 * top)
+
+
+def _growth_or_bound(ax, t: np.ndarray, norm: np.ndarray) -> None:
+    """Without a controller: the growth rate fitted to ||eta|| where it grows (or decays)
+    exponentially, i.e. where a line explains log ||eta|| (R^2 >= 0.8); else the run is
+    bounded (a limit cycle) and its largest ||eta|| over the second half is marked."""
+    log_norm = np.log(norm)
+    rate, offset = np.polyfit(t, log_norm, 1)
+    spread = float(np.sum((log_norm - log_norm.mean()) ** 2))
+    explained = 1.0 - float(np.sum((log_norm - (offset + rate * t)) ** 2)) / spread if spread > 0 else 0.0
+    if explained >= 0.8:
+        ax.semilogy(t, np.exp(offset + rate * t), color="tab:orange", lw=0.8, ls="--",
+                    label=rf"fit $e^{{\sigma t}}$, $\sigma$ = {rate:.3f}")
+        return
+    late = t >= t[0] + (t[-1] - t[0]) / 2
+    ax.axhline(norm[late].max(), color="tab:orange", lw=0.8, ls="--",
+               label=rf"bounded: max $\|\eta\|$ = {norm[late].max():.3g} for $t \geq$ {t[late][0]:g}")
 
 
 def plot_run(result, out_dir: Path, atomic: Callable | None = None, fmt: str = "png", dpi: int = 120) -> list[Path]:
@@ -139,7 +164,7 @@ def plot_run(result, out_dir: Path, atomic: Callable | None = None, fmt: str = "
         ("gains", {k: rows[f"{controller}.{k}"] for k in ("k1", "k2") if f"{controller}.{k}" in rows.dtype.names},
          "gain [-]", "learnt gains"),
         ("d_hat", {c.split(".", 1)[1]: rows[c] for c in result.columns(f"{controller}.d_hat")},
-         r"disturbance $d_j$, estimate $\hat{d}_j$ [-]", "disturbance estimates"),
+         r"disturbance $d_j$ (applied), estimate $\hat{d}_j$ [-]", "disturbance estimates"),
     )
     for suffix, columns, ylabel, what in panels:
         fig, ax = _figure(result)
@@ -154,18 +179,46 @@ def plot_run(result, out_dir: Path, atomic: Callable | None = None, fmt: str = "
 
 
 def _true_disturbance(ax, result, t: np.ndarray) -> None:
-    """The disturbance the plant received (the scenario's events on it), against d_hat."""
-    plant = result.roles.get("plant")
-    events = [ev for ev in result.settings.get("events") or [] if plant and ev["set"] == f"{plant}.disturbance"]
-    if not events:
+    """The disturbance the plant received, against d_hat: per mode, the scenario's events
+    on ``plant.disturbance`` (every mode) or ``plant.disturbance[j]`` (one), 0 elsewhere."""
+    plant, controller = result.roles.get("plant"), result.roles.get("controller")
+    n = len(result.columns(f"{controller}.d_hat"))
+    if plant is None or n == 0:
         return
-    d = np.zeros_like(t)
-    for ev in events:  # a value for every mode (lists: one per mode, drawn as the first)
+    applied = np.zeros((n, len(t)))
+    for ev in result.settings.get("events") or []:
+        modes = _disturbed_modes(ev["set"], f"{plant}.disturbance", n)
         end = ev["ends_at"] if ev.get("ends_at") is not None else np.inf
-        value = ev["value"][0] if isinstance(ev["value"], list) else ev["value"]
-        if isinstance(value, (int, float)):  # "nan"/"inf" (as the JSON holds them) are not drawn
-            d = np.where((t >= ev["acts_at"]) & (t < end), float(value), d)
-    ax.step(t, d, where="post", color="k", lw=1.0, ls="--", label="$d_j$ (applied)")
+        during = (t >= ev["acts_at"]) & (t < end)
+        for j, value in zip(modes, _per_mode(ev["value"], len(modes))):
+            if _is_number(value):  # "nan"/"inf" (as the JSON holds them) are not drawn
+                applied[j] = np.where(during, float(value), applied[j])
+    if not applied.any():
+        ax.axhline(0.0, color="k", lw=1.0, ls="--", label="$d_j$ = 0 (applied)", zorder=1)
+        return
+    if all(np.array_equal(applied[0], row) for row in applied):  # one line, not n on top of each other
+        ax.step(t, applied[0], where="post", color="k", lw=1.0, ls="--", label="$d_j$ (applied, every mode)")
+        return
+    colors = [line.get_color() for line in ax.get_lines()]
+    for j in range(n):
+        ax.step(t, applied[j], where="post", color=colors[j] if j < len(colors) else "k", lw=1.0, ls="--",
+                label=f"$d_{{{j + 1}}}$ (applied)")
+
+
+def _disturbed_modes(target: str, disturbance: str, n: int) -> list[int]:
+    """The modes (0-based) an event on ``target`` sets: all for the array, one for an element."""
+    from ...fmi_adapter.names import element_index
+
+    if target == disturbance:
+        return list(range(n))
+    index = element_index(target)
+    return [index - 1] if index and target.startswith(f"{disturbance}[") and index <= n else []
+
+
+def _per_mode(value, count: int) -> list:
+    """An event's value for each of ``count`` modes: a list as it is, a scalar for all."""
+    values = value if isinstance(value, list) else [value] * count
+    return [float(v) if isinstance(v, int) and not isinstance(v, bool) else v for v in values]
 
 
 def plot_comparison(results: Sequence, path: Path, atomic: Callable | None = None, fmt: str = "png",
@@ -178,28 +231,44 @@ def plot_comparison(results: Sequence, path: Path, atomic: Callable | None = Non
     for level, text in ((1e-2, "1 %"), (1e-3, "0.1 %")):
         ax.axhline(level, color="grey", lw=0.6, ls="--")
         ax.text(0, level, text, va="bottom", fontsize="small", color="grey")
-    for r in results:
-        norm = state_norm(r)
-        if norm is None:
-            continue
-        t = r.rows["time"]
+    runs, windows, lowest = [], [], []
+    for r, marker in zip((r for r in results if state_norm(r) is not None), _MARKERS * len(results)):
+        norm, t = state_norm(r), r.rows["time"]
         settled = settling_time(t, norm, 1e-2)
         label = r.name + (f": 1 % at $t$ = {settled:.3g}" if np.isfinite(settled) else ": not settled to 1 %")
-        [line] = ax.semilogy(t, norm / norm[0], label=label, lw=1.0)
+        # a marker of its own (open, at the settling time on the 1 % line): two runs that
+        # settle at nearly the same time stay told apart
+        [line] = ax.semilogy(t, norm / norm[0], lw=1.0, marker=marker, markevery=[], mfc="none", label=label)
+        lowest.append(norm / norm[0])
         if np.isfinite(settled):
-            ax.plot([settled], [1e-2], "o", ms=4, color=line.get_color())
-        for ev in r.settings.get("events") or []:
-            end = ev["ends_at"] if ev.get("ends_at") is not None else t[-1]
-            ax.axvspan(ev["acts_at"], end, color=line.get_color(), alpha=0.12, lw=0,
-                       label=(f"{r.name}: {ev['set']} = {ev['value']:g} on [{ev['acts_at']:g}, {end:g})"
-                              if _is_number(ev["value"]) else None))
+            ax.plot([settled], [1e-2], marker, ms=7, mfc="none", mew=1.3, color=line.get_color())
+        runs.append(line)
+        windows += _windows(ax, r, line.get_color())
+    _log_floor(ax, np.concatenate(lowest) if lowest else np.ones(1))
     ax.set_xlabel("time $t$ [-]")
     ax.set_ylabel(r"$\|\eta(t)\| \,/\, \|\eta(0)\|$")
     ax.set_title("Closed loop: modal amplitude of every run")
     ax.grid(True, which="both", alpha=0.3)
-    _legend(ax)
+    # the runs in their order, then the shaded windows
+    ax.legend(handles=runs + windows, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False)
     fig.suptitle(_shared_caption(results), fontsize="small", color="0.3")  # as the per-run figures
     return _save(fig, path, atomic, fmt, dpi)
+
+
+_MARKERS = ["o", "s", "^", "D", "v", "P", "X", "<", ">"]
+
+
+def _windows(ax, result, color) -> list:
+    """Shade a run's timed events in its colour; the handles of those with a number."""
+    handles = []
+    t = result.rows["time"]
+    for ev in result.settings.get("events") or []:
+        end = ev["ends_at"] if ev.get("ends_at") is not None else t[-1]
+        span = ax.axvspan(ev["acts_at"], end, color=color, alpha=0.12, lw=0)
+        if _is_number(ev["value"]):
+            span.set_label(f"{result.name}: {ev['set']} = {ev['value']:g} on [{ev['acts_at']:g}, {end:g})")
+            handles.append(span)
+    return handles
 
 
 def _shared_caption(results: Sequence) -> str:
@@ -211,11 +280,35 @@ def _shared_caption(results: Sequence) -> str:
             parts.append(text.format(f"{next(iter(values)):g}" if key == "step" else next(iter(values))))
         else:
             parts.append(text.format("per run") if key != "algorithm" else "algorithm per run")
-    return ", ".join(parts) + "; dashed: 1 % and 0.1 % of $\\|\\eta(0)\\|$; dots: 1 % settling times"
+    return ", ".join(parts) + "; dashed: 1 % and 0.1 % of $\\|\\eta(0)\\|$; markers: 1 % settling times"
 
 
 def _is_number(x) -> bool:
     return isinstance(x, float) and np.isfinite(x)
+
+
+_STUDY_LABELS = {
+    "step": "communication step $h$ [-]",
+    "stop_time": "stop time [-]",
+    "algorithm": "algorithm",
+    "plant_variant": "plant",
+    "disturbance": "disturbance amplitude $d$ [-]",
+    "controller.mass_scale": "mass factor $s$ of the nominal model [-]",
+    "plant.tau": r"time delay $\tau$ [-]",
+    "plant.x_f": "heater position $x_f$ [-]",
+    "settling_time_1pct": "settling time to 1 % [-]",
+    "settling_time_0.1pct": "settling time to 0.1 % [-]",
+    "peak_abs_actuator": "peak $|u|$ [-]",
+    "final_k1": "final $k_1$ [-]",
+    "final_k2": "final $k_2$ [-]",
+    "eta_norm_final": r"final $\|\eta\|$ [-]",
+    "wall_time_s": "wall time [s]",
+}
+"""How a study's keys and metrics read on an axis (others as they are written)."""
+
+
+def study_label(key: str) -> str:
+    return _STUDY_LABELS.get(key, key)
 
 
 def plot_study_map(rows: list[dict], x: str, y: str, value: str, path: Path, facet: str | None = None,
@@ -238,16 +331,18 @@ def plot_study_map(rows: list[dict], x: str, y: str, value: str, path: Path, fac
         if bad:
             ax.scatter([r[x] for r in bad], [r[y] for r in bad], marker="x", color="red", s=50,
                        label="not converged / failed")
-            ax.legend(loc="best", fontsize="small")
-        ax.set_xlabel(x)
-        ax.set_ylabel(y)
+        ax.set_xlabel(study_label(x))
+        ax.set_ylabel(study_label(y))
         xs = [r[x] for r in mine if isinstance(r.get(x), float)]
         if xs and len(xs) == len(mine) and min(xs) > 0 and max(xs) / min(xs) > 10:
             ax.set_xscale("log")  # e.g. communication steps over decades
-        ax.set_title(f"{facet} = {group}" if facet else value)
+        ax.set_title(f"{study_label(facet)}: {group}" if facet else study_label(value))
         ax.grid(True, alpha=0.3)
     if scatter is not None:
-        fig.colorbar(scatter, ax=axes[0].tolist(), label=value)
+        fig.colorbar(scatter, ax=axes[0].tolist(), label=study_label(value))
+    legend = next((a.get_legend_handles_labels() for a in axes[0] if a.get_legend_handles_labels()[0]), None)
+    if legend:  # below the panels, where it covers no point
+        fig.legend(*legend, loc="outside lower center", fontsize="small", frameon=False)
     return _save(fig, path, atomic)
 
 
@@ -258,7 +353,7 @@ def plot_study_histogram(rows: list[dict], value: str, path: Path, atomic: Calla
     fig, ax = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
     if values:
         ax.hist(values, bins=min(30, max(5, len(values) // 5)), color="tab:blue", alpha=0.8)
-    ax.set_xlabel(value)
+    ax.set_xlabel(study_label(value))
     ax.set_ylabel("runs")
     ax.set_title(f"{len(values)} runs" + (f"; {failed} did not converge or failed" if failed else ""))
     ax.grid(True, alpha=0.3)
@@ -266,9 +361,10 @@ def plot_study_histogram(rows: list[dict], value: str, path: Path, atomic: Calla
 
 
 def plot_csv(rows: np.ndarray, variables: Sequence[str], path: Path, title: str, fmt: str = "png", dpi: int = 120,
-             atomic: Callable | None = None) -> Path:
+             atomic: Callable | None = None, skip_constant: bool = False) -> Path:
     """Variables of any result (fmpy's, libcosim's, fmusim's, this project's) over time,
-    one panel per variable name (arrays ``x[i]`` share the panel of ``x``).
+    one panel per variable name (arrays ``x[i]`` share the panel of ``x``); with
+    ``skip_constant``, variables that never change are named in the title instead.
 
     ``rows``: a structured array with a ``time`` field (fmpy.util.read_csv's result)."""
     from ...fmi_adapter.names import element_index
@@ -279,15 +375,21 @@ def plot_csv(rows: np.ndarray, variables: Sequence[str], path: Path, title: str,
     panels: dict[str, list[str]] = {}
     for name in variables:
         panels.setdefault(base(name), []).append(name)
+    constant = {}
+    if skip_constant:  # a flat line takes a panel and says one number: the title says it
+        constant = {p: rows[n[0]][0] for p, n in panels.items() if all(np.all(rows[c] == rows[c][0]) for c in n)}
+        panels = {p: n for p, n in panels.items() if p not in constant} or panels
     fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.2 + 1.8 * len(panels)), sharex=True, squeeze=False,
                              constrained_layout=True)
     for ax, (panel, names) in zip(axes[:, 0], panels.items()):
         for name in names:
             ax.plot(rows["time"], rows[name].astype(float), lw=1.0, label=name)
-        ax.set_ylabel(panel)
+        ax.set_title(panel, loc="left", fontsize="small")  # a title, not a y-label: long names fit
         ax.grid(True, alpha=0.3)
         if len(names) > 1:
             _legend(ax)
     axes[-1, 0].set_xlabel("time")
-    axes[0, 0].set_title(title)
+    shown = {p: v for p, v in constant.items() if p not in panels}
+    note = ("\nconstant: " + ", ".join(f"{p} = {float(v):g}" for p, v in shown.items())) if shown else ""
+    fig.suptitle(title + note, fontsize="small")
     return _save(fig, path, atomic, fmt, dpi)

@@ -1,0 +1,108 @@
+"""What the figures show, read from the matplotlib objects before they are saved: the
+applied disturbance against d_hat, a growth rate only for a growing run, a log axis that
+ends at round-off, the legends beside or below the data, constant columns named."""
+import numpy as np
+import pytest
+
+from rijke_cosim.orchestration.cosim.result import RunResult
+from rijke_cosim.orchestration.rijke import plots
+
+
+@pytest.fixture
+def figures(monkeypatch, tmp_path):
+    kept = []
+    monkeypatch.setattr(plots, "_save", lambda fig, path, *args, **kwargs: kept.append(fig) or path)
+    return kept
+
+
+def closed_loop(t, eta, events=(), n=2):
+    columns = {"plant.eta[1]": eta, "plant.eta[2]": 0.5 * eta, "controller.k1": np.ones_like(t),
+               "controller.k2": np.ones_like(t), **{f"controller.d_hat[{j}]": 0 * t for j in range(1, n + 1)},
+               **{f"controller.actuator[{k}]": 0 * t for k in (1, 2)}}
+    rows = np.zeros(len(t), dtype=[("time", float)] + [(c, float) for c in columns])
+    rows["time"] = t
+    for c, v in columns.items():
+        rows[c] = v
+    return RunResult("r", "s", rows, settings={"step": 0.1, "events": list(events)},
+                     roles={"plant": "plant", "controller": "controller"})
+
+
+def lines_by_label(fig):
+    return {line.get_label(): line for ax in fig.axes for line in ax.get_lines()}
+
+
+def test_the_applied_disturbance_is_drawn_for_every_mode_or_each(figures, tmp_path):
+    t = np.arange(0, 20, 0.1)
+    pulse = {"set": "plant.disturbance[2]", "value": 10.0, "acts_at": 10.0, "ends_at": 11.0}
+    plots.plot_run(closed_loop(t, np.exp(-t), [pulse]), tmp_path)
+    d_hat = figures[-1]
+    drawn = lines_by_label(d_hat)
+    assert "$d_{2}$ (applied)" in drawn and "$d_{1}$ (applied)" in drawn
+    applied = drawn["$d_{2}$ (applied)"].get_ydata()
+    assert applied[(t >= 10) & (t < 11)].tolist() == [10.0] * 10 and applied[t >= 11].max() == 0.0
+    figures.clear()
+    plots.plot_run(closed_loop(t, np.exp(-t)), tmp_path)  # no event: d = 0 is what was applied
+    assert "$d_j$ = 0 (applied)" in lines_by_label(figures[-1])
+    figures.clear()
+    every = {"set": "plant.disturbance", "value": 3, "acts_at": 10.0, "ends_at": 11.0}
+    plots.plot_run(closed_loop(t, np.exp(-t), [every]), tmp_path)
+    assert "$d_j$ (applied, every mode)" in lines_by_label(figures[-1])
+
+
+def test_a_growth_rate_is_fitted_to_growth_only(figures, tmp_path):
+    t = np.arange(0, 50, 0.01)
+    growing = RunResult("g", "open", closed_loop(t, np.exp(0.2 * t) * (1.5 + np.cos(3 * t))).rows,
+                        roles={"plant": "plant"}, settings={"step": 0.01})
+    plots.plot_run(growing, tmp_path)
+    [fit] = [label for label in lines_by_label(figures[-1]) if "sigma" in label]
+    assert float(fit.rsplit("=", 1)[1]) == pytest.approx(0.2, abs=0.01)
+    cycle = RunResult("c", "open", closed_loop(t, 4 * np.sin(3 * t) + np.cos(7 * t)).rows,
+                      roles={"plant": "plant"}, settings={"step": 0.01})
+    plots.plot_run(cycle, tmp_path)
+    labels = list(lines_by_label(figures[-1]))
+    assert not any("sigma" in label for label in labels) and any(label.startswith("bounded") for label in labels)
+
+
+def test_a_norm_that_underflows_keeps_a_readable_log_axis(figures, tmp_path):
+    t = np.arange(0, 2000, 0.5)
+    plots.plot_run(closed_loop(t, np.exp(-2 * t)), tmp_path)  # exactly 0 from t ~ 370 on
+    norm_axis = figures[0].axes[1]
+    low, high = norm_axis.get_ylim()
+    assert low == pytest.approx(1e-16 * 1.118, rel=0.01) and high == pytest.approx(2 * 1.118, rel=0.01)
+
+
+def test_the_comparison_lists_runs_first_and_marks_each_with_its_own_marker(figures, tmp_path):
+    t = np.arange(0, 20, 0.1)
+    pulse = {"set": "plant.disturbance", "value": 10.0, "acts_at": 10.0, "ends_at": 11.0}
+    runs = [closed_loop(t, np.exp(-t)), closed_loop(t, np.exp(-0.95 * t), [pulse]), closed_loop(t, np.exp(-0.9 * t))]
+    for i, r in enumerate(runs):
+        r.name = f"run{i}"
+    plots.plot_comparison(runs, tmp_path / "c.png")
+    [ax] = figures[-1].axes
+    labels = [text.get_text() for text in ax.get_legend().get_texts()]
+    assert [label.split(":")[0] for label in labels] == ["run0", "run1", "run2", "run1"]  # the window last
+    markers = [line.get_marker() for line in ax.get_lines() if line.get_label().startswith("run")]
+    assert len(set(markers)) == 3
+
+
+def test_a_study_map_keeps_its_legend_off_the_points_and_names_its_axes(figures, tmp_path):
+    rows = [{"step": h, "controller.mass_scale": s, "settling_time_0.1pct": 10.0 if h < 0.1 else None}
+            for h in (0.01, 0.05, 0.2) for s in (0.75, 1.25)]
+    plots.plot_study_map(rows, "step", "controller.mass_scale", "settling_time_0.1pct", tmp_path / "m.png")
+    fig = figures[-1]
+    ax = fig.axes[0]
+    assert ax.get_legend() is None and fig.legends  # the legend is the figure's, outside the panel
+    assert ax.get_xlabel() == "communication step $h$ [-]"
+    assert ax.get_ylabel() == "mass factor $s$ of the nominal model [-]"
+
+
+def test_the_default_plot_names_constant_columns_instead_of_drawing_them(figures, tmp_path):
+    t = np.arange(0, 5, 0.5)
+    rows = np.zeros(len(t), dtype=[("time", float), ("a.x", float), ("a.flag", float)])
+    rows["time"], rows["a.x"], rows["a.flag"] = t, np.sin(t), 1.0
+    plots.plot_csv(rows, ["a.x", "a.flag"], tmp_path / "p.png", "r.csv", skip_constant=True)
+    fig = figures[-1]
+    assert len(fig.axes) == 1 and fig.axes[0].get_title(loc="left") == "a.x"
+    assert "constant: a.flag = 1" in fig._suptitle.get_text()
+    plots.plot_csv(rows, ["a.x", "a.flag"], tmp_path / "p.png", "r.csv")  # asked for: drawn
+    assert len(figures[-1].axes) == 2
