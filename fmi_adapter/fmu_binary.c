@@ -726,16 +726,23 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
     return status;
 }
 
-/* Serialised: magic, GUID, mode, time, payload size, CRC-32 of the payload, payload. */
+/* Serialised: magic, GUID (zero-padded), mode, time, payload size, CRC-32, payload. The
+ * CRC covers everything but itself: the header's fields as much as the payload, so that a
+ * damaged GUID padding, mode or time is refused like damaged data. */
 #define HEADER_SIZE (4 + 64 + 4 + 8 + 8 + 4)
+#define CRC_OFFSET 88
 
-static uint32_t crc32_of(const unsigned char *data, size_t n) {
-    uint32_t crc = 0xffffffffu;
+static uint32_t crc32_update(uint32_t crc, const unsigned char *data, size_t n) {
     for (size_t i = 0; i < n; i++) {
         crc ^= data[i];
         for (int k = 0; k < 8; k++) crc = (crc >> 1) ^ (0xedb88320u & (0u - (crc & 1u)));
     }
-    return ~crc;
+    return crc;
+}
+
+static uint32_t state_crc(const unsigned char *serialised, size_t payload) {
+    uint32_t crc = crc32_update(0xffffffffu, serialised, CRC_OFFSET);
+    return ~crc32_update(crc, serialised + HEADER_SIZE, payload);
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size) {
@@ -760,14 +767,15 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte b
     fmi2Status status = FORWARD(inst, real.fmi2SerializeFMUstate(inst->inner, s->inner, (fmi2Byte *)out + HEADER_SIZE,
                                                                  payload));
     if (status > fmi2Warning) return status;
-    uint32_t magic = STATE_MAGIC, mode = (uint32_t)s->mode, crc = crc32_of(out + HEADER_SIZE, payload);
+    uint32_t magic = STATE_MAGIC, mode = (uint32_t)s->mode;
     memcpy(out, &magic, 4);
     memset(out + 4, 0, 64);
     memcpy(out + 4, s->guid, strlen(s->guid));
     memcpy(out + 68, &mode, 4);
     memcpy(out + 72, &s->time, 8);
     memcpy(out + 80, &payload, 8);
-    memcpy(out + 88, &crc, 4);
+    uint32_t crc = state_crc(out, payload);
+    memcpy(out + CRC_OFFSET, &crc, 4);
     return status;
 }
 
@@ -784,10 +792,10 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size
     memcpy(guid, in + 4, 64);
     memcpy(&mode, in + 68, 4);
     memcpy(&payload, in + 80, 8);
-    memcpy(&crc, in + 88, 4);
+    memcpy(&crc, in + CRC_OFFSET, 4);
     if (magic != STATE_MAGIC) return refuse(inst, call, "the bytes are no serialised state of this FMU");
     if (strcmp(guid, MODEL_GUID)) return refuse(inst, call, "the state belongs to another FMU (GUID %.40s), not %s", guid, MODEL_GUID);
-    if (payload != size - HEADER_SIZE || mode > MODE_TERMINATED || crc32_of(in + HEADER_SIZE, payload) != crc)
+    if (payload != size - HEADER_SIZE || mode > MODE_TERMINATED || state_crc(in, payload) != crc)
         return refuse(inst, call, "the serialised state is damaged (size or checksum do not match)");
     State *s = *state ? own_state(inst, call, *state) : calloc(1, sizeof(State));
     if (!s) return *state ? fmi2Error : refuse(inst, call, "out of memory");

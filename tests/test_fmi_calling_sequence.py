@@ -164,6 +164,7 @@ def test_foreign_and_damaged_states_are_refused_whole(plant_fmu, controller_fmu,
 
 
 HEADER = struct.Struct("<I64sIdQI")  # magic, GUID, mode, time, payload size, CRC-32 (fmu_binary.c)
+FIELDS = struct.Struct("<I64sIdQ")  # what the CRC-32 covers, with the payload: the header but itself
 
 
 def rewritten(data: bytes, change) -> bytes:
@@ -176,7 +177,8 @@ def rewritten(data: bytes, change) -> bytes:
     buffer = io.BytesIO()
     np.savez(buffer, **arrays)
     payload = buffer.getvalue()
-    return HEADER.pack(magic, guid, mode, time, len(payload), zlib.crc32(payload)) + payload
+    fields = FIELDS.pack(magic, guid, mode, time, len(payload))
+    return HEADER.pack(magic, guid, mode, time, len(payload), zlib.crc32(fields + payload)) + payload
 
 
 @pytest.mark.parametrize("change, message", [
@@ -244,7 +246,8 @@ def test_keyboard_interrupts_in_slave_code_never_escape(fmu):
         start = probe.state_bytes()
         run()
         clean = probe.state_bytes()
-        for attempt in range(50):  # a step takes microseconds: a run may see no signal inside one
+        deadline = time.monotonic() + 120  # a step takes microseconds: a run may see no signal inside one,
+        while time.monotonic() < deadline:  # and on a loaded machine the sender thread runs seldom
             status, state = probe.deserialize(start)
             assert status == 0 and probe.raw("fmi2SetFMUstate", state) == 0
             stop.clear()
