@@ -3,6 +3,7 @@ every FMU built is checked by fmpy's validator and by fmutool (FMU Manipulation
 Toolbox), two checkers the project did not write."""
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
@@ -56,3 +57,34 @@ def build(fmu_dir):
 @pytest.fixture(scope="session")
 def plant_fmu(build):
     return build("RijkePlant")
+
+
+SHARED_TOOLS = Path(__file__).resolve().parents[1].parent / "shared" / "tools"
+"""Build scripts of third-party FMI tools, beside the repository in CI (not in a user's clone)."""
+
+
+def third_party_tool(tmp_path_factory, variable: str, script: str, name: str) -> Path:
+    """The executable ``$variable`` names, or the one ``shared/tools/<script>`` builds;
+    skip, saying why, where there is neither."""
+    given = os.environ.get(variable)
+    if given:
+        return Path(given)
+    build_script = SHARED_TOOLS / script
+    if not build_script.is_file():
+        pytest.skip(f"{name} is not built and {build_script} (shipped beside the repository for CI) is absent; "
+                    f"set {variable} to a {name} executable to run this test")
+    exe = tmp_path_factory.mktemp(name) / name
+    subprocess.run(["bash", str(build_script), str(exe)], check=True, capture_output=True, timeout=1200)
+    return exe
+
+
+@pytest.fixture(scope="session")
+def fmusim(tmp_path_factory) -> Path:
+    """fmusim (Reference-FMUs 0.0.39), a third-party C FMI host."""
+    return third_party_tool(tmp_path_factory, "FMUSIM", "build-fmusim", "fmusim")
+
+
+@pytest.fixture(scope="session")
+def fmucheck(tmp_path_factory) -> Path:
+    """The FMI Compliance Checker (modelica-tools' fmuCheck), a third-party C checker."""
+    return third_party_tool(tmp_path_factory, "FMUCHECK", "build-fmucheck", "fmuCheck.linux64")

@@ -6,6 +6,7 @@ code they are meant to check the FMUs against.
 from __future__ import annotations
 
 import csv
+import shutil
 
 import numpy as np
 from fmpy import extract, read_model_description
@@ -28,6 +29,7 @@ class LoadedFMU:
 
     def __init__(self, path, unzip_dir=None):
         self.md = read_model_description(str(path))
+        self._extracted = unzip_dir is None  # ours to delete when freed
         self.unzip_dir = unzip_dir or extract(str(path))
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.types = {v.name: v.type for v in self.md.modelVariables}
@@ -66,3 +68,5 @@ class LoadedFMU:
             self.fmu.terminate()
         finally:
             self.fmu.freeInstance()
+            if self._extracted:
+                shutil.rmtree(self.unzip_dir, ignore_errors=True)

@@ -4,6 +4,7 @@ import gc
 import zipfile
 from dataclasses import replace
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -18,22 +19,31 @@ from rijke_cosim.orchestration.run import run
 from rijke_cosim.orchestration.config.scenario import load_scenario
 from rijke_cosim.orchestration.ssp import export_ssp
 
-libcosim = pytest.importorskip("libcosimpy.CosimExecution")
-from libcosimpy.CosimLogging import CosimLogLevel, log_output_level  # noqa: E402
-from libcosimpy.CosimObserver import CosimObserver  # noqa: E402
-from libcosimpy.CosimSlave import CosimLocalSlave  # noqa: E402
+
+@pytest.fixture(scope="module")
+def cosim():
+    """libcosimpy, an independent master: only the tests that use it skip where it is missing."""
+    pytest.importorskip("libcosimpy", reason="libcosimpy (a test dependency: pip install -e '.[test]') is missing")
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    log_output_level(CosimLogLevel.ERROR)  # libcosim logs every step otherwise
+    return SimpleNamespace(CosimExecution=CosimExecution, CosimObserver=CosimObserver,
+                           CosimLocalSlave=CosimLocalSlave)
+
 
 NS_PER_UNIT = 1_000_000_000  # libcosim counts time in integer nanoseconds; one time unit = 1 "s"
 H, STOP = 0.01, 50.0
 N_STEPS = round(STOP / H)
 WATCH = ("plant.eta[1]", "plant.eta[2]", "plant.pressure[1]", "controller.actuator[1]", "controller.k1")
 
-log_output_level(CosimLogLevel.ERROR)
 
 
-def libcosim_rows(execution, watch=WATCH):
+def libcosim_rows(cosim, execution, watch=WATCH):
     """Step a libcosim execution N_STEPS times, reading the watched variables after each."""
-    observer = CosimObserver.create_last_value()
+    observer = cosim.CosimObserver.create_last_value()
     execution.add_observer(observer)
     index = {s.name.decode(): s.index for s in execution.slave_infos()}
     refs = {name: {v.name.decode(): v.reference for v in execution.slave_variables(i)} for name, i in index.items()}
@@ -57,10 +67,10 @@ def jacobi_case1(fmu_dir):
     return run(load_scenario("case1").with_overrides(algorithm="jacobi"), fmu_dir=fmu_dir)[0]
 
 
-def test_libcosim_with_our_fmus_matches_our_jacobi_master(plant_fmu, build, jacobi_case1):
-    execution = libcosim.CosimExecution.from_step_size(round(H * NS_PER_UNIT))
-    plant = execution.add_local_slave(CosimLocalSlave(str(plant_fmu), "plant"))
-    controller = execution.add_local_slave(CosimLocalSlave(str(build("LearningController")), "controller"))
+def test_libcosim_with_our_fmus_matches_our_jacobi_master(cosim, plant_fmu, build, jacobi_case1):
+    execution = cosim.CosimExecution.from_step_size(round(H * NS_PER_UNIT))
+    plant = execution.add_local_slave(cosim.CosimLocalSlave(str(plant_fmu), "plant"))
+    controller = execution.add_local_slave(cosim.CosimLocalSlave(str(build("LearningController")), "controller"))
     pv = {v.name.decode(): v.reference for v in execution.slave_variables(plant)}
     cv = {v.name.decode(): v.reference for v in execution.slave_variables(controller)}
     execution.string_initial_value(plant, pv["heat_release"], "expanded")
@@ -69,7 +79,7 @@ def test_libcosim_with_our_fmus_matches_our_jacobi_master(plant_fmu, build, jaco
             execution.connect_real_variables(plant, pv[name], controller, cv[name])
         if name.startswith("actuator["):
             execution.connect_real_variables(controller, cv[name], plant, pv[name])
-    theirs = libcosim_rows(execution)
+    theirs = libcosim_rows(cosim, execution)
     ours = our_rows(jacobi_case1)
     difference = np.max(np.abs(theirs - ours))
     print(f"libcosim vs our Jacobi master, case1, h = {H}: max |difference| = {difference:.3g}")
@@ -95,9 +105,9 @@ def test_exported_ssd_is_valid_ssp_1_0(case1_ssp):
     assert len(ssd.system.connections) == 4 + 4 + 2 + 2 + 2  # p, v, eta, eta_dot -> controller; u -> plant
 
 
-def test_libcosim_runs_the_exported_ssp(case1_ssp, jacobi_case1):
-    execution = libcosim.CosimExecution.from_ssp_file(str(case1_ssp), step_size=round(H * NS_PER_UNIT))
-    difference = np.max(np.abs(libcosim_rows(execution) - our_rows(jacobi_case1)))
+def test_libcosim_runs_the_exported_ssp(cosim, case1_ssp, jacobi_case1):
+    execution = cosim.CosimExecution.from_ssp_file(str(case1_ssp), step_size=round(H * NS_PER_UNIT))
+    difference = np.max(np.abs(libcosim_rows(cosim, execution) - our_rows(jacobi_case1)))
     print(f"libcosim on the .ssp vs our Jacobi master: max |difference| = {difference:.3g}")
     assert difference < 1e-9
 

@@ -3,6 +3,7 @@ command line) and by libcosim, against `rijke-cosim run` of the same scenario.""
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -14,10 +15,20 @@ from rijke_cosim.orchestration.container import export_fmu
 from rijke_cosim.orchestration.run import run
 from rijke_cosim.orchestration.config.scenario import ScenarioError, load_scenario
 
-libcosim = pytest.importorskip("libcosimpy.CosimExecution")
-from libcosimpy.CosimLogging import CosimLogLevel, log_output_level  # noqa: E402
-from libcosimpy.CosimObserver import CosimObserver  # noqa: E402
-from libcosimpy.CosimSlave import CosimLocalSlave  # noqa: E402
+
+@pytest.fixture(scope="module")
+def cosim():
+    """libcosimpy, an independent master: only the tests that use it skip where it is missing."""
+    pytest.importorskip("libcosimpy", reason="libcosimpy (a test dependency: pip install -e '.[test]') is missing")
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    log_output_level(CosimLogLevel.ERROR)  # libcosim logs every step otherwise
+    return SimpleNamespace(CosimExecution=CosimExecution, CosimObserver=CosimObserver,
+                           CosimLocalSlave=CosimLocalSlave)
+
 
 STOP = 20.0  # case1 settles to 1 % by t = 5.9
 MESSAGES: list = []
@@ -92,14 +103,13 @@ def test_fmpy_command_line_writes_the_closed_loop(case1_fmu, ours, tmp_path):
     assert_equal_to_ours(theirs, ours, rows)
 
 
-def test_libcosim_runs_it_as_rijke_cosim_run_does(case1_fmu, ours):
-    log_output_level(CosimLogLevel.ERROR)
+def test_libcosim_runs_it_as_rijke_cosim_run_does(cosim, case1_fmu, ours):
     steps = round(STOP / 0.01)
-    execution = libcosim.CosimExecution.from_step_size(10_000_000)  # 0.01 in libcosim's nanoseconds
-    index = execution.add_local_slave(CosimLocalSlave(str(case1_fmu), "case1"))
+    execution = cosim.CosimExecution.from_step_size(10_000_000)  # 0.01 in libcosim's nanoseconds
+    index = execution.add_local_slave(cosim.CosimLocalSlave(str(case1_fmu), "case1"))
     refs = {v.name.decode(): v.reference for v in execution.slave_variables(index)}
     watched = [name for name in ours.dtype.names if name != "time" and ours.dtype[name] == np.float64]
-    observer = CosimObserver.create_last_value()
+    observer = cosim.CosimObserver.create_last_value()
     execution.add_observer(observer)
     rows = []
     for _ in range(steps):

@@ -1,12 +1,12 @@
 """The FMUs in fmusim (Reference-FMUs 0.0.39), a third-party C FMI host, started with an
 empty environment as a user of a C tool would: no LD_PRELOAD, PYTHONHOME or PYTHONPATH.
 
-fmusim is built by ../shared/tools/build-fmusim, which ships beside this repository for
-CI (.ci/run builds it once and passes it in FMUSIM); without either, these tests skip.
+The ``fmusim`` fixture (conftest.py) is FMUSIM, or fmusim built by
+../shared/tools/build-fmusim, which ships beside this repository for CI; without either,
+these tests skip and say why.
 """
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 import zipfile
@@ -17,22 +17,8 @@ import numpy as np
 import pytest
 from fmpy.util import read_csv
 
-BUILD_FMUSIM = Path(__file__).resolve().parents[1].parent / "shared" / "tools" / "build-fmusim"
 EMPTY_ENVIRONMENT = {"PATH": "/usr/bin:/bin"}
 RUNS = 10
-
-
-@pytest.fixture(scope="module")
-def fmusim(tmp_path_factory) -> Path:
-    given = os.environ.get("FMUSIM")
-    if given:
-        return Path(given)
-    if not BUILD_FMUSIM.is_file():
-        pytest.skip(f"fmusim is not built and {BUILD_FMUSIM} (shipped beside the repository for CI) is absent; "
-                    "set FMUSIM to an fmusim executable to run these tests")
-    exe = tmp_path_factory.mktemp("fmusim") / "fmusim"
-    subprocess.run(["bash", str(BUILD_FMUSIM), str(exe)], check=True, capture_output=True, timeout=1200)
-    return exe
 
 
 @pytest.fixture(scope="module", params=["RijkePlant", "LearningController"])

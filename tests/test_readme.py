@@ -3,7 +3,6 @@ folder (after the `rijke-cosim build` and `export-ssp` they rely on), and so do 
 export-fmu and fmusim command lines, with `.venv/bin/` standing for this environment."""
 from __future__ import annotations
 
-import os
 import re
 import subprocess
 import sys
@@ -68,10 +67,7 @@ def test_the_closed_loop_fmu_runs_from_fmpys_command_line(folder):
     assert len(columns["time"]) == 5001 and max(eta) < 1e-3  # to t = 50, and Case 1 has settled
 
 
-def test_the_fmusim_command_line_runs_in_an_empty_environment(folder):
-    fmusim = os.environ.get("FMUSIM")
-    if not fmusim:
-        pytest.skip("FMUSIM is not set (tests/test_fmusim.py builds fmusim; CI sets FMUSIM)")
+def test_the_fmusim_command_line_runs_in_an_empty_environment(folder, fmusim):
     [block] = [b for b in blocks("sh") if "fmusim" in b]
     for command in commands(block):
         subprocess.run(command.replace(" fmusim ", f" {fmusim} "), shell=True, cwd=folder, check=True,

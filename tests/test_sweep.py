@@ -207,7 +207,8 @@ def test_ctrl_c_ends_a_sweep_with_one_line_and_the_table_intact(tmp_path, fmu_di
     import signal as signals
 
     study = tmp_path / "long.toml"
-    study.write_text('name = "long"\nscenario = "case1"\nset = { stop_time = 50.0 }\n'
+    # runs long enough (about a second each) that the signal lands while the sweep is going
+    study.write_text('name = "long"\nscenario = "case1"\nset = { stop_time = 500.0 }\n'
                      '[grid]\n"controller.mass_scale" = [1.0, 1.05, 1.1, 1.15, 1.2, 1.25, 1.3, 1.35]\n')
     exe = Path(sys.executable).with_name("rijke-cosim")
     proc = subprocess.Popen([str(exe), "sweep", str(study), "--workers", "1", "--out", str(tmp_path / "out"),
