@@ -10,9 +10,12 @@ from rijke_cosim.orchestration.rijke import plots
 
 @pytest.fixture
 def figures(monkeypatch, tmp_path):
+    """The figures the plot functions would save, kept open to be read, closed after."""
     kept = []
     monkeypatch.setattr(plots, "_save", lambda fig, path, *args, **kwargs: kept.append(fig) or path)
-    return kept
+    yield kept
+    for fig in kept:
+        plots.plt.close(fig)
 
 
 def closed_loop(t, eta, events=(), n=2):
