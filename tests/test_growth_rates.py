@@ -45,8 +45,8 @@ def delay_root(s0, n=N):
     raise AssertionError("Newton did not converge")
 
 
-def measured_dominant_root(variant, t_start=30.0, t_end=50.0, dt=0.05):
-    sim = DuctSimulation(duct_parameters(N, heat_release=variant), default_initial_eta(N))
+def measured_dominant_root(variant, t_start=30.0, t_end=50.0, dt=0.05, max_step=0.01):
+    sim = DuctSimulation(duct_parameters(N, heat_release=variant), default_initial_eta(N), max_step=max_step)
     snapshots = []
     while sim.time < t_end - 1e-9:
         sim.step(dt, np.zeros(N))
@@ -82,15 +82,44 @@ def test_linear_delay_growth_matches_characteristic_root():
     assert_root_close(measured_dominant_root("linear_delay"), expected)
 
 
-def test_kings_law_saturates_into_a_limit_cycle():
-    sim = DuctSimulation(duct_parameters(N, heat_release="kings_law"), default_initial_eta(N))
-    energy = []
-    for _ in range(10000):  # t = 100
+def test_linear_delay_root_converges_at_fourth_order_as_the_internal_step_shrinks():
+    """The measured root converges as max_internal_step halves with differences falling
+    by about 2^4 (the integrator's order), to the characteristic root of the delay
+    equation (Newton, from the spec's printed numbers: K to five digits, hence 5e-5)."""
+    eig = expanded_eigenvalues()
+    expected = delay_root(eig[np.argmax(eig.real + 1e-9 * eig.imag)])
+    steps = (0.1, 0.05, 0.025, 0.0125)
+    roots = [measured_dominant_root("linear_delay", dt=0.1, max_step=h) for h in steps]
+    differences = [abs(a - b) for a, b in zip(roots, roots[1:])]
+    orders = [np.log2(a / b) for a, b in zip(differences, differences[1:])]
+    assert all(3.3 < order < 4.7 for order in orders), (differences, orders)
+    assert abs(roots[-1] - expected) < 5e-5 * abs(expected), (roots[-1], expected)
+
+
+def limit_cycle(eta_start, t_end=600.0, variant="kings_law"):
+    """Acoustic energy and heater velocity v_f over time, every 0.01, without control."""
+    sim = DuctSimulation(duct_parameters(N, heat_release=variant), np.array(eta_start))
+    energy, v_f = [], []
+    for _ in range(int(round(t_end / 0.01))):
         sim.step(0.01, np.zeros(N))
         energy.append(sim.acoustic_energy())
-    energy = np.array(energy)
-    late, later = energy[5000:7500], energy[7500:]
-    # bounded and sustained: neither decays nor keeps growing exponentially
-    assert late.max() < 50 and later.max() < 50
-    assert later.mean() > 0.1
-    assert later.max() / late.max() == pytest.approx(1.0, abs=0.5)
+        v_f.append(float(sim.model.psi_f.dot(sim.eta)))
+    return np.array(energy), np.array(v_f)
+
+
+def test_kings_law_saturates_onto_one_attractor_whatever_the_start():
+    """Past its transient (t >= 100) King's law holds the oscillation on one attractor:
+    from three initial states, small, the paper's and large, the mean acoustic energy over
+    [100, 350) and [350, 600) is the same to 3 %, neither growing nor decaying; the
+    saturation is the law's kink, so the heater's flow reverses (1/3 + v_f < 0) for much
+    of the time; and the same delay without the saturation (linear_delay) grows past
+    1e6 by t = 100."""
+    means, reversed_flow = [], []
+    for eta_start in ([0.1, 0.05], [1.0, 0.8], [2.0, -1.0]):
+        energy, v_f = limit_cycle(eta_start)
+        means += [energy[10000:35000].mean(), energy[35000:].mean()]
+        reversed_flow.append(np.mean(v_f[10000:] < -1 / 3))
+    assert max(means) / min(means) < 1.03, means
+    assert all(0.1 < fraction < 0.5 for fraction in reversed_flow), reversed_flow
+    energy, _ = limit_cycle([1.0, 0.8], t_end=100.0, variant="linear_delay")
+    assert energy[-1] > 1e6 * energy[0]
