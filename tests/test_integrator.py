@@ -88,10 +88,11 @@ def test_delayed_variants_converge_at_fourth_order(variant, tau):
         assert observed_orders(errors) == pytest.approx([4.0] * 4, abs=0.15)
 
 
-@pytest.mark.parametrize("variant", ["expanded", "kings_law"])
+@pytest.mark.parametrize("variant", ["linear_delay", "kings_law"])
 def test_internal_step_is_independent_of_communication_step(variant):
     # The same max internal step through communication steps of 0.01 and 0.04 lands
-    # on the same result to the integrator's accuracy.
+    # on the same result to the integrator's accuracy (the delayed variants sub-step;
+    # the expanded one is exact at any step: test_expanded_is_integrated_exactly).
     a = final_state(variant, 0.0025, h=0.01)
     b = final_state(variant, 0.0025, h=0.04)
     assert np.linalg.norm(a - b) < 1e-8

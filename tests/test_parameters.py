@@ -32,8 +32,18 @@ def test_spec_defaults():
 
 @pytest.mark.parametrize("n", [1, 2, 3, 10, 20])
 def test_any_number_of_modes_gets_valid_defaults(n):
-    p = duct_parameters(n, n_sensors=max(4, n + 2))
+    s = max(4, n + 2)
+    p = duct_parameters(n, n_sensors=s)
     assert p.n_modes == n and p.n_actuators == n and len(p.zeta) == n
+    j = np.arange(1, n + 1)
+    np.testing.assert_allclose(p.zeta, 0.04 * j**2 + 0.004 * np.sqrt(j), rtol=1e-12)  # spec §6's formula
+    x_a, x_s = np.array(p.x_actuator), np.array(p.x_sensor)
+    assert np.all((0 < x_a) & (x_a < 1)) and np.all((0 < x_s) & (x_s < 1)) and len(x_s) == s
+    # actuators that reach every mode, sensors from which eta and eta_dot can be solved
+    # (spec §4), written out here: sin(j pi x) for the actuators and velocities, cos for pressures
+    assert np.linalg.cond(np.sin(np.outer(j * np.pi, x_a))) < 1e3
+    assert np.linalg.cond(np.sin(np.outer(x_s, j * np.pi))) < 1e3
+    assert np.linalg.cond(np.cos(np.outer(x_s, j * np.pi))) < 1e3
 
 
 @pytest.mark.parametrize(

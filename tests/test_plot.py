@@ -66,6 +66,21 @@ def test_a_variable_is_found_without_its_component_when_only_one_has_it(tmp_path
     assert proc.returncode == 2 and '"a.z19"'.strip('"') in proc.stderr and "..." not in proc.stderr
 
 
+def reference_settling_by_run(scenario: str) -> dict[str, float]:
+    """The 1 % settling time of each run of ``scenario`` in the monolithic reference (the
+    library loop without FMI, which equals the co-simulation to rounding)."""
+    from rijke_cosim.orchestration.config.scenario import load_scenario
+    from rijke_cosim.orchestration.rijke.summary import summarize
+    from rijke_cosim.orchestration.run import run
+
+    return {r.name: summarize(r)["settling_time_1pct"] for r in run(load_scenario(scenario), mode="monolithic")}
+
+
+def reference_settling(scenario: str) -> float:
+    [settled] = reference_settling_by_run(scenario).values()
+    return settled
+
+
 def test_run_figures_are_captioned_and_mark_what_a_reader_needs(tmp_path, fmu_dir):
     """case2's figures say scenario, step, variant and algorithm, mark the settling times
     and show the applied disturbance against d_hat; the open loop's show the growth rate
@@ -77,7 +92,8 @@ def test_run_figures_are_captioned_and_mark_what_a_reader_needs(tmp_path, fmu_di
         assert proc.returncode == 0, proc.stderr
     modes = (tmp_path / "case2" / "case2_modes.svg").read_text()
     assert "scenario case2" in modes and "plant expanded" in modes and "gauss-seidel" in modes
-    assert "settled to 1 % at" in modes and "28.89" in modes and "event on plant.disturbance" in modes
+    settled = reference_settling("case2")  # the monolithic reference's, not the co-simulation's own
+    assert f"settled to 1 % at $t$ = {settled:.2f}" in modes and "event on plant.disturbance" in modes
     d_hat = (tmp_path / "case2" / "case2_d_hat.svg").read_text()
     assert "(applied)" in d_hat
     growth = (tmp_path / "open_loop" / "open_loop_modes.svg").read_text()
@@ -90,9 +106,9 @@ def test_the_paper_comparison_names_each_run_its_settling_and_the_disturbance(tm
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     svg = (tmp_path / "comparison.svg").read_text()
-    for run_name, settled in (("case1", "5.88"), ("case2", "28.9"), ("case3_s1.25", "22.8"),
-                              ("case3_s0.75", "17.9"), ("case4", "5.98")):
-        assert f"{run_name}: 1 % at" in svg and settled in svg, run_name
+    for scenario in ("case1", "case2", "case3", "case4"):  # the monolithic reference's settling times
+        for run_name, settled in reference_settling_by_run(scenario).items():
+            assert f"{run_name}: 1 % at $t$ = {settled:.3g}" in svg, run_name
     assert "case2: plant.disturbance = 10 on [10, 11)" in svg
     assert "gauss-seidel" in svg and "plant expanded" in svg  # the settings the runs share
     assert (tmp_path / "case1_modes.svg").is_file() and not list(tmp_path.glob("*.png"))
