@@ -6,6 +6,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+from rijke_cosim.orchestration.config.scenario import load_scenario
+from rijke_cosim.orchestration.rijke.summary import summarize
+from rijke_cosim.orchestration.run import run
+
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 
@@ -24,6 +30,15 @@ def test_paper_figures(tmp_path):
     assert (out / "comparison.png").is_file()
     summary = json.loads((out / "paper_summary.json").read_text())
     assert [s["name"] for s in summary][:2] == ["open_loop", "open_loop_kings_law"] and len(summary) == 7
+    # what it reports is what the monolithic reference (no FMI) computes for the same runs
+    by_name = {s["name"]: s for s in summary}
+    for scenario in ("case1", "case3", "case4"):
+        for result in run(load_scenario(scenario).with_overrides(stop_time=12.0), mode="monolithic"):
+            reference = summarize(result)
+            for key in ("settling_time_1pct", "final_k1", "peak_abs_actuator"):
+                got, expected = by_name[result.name][key], reference[key]
+                assert got == expected if expected is None else got == pytest.approx(expected, rel=1e-9), \
+                    (result.name, key, got, expected)
 
 
 def test_step_limit_study(tmp_path):
