@@ -152,13 +152,23 @@ def test_export_refuses_what_ssp_cannot_say(tmp_path):
 
 @pytest.mark.parametrize("serialize", [False, True])
 def test_master_rollback_is_bit_identical_for_both_fmus(plant_fmu, build, serialize):
+    """Through the master, with sensor noise (a function of the sample count) and the
+    controller holding commands on bad feedback (a count it outputs): restoring a saved
+    state gives every output back at once, and the same future, to the bit."""
     comps = {"plant": FMUComponent("plant", plant_fmu),
              "controller": FMUComponent("controller", build("LearningController"))}
     master = Master(comps, SystemStructure(comps, connect_by_name("plant", "controller", comps)))
-    master.initialize(0.0, 10.0, {"plant": {"heat_release": "kings_law"}})
+    master.initialize(0.0, 10.0, {"plant": {"heat_release": "kings_law", "noise_std": 0.01, "noise_seed": 7},
+                                  "controller": {"on_bad_input": "hold"}})
+    readers = {name: [comp.reader([v for v in comp.names("output") if comp.variable(v).type == kind])
+                      for kind in ("Real", "Integer", "Boolean")] for name, comp in comps.items()}
+
+    def outputs():
+        return [x for name in comps for read in readers[name] for x in read().tolist()]
+
     for n in range(300):
         master.step(n * H, H)
-    state = master.get_state()
+    state, saved = master.get_state(), outputs()
     if serialize:
         state = {k: comps[k].deserialize_state(comps[k].serialize_state(s)) for k, s in state.items()}
 
@@ -166,12 +176,12 @@ def test_master_rollback_is_bit_identical_for_both_fmus(plant_fmu, build, serial
         rows = []
         for n in range(300, 400):
             master.step(n * H, H)
-            rows.append([comps["plant"].get_value("eta[1]"), comps["plant"].get_value("pressure[2]"),
-                         comps["controller"].get_value("actuator[2]"), comps["controller"].get_value("k2")])
+            rows.append(outputs())
         return rows
 
     first = advance()
     master.set_state(state)
+    assert outputs() == saved  # at once, before any step
     second = advance()
     master.free()
     assert first == second
