@@ -42,6 +42,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include "fmi2Functions.h"
@@ -83,6 +84,11 @@ static struct {
 } real;
 
 static pthread_mutex_t load_lock = PTHREAD_MUTEX_INITIALIZER;
+/* pythonfmu creates a Python slave (fmi2Instantiate, fmi2Reset) without guarding against
+ * other threads doing the same: hosts that create instances from several threads at once
+ * lost one now and then ("the Python slave could not be created"). One at a time, then;
+ * stepping stays concurrent (as concurrent as the GIL lets it be). */
+static pthread_mutex_t create_lock = PTHREAD_MUTEX_INITIALIZER;
 static void *real_library = NULL;
 static void (*release_pythonfmu_state)(void) = NULL;
 
@@ -311,6 +317,11 @@ static int load_real_library(char *error, size_t size) {
     return 1;
 }
 
+static int is_folder(const char *path) {
+    struct stat info;
+    return stat(path, &info) == 0 && S_ISDIR(info.st_mode);
+}
+
 /* "file:///a%20b/resources" -> "/a b/resources"; 0 if it is no file URI. */
 static int resource_path(const char *uri, char *path, size_t size) {
     if (!uri) return 0;
@@ -411,6 +422,9 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     else if (!resource_path(fmuResourceLocation, resources, sizeof resources))
         ok = 0, snprintf(error, sizeof error, "resource location %s is not a file URI",
                          fmuResourceLocation ? fmuResourceLocation : "(null)");
+    else if (!is_folder(resources))
+        ok = 0, snprintf(error, sizeof error, "resource location %s names no folder (decoded: %s)", fmuResourceLocation,
+                         resources);
     if (ok) {
         pthread_mutex_lock(&load_lock);
         ok = ensure_python(resources, error, sizeof error) && load_real_library(error, sizeof error);
@@ -418,10 +432,16 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         pthread_mutex_unlock(&load_lock);
     }
     if (ok) {
+        /* pythonfmu takes the location as a path behind "file://" and decodes nothing: give
+         * it the decoded path (percent-encoded UTF-8, a literal %, spaces) */
+        char location[4200];
+        snprintf(location, sizeof location, "file://%s", resources);
+        pthread_mutex_lock(&create_lock);
         instance_being_created = inst;
-        inst->inner = real.fmi2Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &inst->to_inner,
-                                           visible, loggingOn);
+        inst->inner = real.fmi2Instantiate(instanceName, fmuType, fmuGUID, location, &inst->to_inner, visible,
+                                           loggingOn);
         instance_being_created = NULL;
+        pthread_mutex_unlock(&create_lock);
         if (!inst->inner) ok = 0, snprintf(error, sizeof error, "the Python slave could not be created");
     }
     if (!ok) {
@@ -605,11 +625,13 @@ fmi2Status fmi2Terminate(fmi2Component c) {
 
 fmi2Status fmi2Reset(fmi2Component c) {
     INSTANCE(c);
+    pthread_mutex_lock(&create_lock);
     instance_being_created = inst; /* pythonfmu creates the Python slave anew */
     inst->attached = 0;
     inst->step = inst->refuse_step = NULL;
     fmi2Status status = FORWARD(inst, real.fmi2Reset(inst->inner));
     instance_being_created = NULL;
+    pthread_mutex_unlock(&create_lock);
     if (status <= fmi2Warning) inst->mode = MODE_INSTANTIATED, inst->time = 0.0;
     return status;
 }

@@ -60,7 +60,10 @@ class _DeferredInterrupt:
                 previous(signum, frame)
 
         handler.defers_slave_code = True
-        signal.signal(signal.SIGINT, handler)
+        try:
+            signal.signal(signal.SIGINT, handler)
+        except ValueError:  # not the interpreter's main thread after all (a C host's thread that
+            pass  # imported threading first passes the check above): signals are not ours to handle
 
     def _in_slave_code(self, frame) -> bool:
         while frame is not None:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import re
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import fmpy
@@ -140,3 +141,61 @@ def test_valgrind_finds_no_invalid_access_in_the_fmu_binaries(host, case1, tmp_p
     summary = re.search(r"ERROR SUMMARY: .*", report)
     assert summary, report[-2000:]
     print(summary.group(0))
+
+
+@pytest.fixture(scope="module")
+def threaded_host(tmp_path_factory):
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    if compiler is None:
+        pytest.skip("no C compiler")
+    exe = tmp_path_factory.mktemp("threaded") / "threaded_host"
+    headers = Path(fmpy.__file__).parent / "c-code"
+    subprocess.run([compiler, "-O1", "-g", "-Wall", "-Werror", "-pthread", f"-I{headers}",
+                    str(HERE / "threaded_host.c"), "-o", str(exe), "-ldl"], check=True)
+    return exe
+
+
+@pytest.mark.parametrize("model", ["RijkePlant", "LearningController"])
+def test_eight_threads_create_and_step_instances_at_once(threaded_host, build, model, tmp_path):
+    """As a parallel master uses an FMU: 8 instances created at the same moment from 8
+    threads, then stepped at once, empty environment, 20 runs: every instance starts, every
+    run exits 0, and every instance ends where one instance alone does."""
+    fmu = build(model)
+    md = fmpy.read_model_description(str(fmu))
+    folder = extract(str(fmu), str(tmp_path / "unzipped"))
+    outputs = [str(v.valueReference) for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+
+    def host_run(threads: int) -> list[str]:
+        proc = subprocess.run([str(threaded_host), folder, md.coSimulation.modelIdentifier, md.guid, str(threads),
+                               "100", "0.01", *outputs], env=EMPTY_ENVIRONMENT, capture_output=True, text=True,
+                              timeout=300)
+        assert proc.returncode == 0, f"{threads} threads: exit {proc.returncode}\n{proc.stderr[-2000:]}"
+        return proc.stdout.splitlines()
+
+    [alone] = host_run(1)
+    for attempt in range(20):
+        lines = host_run(8)
+        assert lines == [alone] * 8, f"run {attempt}"
+
+
+@pytest.mark.parametrize("model", ["RijkePlant", "LearningController"])
+def test_folders_whose_uri_needs_escaping_work_in_fmpy_and_a_c_host(threaded_host, build, model, tmp_path):
+    """Unpacked under a non-ASCII name, a '%' and a space, the FMU runs from there in fmpy
+    (which passes a percent-encoded file URI) and in the C host (which encodes it too):
+    the same numbers as from a plain folder, never a crash."""
+    fmu = build(model)
+    md = fmpy.read_model_description(str(fmu))
+    outputs = [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+    refs = [str(v.valueReference) for v in md.modelVariables if v.name in outputs]
+    code = ("import sys, fmpy; r = fmpy.simulate_fmu(sys.argv[1], stop_time=1.0, output_interval=0.01); "
+            f"print(repr([float(r[n][-1]) for n in {outputs!r}]))")
+    seen = {}
+    for name in ("plain", "ünïcode", "pct%41", "with space"):
+        folder = extract(str(fmu), str(tmp_path / name / "unzipped"))
+        python = subprocess.run([sys.executable, "-c", code, folder], capture_output=True, text=True, timeout=300)
+        assert python.returncode == 0, f"{name}: fmpy exit {python.returncode}\n{python.stderr[-2000:]}"
+        c_host = subprocess.run([str(threaded_host), folder, md.coSimulation.modelIdentifier, md.guid, "1", "100",
+                                 "0.01", *refs], env=EMPTY_ENVIRONMENT, capture_output=True, text=True, timeout=300)
+        assert c_host.returncode == 0, f"{name}: C host exit {c_host.returncode}\n{c_host.stderr[-2000:]}"
+        seen[name] = (python.stdout.strip(), c_host.stdout.strip())
+    assert len(set(seen.values())) == 1, seen
