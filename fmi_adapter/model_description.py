@@ -1,6 +1,6 @@
 """The model description pythonfmu writes, completed: units, the capability flags these
 FMUs have, and an honest ModelStructure (output dependencies as declared, and the
-initial unknowns FMI 2 requires)."""
+initial unknowns FMI 2 requires, with their dependencies: FMI 2.0 section 2.2.8)."""
 from __future__ import annotations
 
 from xml.etree.ElementTree import Element, SubElement
@@ -38,9 +38,14 @@ def _model_structure(structure: Element, variables: list, dependencies: dict[str
         or (v.causality == Fmi2Causality.output and v.initial != Fmi2Initial.exact)
     ]
     if initial_unknowns:
+        # at initialisation an unknown depends on the parameters (all of them, to be safe)
+        # and on the inputs its output depends on directly: without 'dependencies' it would
+        # depend on every known, inputs included, and hosts see algebraic loops that are not
+        parameters = [str(index[v.name]) for v in variables if v.causality == Fmi2Causality.parameter]
         node = SubElement(structure, "InitialUnknowns")
-        for v in initial_unknowns:  # no 'dependencies': they may depend on every known
-            SubElement(node, "Unknown", index=str(index[v.name]))
+        for v in initial_unknowns:
+            inputs = [str(index[n]) for n in dependencies.get(v.name, [])]
+            SubElement(node, "Unknown", index=str(index[v.name]), dependencies=" ".join(parameters + inputs))
 
 
 def _add_units(root: Element, units: dict[str, str]) -> None:

@@ -34,6 +34,10 @@ def test_model_structure_declares_feedthrough_from_sensors_to_commands(controlle
     names = {v.name for v in md.modelVariables}
     assert {"k1", "k2", "d_hat[1]", "d_hat[2]", "cost", "stability_condition_met", "held_commands"} <= names
     assert {"pressure[4]", "velocity[4]", "eta[2]", "eta_dot[2]"} <= sensor_inputs
+    # at initialisation: the parameters, and the inputs an output depends on directly
+    parameters = {v.name for v in md.modelVariables if v.causality == "parameter"}
+    initial = {u.variable.name: {d.name for d in u.dependencies} for u in md.initialUnknowns}
+    assert initial["actuator[1]"] == parameters | sensor_inputs and initial["k1"] == parameters
 
 
 def random_readings(steps, seed=6):

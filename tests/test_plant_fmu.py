@@ -50,6 +50,10 @@ def test_model_structure_declares_no_direct_feedthrough(plant_fmu):
     assert all(u.dependencies == [] for u in md.outputs)  # sensors do not see u directly
     initial = {u.variable.name for u in md.initialUnknowns}
     assert initial == {v.name for v in outputs} | {"kings_constant"}
+    # at initialisation too: parameters, never an input (else hosts see a loop that is not there)
+    parameters = {v.name for v in md.modelVariables if v.causality == "parameter"}
+    for unknown in md.initialUnknowns:
+        assert unknown.dependencies is not None and {d.name for d in unknown.dependencies} == parameters
 
 
 def drive_fmu(path, parameters, inputs, h=0.01):
