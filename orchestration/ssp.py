@@ -5,8 +5,10 @@ SystemStructure.ssd is written with the standard library against the SSP 1.0 sch
 (the tests validate it with the XSD fmpy ships). The package holds:
 
 - ``SystemStructure.ssd``: one ``ssd:Component`` per FMU with its connected connectors
-  and an inline ``ssv:ParameterSet`` of the scenario's values, the connections, and the
-  default experiment (with the Open Simulation Platform's fixed-step annotation);
+  and an inline ``ssv:ParameterSet`` of the scenario's values (Real, Integer, Boolean:
+  String values are the FMUs' start values, which every tool reads), the connections, the
+  system's OpenModelica annotation (OMSimulator's fixed-step master) and the default
+  experiment (with the Open Simulation Platform's fixed-step annotation);
 - ``resources/<component>.fmu``: the FMUs, built with the scenario's values also baked
   in as start values, so a host that applies no parameters (fmpy's SSP runner cannot
   set String parameters) still runs the scenario.
@@ -32,6 +34,8 @@ NS = {
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
     "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+    # OMSimulator matches its annotations by this prefix, literally
+    "oms": "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd",
 }
 for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
@@ -77,6 +81,16 @@ def export_ssp(scenario: Scenario, path: Path, run: str | None = None) -> Path:
     return path
 
 
+def _openmodelica_annotation(system: ET.Element, step: float) -> None:
+    """The system's kind as OMSimulator reads it (its CLI aborts without one): a
+    weakly coupled system stepped by its fixed-step master at the scenario's step."""
+    annotations = ET.SubElement(system, _q("ssd:Annotations"))
+    annotation = ET.SubElement(annotations, _q("ssc:Annotation"), {"type": "org.openmodelica"})
+    information = ET.SubElement(ET.SubElement(annotation, _q("oms:Annotations")), _q("oms:SimulationInformation"))
+    ET.SubElement(information, _q("oms:FixedStepMaster"), {"description": "oms-ma", "stepSize": repr(step),
+                                                            "relativeTolerance": "0.0001"})
+
+
 def _ssd(resolved: System) -> ET.Element:
     scenario, connections = resolved.scenario, resolved.connections
     e = scenario.experiment
@@ -103,6 +117,8 @@ def _ssd(resolved: System) -> ET.Element:
             params = ET.SubElement(pset, _q("ssv:Parameters"))
             for var_name, value in resolved.values[name].items():
                 var = model.variables[var_name]
+                if var.type == "String":  # baked into the FMU as its start value; OMSimulator reads no String binding
+                    continue
                 param = ET.SubElement(params, _q("ssv:Parameter"), {"name": var_name})
                 ET.SubElement(param, _q(f"ssv:{SSV_TYPES[var.type]}"), {"value": value_text(var.type, value)})
     links = ET.SubElement(system, _q("ssd:Connections"))
@@ -110,6 +126,7 @@ def _ssd(resolved: System) -> ET.Element:
         ET.SubElement(links, _q("ssd:Connection"), {
             "startElement": c.source, "startConnector": c.output, "endElement": c.target, "endConnector": c.input,
         })
+    _openmodelica_annotation(system, e.step)
     experiment = ET.SubElement(root, _q("ssd:DefaultExperiment"), {
         "startTime": repr(e.start_time), "stopTime": repr(e.stop_time),
     })

@@ -88,3 +88,19 @@ def fmusim(tmp_path_factory) -> Path:
 def fmucheck(tmp_path_factory) -> Path:
     """The FMI Compliance Checker (modelica-tools' fmuCheck), a third-party C checker."""
     return third_party_tool(tmp_path_factory, "FMUCHECK", "build-fmucheck", "fmuCheck.linux64")
+
+
+@pytest.fixture(scope="session")
+def omsimulator(tmp_path_factory) -> Path:
+    """OpenModelica's OMSimulator (CLI): ``$OMSIMULATOR``, or the one
+    ``shared/tools/build-omsimulator`` builds into its cache folder (about 7 minutes the
+    first time, at once after that)."""
+    given = os.environ.get("OMSIMULATOR")
+    if given:
+        return Path(given)
+    script = SHARED_TOOLS / "build-omsimulator"
+    if not script.is_file():
+        pytest.skip(f"OMSimulator is not built and {script} (shipped beside the repository for CI) is absent; "
+                    "set OMSIMULATOR to an OMSimulator executable to run this test")
+    done = subprocess.run(["bash", str(script)], check=True, capture_output=True, text=True, timeout=3600)
+    return Path(done.stdout.strip().splitlines()[-1]) / "bin" / "OMSimulator"

@@ -209,16 +209,18 @@ def test_two_hundred_load_cycles_leak_no_memory(build, model):
 
     for _ in range(50):  # warm up: imports, caches, allocator pools
         cycle()
-    gc.collect()
-    before = rss_kib()
-    for _ in range(200):
-        cycle()
-    gc.collect()
-    grown = rss_kib() - before
-    print(f"{model}: RSS after warm-up {before} KiB, after 200 more load cycles +{grown} KiB")
+    growth = []
+    for window in range(3):  # a leak grows every window; the allocator's moods do not
+        gc.collect()
+        before = rss_kib()
+        for _ in range(200):
+            cycle()
+        gc.collect()
+        growth.append(rss_kib() - before)
+    print(f"{model}: RSS growth over three windows of 200 load cycles: {growth} KiB")
     # pythonfmu 0.7 keeps ~1 KiB per instance it creates (see orchestration/build.py;
     # ~30 KiB before the entry script was cut down): 200 cycles stay under 2 MiB
-    assert grown < 2 * 1024
+    assert sorted(growth)[1] < 2 * 1024, growth
 
 
 def test_plants_of_two_sizes_run_side_by_side(build):

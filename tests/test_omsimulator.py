@@ -1,0 +1,49 @@
+"""OpenModelica's OMSimulator, a Modelica user's co-simulation tool, runs the SSP that
+`rijke-cosim export-ssp` writes as it is, from its command line with an empty
+environment: exit 0 every time, no error and no algebraic loop in its log, and the plant's
+modes equal to this project's Jacobi master (OMSimulator's fixed-step master exchanges
+after the steps, as Jacobi does) to its CSV's precision."""
+import csv
+import subprocess
+
+import numpy as np
+import pytest
+
+from rijke_cosim.orchestration.config.scenario import load_scenario
+from rijke_cosim.orchestration.run import run
+from rijke_cosim.orchestration.ssp import export_ssp
+
+EMPTY_ENVIRONMENT = {"PATH": "/usr/bin:/bin"}
+H, STOP = 0.01, 50.0
+
+
+def first_row_per_step(path) -> dict[str, np.ndarray]:
+    """OMSimulator writes a row before and after each exchange; the first of each step n
+    (its time advances by adding h, so t_n is found by rounding)."""
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    names, seen = rows[0], {}
+    for row in rows[1:]:
+        seen.setdefault(int(round(float(row[0]) / H)), row)
+    steps = sorted(seen)
+    assert steps == list(range(int(round(STOP / H)) + 1)), (steps[:3], steps[-3:])
+    return {name: np.array([float(seen[n][i]) for n in steps]) for i, name in enumerate(names)}
+
+
+def test_omsimulator_runs_the_exported_ssp_as_it_is(omsimulator, tmp_path, fmu_dir):
+    ssp = export_ssp(load_scenario("case1"), tmp_path / "case1.ssp")
+    ours = run(load_scenario("case1").with_overrides(algorithm="jacobi"), fmu_dir=fmu_dir)[0]
+    for attempt in range(5):
+        out = tmp_path / f"run{attempt}.csv"
+        proc = subprocess.run([str(omsimulator), str(ssp), f"--stopTime={STOP}", f"--stepSize={H}",
+                               f"--resultFile={out}"], env=EMPTY_ENVIRONMENT, capture_output=True, text=True,
+                              timeout=600, cwd=tmp_path)
+        log = proc.stdout + proc.stderr
+        assert proc.returncode == 0, f"run {attempt}: exit {proc.returncode}\n{log[-3000:]}"
+        assert "info:    0 errors" in log and "error:" not in log, log[-3000:]
+        assert "Alg. loop" not in log and "algebraic loop" not in log.lower(), log[-3000:]
+        assert "Unknown ParameterBinding-type" not in log  # String values travel as the FMUs' start values
+        theirs = first_row_per_step(out)
+        for j in (1, 2):
+            np.testing.assert_allclose(theirs[f"case1.case1.plant.eta[{j}]"], ours.rows[f"plant.eta[{j}]"],
+                                       rtol=0, atol=1e-9, err_msg=f"run {attempt}: eta[{j}]")
