@@ -144,7 +144,7 @@ static void inner_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Stat
 static fmi2Status refuse(const Instance *inst, const char *call, const char *format, ...)
     __attribute__((format(printf, 3, 4)));
 static fmi2Status refuse(const Instance *inst, const char *call, const char *format, ...) {
-    char reason[1024], text[1200];
+    char reason[6000], text[6200];
     va_list args;
     va_start(args, format);
     vsnprintf(reason, sizeof reason, format, args);
@@ -168,6 +168,11 @@ static fmi2Status with_slave_status(const Instance *inst, fmi2Status status) {
 typedef struct {
     char library[4096], executable[4096], version[32];
 } EnvironmentRecord;
+
+static int is_folder(const char *path) {
+    struct stat info;
+    return stat(path, &info) == 0 && S_ISDIR(info.st_mode);
+}
 
 static void trim(char *s) {
     size_t n = strlen(s);
@@ -251,6 +256,81 @@ static int start_python(const PythonApi *py, const EnvironmentRecord *record, co
 static int python_ready = 0;
 static PythonApi python; /* resolved once Python is ready */
 
+#define PYTHON_VARIABLE "RIJKE_COSIM_PYTHON"
+/* What a candidate interpreter prints: its version, its shared library, and whether its
+ * environment imports what the FMUs need (the last line is "ok" only if it does). */
+#define PROBE_SCRIPT \
+    "import sys, sysconfig; print('%d.%d' % sys.version_info[:2]); " \
+    "print(sysconfig.get_config_var('LIBDIR') or ''); print(sysconfig.get_config_var('INSTSONAME') or ''); " \
+    "import numpy, scipy; print('ok')"
+
+/* Does ``candidate`` run Python of the record's version with numpy and scipy? If so, the
+ * record takes its executable and library; else ``tried`` gets why not. */
+static int probe_interpreter(const char *candidate, EnvironmentRecord *record, char *tried, size_t size) {
+    size_t used = strlen(tried);
+    char *why = tried + used;
+    size_t room = size - used;
+    if (access(candidate, X_OK) != 0) {
+        snprintf(why, room, "%s%s: %s", used ? "; " : "", candidate, strerror(errno));
+        return 0;
+    }
+    char command[8400], quoted[8300];
+    size_t n = 0;
+    for (const char *p = candidate; *p && n + 5 < sizeof quoted; p++) { /* inside '...': ' as '\'' */
+        if (*p == '\'') n += (size_t)snprintf(quoted + n, sizeof quoted - n, "'\\''");
+        else quoted[n++] = *p;
+    }
+    quoted[n] = '\0';
+    snprintf(command, sizeof command, "'%s' -I -c \"%s\" 2>/dev/null", quoted, PROBE_SCRIPT);
+    FILE *out = popen(command, "r");
+    char lines[4][4096] = {"", "", "", ""};
+    for (int i = 0; out && i < 4 && fgets(lines[i], sizeof lines[i], out); i++) trim(lines[i]);
+    if (out) pclose(out);
+    char library[8200];
+    snprintf(library, sizeof library, "%s/%s", lines[1], lines[2]);
+    if (!lines[0][0])
+        snprintf(why, room, "%s%s: runs no Python", used ? "; " : "", candidate);
+    else if (strcmp(lines[0], record->version))
+        snprintf(why, room, "%s%s: Python %s, not %s", used ? "; " : "", candidate, lines[0], record->version);
+    else if (strcmp(lines[3], "ok"))
+        snprintf(why, room, "%s%s: its environment cannot import numpy and scipy", used ? "; " : "", candidate);
+    else if (!lines[2][0] || access(library, R_OK) != 0)
+        snprintf(why, room, "%s%s: no shared library (libpython) beside it", used ? "; " : "", candidate);
+    else {
+        snprintf(record->executable, sizeof record->executable, "%s", candidate);
+        snprintf(record->library, sizeof record->library, "%s", library);
+        return 1;
+    }
+    return 0;
+}
+
+/* The recorded interpreter is gone (the environment moved, was rebuilt, or the FMU came
+ * to another machine): use one of the same version whose environment imports numpy and
+ * scipy. First $RIJKE_COSIM_PYTHON (an interpreter, or an environment's folder), then
+ * pythonX.Y on PATH. ``tried`` names each place and why it was not taken. */
+static int find_interpreter(EnvironmentRecord *record, char *tried, size_t size) {
+    char candidate[4200];
+    const char *given = getenv(PYTHON_VARIABLE);
+    if (given && *given) {
+        if (is_folder(given)) {
+            snprintf(candidate, sizeof candidate, "%s/bin/python%s", given, record->version);
+            if (access(candidate, X_OK) != 0) snprintf(candidate, sizeof candidate, "%s/bin/python3", given);
+        } else {
+            snprintf(candidate, sizeof candidate, "%s", given);
+        }
+        if (probe_interpreter(candidate, record, tried, size)) return 1;
+    }
+    const char *search = getenv("PATH");
+    char folders[8192];
+    snprintf(folders, sizeof folders, "%s", search ? search : "");
+    for (char *folder = strtok(folders, ":"); folder; folder = strtok(NULL, ":")) {
+        snprintf(candidate, sizeof candidate, "%s/python%s", *folder ? folder : ".", record->version);
+        if (access(candidate, F_OK) == 0 && probe_interpreter(candidate, record, tried, size)) return 1;
+    }
+    if (!tried[0]) snprintf(tried, size, "no python%s on PATH and %s not set", record->version, PYTHON_VARIABLE);
+    return 0;
+}
+
 /* Make sure an interpreter runs in this process (once; under load_lock). */
 static int ensure_python(const char *resources, char *error, size_t size) {
     if (python_ready) return 1;
@@ -262,9 +342,11 @@ static int ensure_python(const char *resources, char *error, size_t size) {
     PythonApi py;
     void *handle = RTLD_DEFAULT;
     if (!resolve_python(RTLD_DEFAULT, &py)) { /* no Python in the process yet */
-        if (access(record.executable, X_OK) != 0) {
-            snprintf(error, size, "the Python environment %s recorded in %s is missing (%s); %s", record.executable,
-                     path, strerror(errno), fix);
+        char tried[4000] = "";
+        if (access(record.executable, X_OK) != 0 && !find_interpreter(&record, tried, sizeof tried)) {
+            snprintf(error, size, "the Python environment %s recorded in %s is missing, and no other of Python %s "
+                     "with numpy and scipy was found (tried: %s); set " PYTHON_VARIABLE " to one, or %s",
+                     record.executable, path, record.version, tried, fix);
             return 0;
         }
         handle = dlopen(record.library, RTLD_NOW | RTLD_GLOBAL);
@@ -315,11 +397,6 @@ static int load_real_library(char *error, size_t size) {
     atexit(release_pythonfmu_at_exit); /* registered after pythonfmu's destructors: runs first */
     real_library = lib;
     return 1;
-}
-
-static int is_folder(const char *path) {
-    struct stat info;
-    return stat(path, &info) == 0 && S_ISDIR(info.st_mode);
 }
 
 /* "file:///a%20b/resources" -> "/a b/resources"; 0 if it is no file URI. */

@@ -104,3 +104,20 @@ def omsimulator(tmp_path_factory) -> Path:
                     "set OMSIMULATOR to an OMSimulator executable to run this test")
     done = subprocess.run(["bash", str(script)], check=True, capture_output=True, text=True, timeout=3600)
     return Path(done.stdout.strip().splitlines()[-1]) / "bin" / "OMSimulator"
+
+
+@pytest.fixture(scope="session")
+def threaded_host(tmp_path_factory) -> Path:
+    """tests/native_host/threaded_host.c compiled: a C host that runs instances of one FMU
+    from threads (one thread: a plain C host), passing a percent-encoded resource URI."""
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    if compiler is None:
+        pytest.skip("no C compiler (cc) to build the C host")
+    import fmpy
+
+    exe = tmp_path_factory.mktemp("threaded") / "threaded_host"
+    headers = Path(fmpy.__file__).parent / "c-code"
+    subprocess.run([compiler, "-O1", "-g", "-Wall", "-Werror", "-pthread", f"-I{headers}",
+                    str(Path(__file__).parent / "native_host" / "threaded_host.c"), "-o", str(exe), "-ldl"],
+                   check=True)
+    return exe

@@ -143,18 +143,6 @@ def test_valgrind_finds_no_invalid_access_in_the_fmu_binaries(host, case1, tmp_p
     print(summary.group(0))
 
 
-@pytest.fixture(scope="module")
-def threaded_host(tmp_path_factory):
-    compiler = shutil.which("cc") or shutil.which("gcc")
-    if compiler is None:
-        pytest.skip("no C compiler")
-    exe = tmp_path_factory.mktemp("threaded") / "threaded_host"
-    headers = Path(fmpy.__file__).parent / "c-code"
-    subprocess.run([compiler, "-O1", "-g", "-Wall", "-Werror", "-pthread", f"-I{headers}",
-                    str(HERE / "threaded_host.c"), "-o", str(exe), "-ldl"], check=True)
-    return exe
-
-
 @pytest.mark.parametrize("model", ["RijkePlant", "LearningController"])
 def test_eight_threads_create_and_step_instances_at_once(threaded_host, build, model, tmp_path):
     """As a parallel master uses an FMU: 8 instances created at the same moment from 8
