@@ -85,3 +85,13 @@ def test_the_event_alignment_example_warns_as_printed(folder):
     assert printed.removesuffix(", ...") in done.stderr
     summary = (folder / "results" / "case2_h003" / "case2.json").read_text()
     assert '"acts_at": 10.02' in summary and '"ends_at": 11.01' in summary
+
+
+def test_the_omsimulator_command_line_runs_the_exported_ssp(folder, omsimulator):
+    [block] = [b for b in blocks("sh") if b.startswith("OMSimulator ")]
+    [command] = commands(block)
+    done = subprocess.run(command.replace("OMSimulator ", f"{omsimulator} ", 1), shell=True, cwd=folder,
+                          capture_output=True, text=True, env={"PATH": "/usr/bin:/bin"}, timeout=600)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    assert "info:    0 errors" in done.stdout + done.stderr
+    assert len((folder / "case1_oms.csv").read_text().splitlines()) > 5000
