@@ -33,7 +33,7 @@ def modal_estimator(x_sensor, n_modes: int) -> ModalEstimator:
     for label, matrix in (("velocity", velocity), ("pressure", pressure)):
         if np.linalg.matrix_rank(matrix, tol=1e-8) < n_modes:
             raise ValueError(
-                f"x_sensor = {tuple(np.round(x_sensor, 6))} cannot reconstruct N = {n_modes} modes "
+                f"x_sensor = {tuple(round(float(x), 6) for x in x_sensor)} cannot reconstruct N = {n_modes} modes "
                 f"from {label} readings (rank-deficient sensor matrix; need S >= N off the nodes)"
             )
     return ModalEstimator(np.linalg.pinv(velocity), np.linalg.pinv(pressure))

@@ -1,0 +1,68 @@
+"""The delay history's bookkeeping, case by case (the interpolation's order is in
+test_integrator.py): appends only forward, discards keep what later queries need, queries
+at the edges, rollback past a compaction, and a buffer that stays bounded."""
+import pytest
+
+from rijke_cosim.plant import DelayHistory
+
+
+def history(times):
+    h = DelayHistory(times[0], 10.0 * times[0], 1.0)
+    for t in times[1:]:
+        h.append(t, 10.0 * t, 1.0)
+    return h
+
+
+def test_an_append_must_move_forward_and_says_where_it_stands():
+    h = history([0.0, 1.0, 2.0])
+    for t in (2.0, 1.5):
+        with pytest.raises(ValueError) as refused:
+            h.append(t, 0.0, 0.0)
+        assert str(refused.value) == f"history time {t!r} is not after the last sample 2.0"
+    assert len(h) == 3 and h.value(2.0) == 20.0
+
+
+def test_discarding_keeps_the_samples_later_queries_need():
+    h = history([0.0, 1.0, 2.0, 3.0, 4.0])
+    h.discard_before(1.0)  # a sample at the time itself is kept, the one before it goes
+    assert len(h) == 4 and h.value(1.0) == 10.0
+    h.discard_before(2.5)  # the sample before 2.5 stays: 2.5 lies between 2 and 3
+    assert len(h) == 3 and h.value(2.5) == pytest.approx(25.0)
+    h.discard_before(100.0)  # never the last one
+    assert len(h) == 1 and h.value(4.0) == 40.0
+
+
+def test_queries_at_and_beyond_the_edges():
+    h = history([0.0, 1.0, 2.0, 3.0])
+    assert h.value(-5.0) == 0.0  # before the start: the history is constant
+    h.discard_before(1.5)
+    assert h.value(1.0) == 10.0  # the oldest sample kept, exactly
+    with pytest.raises(ValueError) as gone:
+        h.value(0.5)
+    assert str(gone.value) == "history no longer holds time 0.5 (oldest 1.0)"
+    with pytest.raises(ValueError) as ahead:
+        h.value(3.5)
+    assert str(ahead.value) == "history does not reach time 3.5 yet (newest 3.0)"
+    assert h.value(3.0) == 30.0
+
+
+def test_rollback_undoes_appends_and_discards_also_across_a_compaction():
+    h = history([float(t) for t in range(5)])
+    mark = h.checkpoint()
+    for t in range(5, 2000):  # a sliding window: the lists are compacted on the way
+        h.append(float(t), 10.0 * t, 1.0)
+        h.discard_before(t - 2.0)
+    assert len(h) == 3
+    h.rollback(mark)
+    assert len(h) == 5 and [h.value(float(t)) for t in range(5)] == [10.0 * t for t in range(5)]
+    h.append(5.0, -1.0, 0.0)  # writing on after the rollback: the new sample, not the undone one
+    assert h.value(5.0) == -1.0
+
+
+def test_a_sliding_window_keeps_the_buffer_bounded():
+    h = history([0.0])
+    for t in range(1, 20000):
+        h.append(float(t), 10.0 * t, 1.0)
+        h.discard_before(t - 5.0)
+    assert len(h) == 6
+    assert len(h._t) < 600  # discarded samples are dropped from the lists now and then (every ~256)
