@@ -8,6 +8,7 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 from fmpy.validation import validate_fmu
@@ -121,3 +122,17 @@ def threaded_host(tmp_path_factory) -> Path:
                     str(Path(__file__).parent / "native_host" / "threaded_host.c"), "-o", str(exe), "-ldl"],
                    check=True)
     return exe
+
+
+@pytest.fixture(scope="session")
+def cosim():
+    """libcosimpy, an independent master: only the tests that use it skip where it is missing."""
+    pytest.importorskip("libcosimpy", reason="libcosimpy (a test dependency: pip install -e '.[test]') is missing")
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    log_output_level(CosimLogLevel.ERROR)  # libcosim logs every step otherwise
+    return SimpleNamespace(CosimExecution=CosimExecution, CosimObserver=CosimObserver,
+                           CosimLocalSlave=CosimLocalSlave)

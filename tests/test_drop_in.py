@@ -4,7 +4,6 @@ import gc
 import zipfile
 from dataclasses import replace
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -20,25 +19,10 @@ from rijke_cosim.orchestration.config.scenario import load_scenario
 from rijke_cosim.orchestration.ssp import export_ssp
 
 
-@pytest.fixture(scope="module")
-def cosim():
-    """libcosimpy, an independent master: only the tests that use it skip where it is missing."""
-    pytest.importorskip("libcosimpy", reason="libcosimpy (a test dependency: pip install -e '.[test]') is missing")
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-    from libcosimpy.CosimObserver import CosimObserver
-    from libcosimpy.CosimSlave import CosimLocalSlave
-
-    log_output_level(CosimLogLevel.ERROR)  # libcosim logs every step otherwise
-    return SimpleNamespace(CosimExecution=CosimExecution, CosimObserver=CosimObserver,
-                           CosimLocalSlave=CosimLocalSlave)
-
-
 NS_PER_UNIT = 1_000_000_000  # libcosim counts time in integer nanoseconds; one time unit = 1 "s"
 H, STOP = 0.01, 50.0
 N_STEPS = round(STOP / H)
 WATCH = ("plant.eta[1]", "plant.eta[2]", "plant.pressure[1]", "controller.actuator[1]", "controller.k1")
-
 
 
 def libcosim_rows(cosim, execution, watch=WATCH):

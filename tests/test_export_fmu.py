@@ -3,7 +3,6 @@ command line) and by libcosim, against `rijke-cosim run` of the same scenario.""
 import subprocess
 import sys
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -14,20 +13,6 @@ from fmu_helpers import read_fmpy_csv
 from rijke_cosim.orchestration.container import export_fmu
 from rijke_cosim.orchestration.run import run
 from rijke_cosim.orchestration.config.scenario import ScenarioError, load_scenario
-
-
-@pytest.fixture(scope="module")
-def cosim():
-    """libcosimpy, an independent master: only the tests that use it skip where it is missing."""
-    pytest.importorskip("libcosimpy", reason="libcosimpy (a test dependency: pip install -e '.[test]') is missing")
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-    from libcosimpy.CosimObserver import CosimObserver
-    from libcosimpy.CosimSlave import CosimLocalSlave
-
-    log_output_level(CosimLogLevel.ERROR)  # libcosim logs every step otherwise
-    return SimpleNamespace(CosimExecution=CosimExecution, CosimObserver=CosimObserver,
-                           CosimLocalSlave=CosimLocalSlave)
 
 
 STOP = 20.0  # case1 settles to 1 % by t = 5.9

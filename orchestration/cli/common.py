@@ -58,6 +58,12 @@ def add_option(parser: argparse.ArgumentParser, name: str) -> None:
     parser.add_argument(f"--{name}", **scenario_options()[name])
 
 
+def add_export_options(parser: argparse.ArgumentParser, suffix: str) -> None:
+    """The file an export writes (``-o``) and the run it exports (``--run``)."""
+    parser.add_argument("-o", "--output", required=True, help=f"the {suffix} file to write")
+    parser.add_argument("--run", help="the run to export, for a scenario with several (e.g. case3's case3_s1.25)")
+
+
 def parse_sets(pairs: list[str]) -> dict:
     from ..config.scenario import parse_value
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .common import add_scenario_options, scenario_of
+from .common import add_export_options, add_scenario_options, scenario_of
 
 REQUIRES = ("..container",)
 """The modules its handler imports (main imports them first, see __init__.py)."""
@@ -16,8 +16,7 @@ def register(commands) -> None:
                                         "parameterised) as a single FMI 2.0 co-simulation FMU, stepped "
                                         "Gauss-Seidel like 'run'; any FMI tool runs it with its DefaultExperiment.")
     add_scenario_options(f, "step", "stop-time", "plant-variant", "set", "fmu-dir")
-    f.add_argument("-o", "--output", required=True, help="the .fmu file to write")
-    f.add_argument("--run", help="the run to export, for a scenario with several (e.g. case3's case3_s1.25)")
+    add_export_options(f, ".fmu")
     f.set_defaults(func=handle, requires=REQUIRES)
 
 

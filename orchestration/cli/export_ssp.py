@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .common import add_scenario_options, scenario_of
+from .common import add_export_options, add_scenario_options, scenario_of
 
 REQUIRES = ("..ssp",)
 """The modules its handler imports (main imports them first, see __init__.py)."""
@@ -14,8 +14,7 @@ def register(commands) -> None:
     x = commands.add_parser("export-ssp", help="write a scenario as an SSP 1.0 package (.ssp) with its FMUs",
                             description="Write one run of a scenario as an SSP 1.0 package with its FMUs.")
     add_scenario_options(x, "step", "stop-time", "plant-variant", "set")
-    x.add_argument("-o", "--output", required=True, help="the .ssp file to write")
-    x.add_argument("--run", help="the run to export, for a scenario with several (e.g. case3's case3_s1.25)")
+    add_export_options(x, ".ssp")
     x.set_defaults(func=handle, requires=REQUIRES)
 
 

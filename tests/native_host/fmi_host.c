@@ -17,12 +17,12 @@
  * The FMUs' log messages go to stderr. Exit code 1 on any failed call, 2 on a bad script.
  */
 #include <dlfcn.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "host_logger.h"
 
 #define MAX_FMUS 8
 #define MAX_LINKS 256
@@ -50,16 +50,6 @@ static int n_links = 0, out_fmu[MAX_LINKS];
 static fmi2ValueReference out_vr[MAX_LINKS];
 static int n_out = 0;
 
-static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
-                   fmi2String message, ...) {
-    (void)env, (void)category;
-    va_list args; /* the message is a printf format (FMI 2.0 section 2.1.5) */
-    va_start(args, message);
-    fprintf(stderr, "[%s] status %d: ", name, (int)status);
-    vfprintf(stderr, message, args);
-    fprintf(stderr, "\n");
-    va_end(args);
-}
 
 static fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
 

@@ -12,12 +12,13 @@
  */
 #include <dlfcn.h>
 #include <pthread.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "fmi2Functions.h"
+#define HOST_LOG_LEVEL fmi2Warning
+#include "host_logger.h"
 
 #define MAX_THREADS 64
 #define MAX_OUTPUTS 64
@@ -45,17 +46,6 @@ typedef struct {
     double values[MAX_OUTPUTS];
 } Job;
 
-static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
-                   fmi2String message, ...) {
-    (void)env, (void)category;
-    if (status < fmi2Warning) return;
-    va_list args; /* the message is a printf format (FMI 2.0 section 2.1.5) */
-    va_start(args, message);
-    fprintf(stderr, "[%s] status %d: ", name, (int)status);
-    vfprintf(stderr, message, args);
-    fprintf(stderr, "\n");
-    va_end(args);
-}
 
 static const fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
 
