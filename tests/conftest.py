@@ -12,6 +12,12 @@ from types import SimpleNamespace
 
 import pytest
 from fmpy.validation import validate_fmu
+from hypothesis import settings
+
+# hypothesis keeps no example database in the working folder: tests write under their
+# temporary folders only
+settings.register_profile("suite", database=None)
+settings.load_profile("suite")
 
 from rijke_cosim.orchestration.build import BuildOptions, build_fmu
 
