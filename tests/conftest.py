@@ -3,21 +3,27 @@ every FMU built is checked by fmpy's validator and by fmutool (FMU Manipulation
 Toolbox), two checkers the project did not write."""
 from __future__ import annotations
 
+import atexit
 import os
 import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
 from fmpy.validation import validate_fmu
 from hypothesis import settings
+from hypothesis.configuration import set_hypothesis_home_dir
 
-# hypothesis keeps no example database in the working folder: tests write under their
-# temporary folders only
+# hypothesis keeps no example database, and its caches in a temporary folder, not the
+# working folder: tests write under temporary folders only
 settings.register_profile("suite", database=None)
 settings.load_profile("suite")
+_HYPOTHESIS_HOME = tempfile.mkdtemp(prefix="rijke_hypothesis_")
+set_hypothesis_home_dir(_HYPOTHESIS_HOME)
+atexit.register(shutil.rmtree, _HYPOTHESIS_HOME, True)
 
 from rijke_cosim.orchestration.build import BuildOptions, build_fmu
 

@@ -38,8 +38,10 @@ def test_any_state_of_numbers_survives_serialisation_bit_for_bit(state):
 def test_random_and_mutated_bytes_only_ever_get_fmi2error(build, model):
     # hypothesis runs inside the probe's process: a crash there ends the process and shows here
     result = run_probe("""
-        import random
+        import tempfile
         from hypothesis import given, settings, strategies as st
+        from hypothesis.configuration import set_hypothesis_home_dir
+        set_hypothesis_home_dir(tempfile.mkdtemp(prefix="rijke_hypothesis_"))  # not the working folder
         probe.initialize()
         probe.step(0.0, 0.01)
         good, statuses = probe.state_bytes(), []
