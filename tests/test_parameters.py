@@ -78,3 +78,11 @@ def test_node_sensors_refused():
     with pytest.raises(ValueError, match="rank-deficient"):
         duct_parameters(2, n_sensors=2, x_sensor=(0.5, 0.5))
     assert np.isfinite(duct_parameters(2, n_sensors=2, x_sensor=(0.2, 0.6)).x_sensor).all()
+
+
+def test_an_unknown_heat_release_law_is_refused_by_name():
+    from rijke_cosim.plant.heat_release import delayed_heat_release
+
+    with pytest.raises(ValueError) as refused:
+        delayed_heat_release("quadratic", 5.2995)
+    assert str(refused.value) == "heat_release must be expanded, linear_delay or kings_law; got 'quadratic'"
