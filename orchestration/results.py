@@ -126,8 +126,6 @@ def numeric(rows: np.ndarray) -> np.ndarray:
 def write_results(result: RunResult, out_dir: Path, plots: bool = True, fmt: str = "png", dpi: int = 120) -> list[Path]:
     """Write <name>.csv, <name>.json and (optionally) the figures (``fmt``: png, pdf,
     svg; ``dpi`` for png); return the paths."""
-    from .rijke.plots import plot_run  # matplotlib only when figures are drawn
-
     out_dir = Path(out_dir)
     if Path(result.name).name != result.name or result.name in ("", ".", ".."):
         raise ValueError(f"run name {result.name!r} is not a plain file name; it would write outside {out_dir}")
@@ -138,5 +136,7 @@ def write_results(result: RunResult, out_dir: Path, plots: bool = True, fmt: str
                 lambda p: p.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")),
     ]
     if plots and len(result.rows) > 1:
+        from .rijke.plots import plot_run  # matplotlib (0.8 s to import) only when figures are drawn
+
         files += plot_run(result, out_dir, atomic_write, fmt, dpi)
     return files
