@@ -7,7 +7,6 @@ import csv
 import subprocess
 
 import numpy as np
-import pytest
 
 from rijke_cosim.orchestration.config.scenario import load_scenario
 from rijke_cosim.orchestration.run import run
