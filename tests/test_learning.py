@@ -145,3 +145,49 @@ def test_modal_feedback_equals_sensor_feedback_without_noise():
     runs = [closed_loop(DuctSimulation(params, default_initial_eta(2)), LearningController(nominal_model(params)),
                         0.01, 10.0, feedback=f) for f in ("sensors", "modal")]
     np.testing.assert_allclose(runs[0].eta, runs[1].eta, rtol=0, atol=1e-9)
+
+
+def test_the_defaults_are_the_specs():
+    # spec §6: k1d = 1.1, k2d = 1.5, k1(0) = k2(0) = 1, alpha1 = 1.5, alpha2 = 1.2, alpha_d = 1.5, d_hat(0) = 0
+    assert LearningSettings() == LearningSettings(k1d=1.1, k2d=1.5, alpha1=1.5, alpha2=1.2, alpha_d=1.5, u_max=0.0)
+    state = LearningState()
+    assert (state.k1, state.k2, state.d_hat.tolist()) == (1.0, 1.0, [])
+    controller = LearningController(nominal_model(duct_parameters(2)))
+    assert (controller.learning.k1, controller.learning.k2, controller.learning.d_hat.tolist()) == (1.0, 1.0, [0.0, 0.0])
+    with pytest.raises(AttributeError):  # settings and models are values: shared, never changed
+        LearningSettings().alpha1 = 2.0
+    with pytest.raises(AttributeError):
+        controller.model.mass_scale = 2.0
+
+
+def test_stability_condition_at_and_around_its_boundary():
+    # (k2 + a_d)(k1 + a_d k2d) > k1d a_d, with numbers that are exact in binary
+    settings = LearningSettings(k1d=3.0, k2d=2.0, alpha_d=2.0)  # right-hand side 6
+    assert not stability_condition(-1.0, -1.0, settings)  # (1)(3) = 3
+    assert not stability_condition(-1.0, 0.0, settings)  # (2)(3) = 6, not more: strict
+    assert stability_condition(-0.75, 0.0, settings)  # (2)(3.25) = 6.5
+    assert stability_condition(-0.5, 0.0, settings)  # (2)(3.5) = 7
+
+
+@pytest.mark.parametrize("positions", [(0.25, 0.25), (0.3, 0.3, 0.6)])
+def test_a_singular_nominal_input_matrix_is_refused_by_name(positions):
+    from dataclasses import replace
+
+    n = len(positions)
+    params = replace(duct_parameters(n), x_actuator=positions)  # past the parameters' own check
+    with pytest.raises(ValueError) as refused:
+        nominal_model(params)
+    assert str(refused.value) == (f"the nominal input matrix g_hat is singular for x_actuator = {positions} "
+                                  "(an actuator on a node of some mode, or two actuators coupled alike to all modes)")
+
+
+def test_refusals_name_the_setting():
+    with pytest.raises(ValueError) as refused:
+        nominal_model(duct_parameters(3, n_actuators=2))
+    assert str(refused.value) == "the controller needs K >= N actuators (K = 2, N = 3): g_hat has no right inverse"
+    with pytest.raises(ValueError) as refused:
+        LearningSettings(k2d=float("inf")).validate()
+    assert str(refused.value) == "k2d must be finite, got inf"
+    with pytest.raises(ValueError) as refused:
+        LearningSettings(alpha_d=-0.5).validate()
+    assert str(refused.value) == "alpha_d must be finite and >= 0, got -0.5"
