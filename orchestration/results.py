@@ -42,13 +42,13 @@ def output_lock(out_dir: Path) -> Iterator[None]:
     out_dir.mkdir(parents=True, exist_ok=True)
     lock = out_dir / LOCK_NAME
     try:
-        with open(lock, "a") as handle:
-            _take(handle, lock, out_dir)
-            try:
-                yield
-            finally:
-                lock.unlink(missing_ok=True)  # while still held: a run that opened it before cannot win it
-                fcntl.flock(handle, fcntl.LOCK_UN)
+        handle = _take(lock, out_dir)
+        try:
+            yield
+        finally:
+            lock.unlink(missing_ok=True)  # while still held: a run that opened it before cannot win it
+            fcntl.flock(handle, fcntl.LOCK_UN)
+            handle.close()
     finally:
         for folder in created:
             try:
@@ -57,16 +57,24 @@ def output_lock(out_dir: Path) -> Iterator[None]:
                 break
 
 
-def _take(handle, lock: Path, out_dir: Path) -> None:
-    """Lock ``handle``, the open ``lock`` file; OutputBusy if another run holds it, or
-    held it and removed the file meanwhile (the path then names another file)."""
-    try:
-        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        same = lock.exists() and os.stat(lock).st_ino == os.fstat(handle.fileno()).st_ino
-    except BlockingIOError:
-        same = False
-    if not same:
-        raise OutputBusy(f"{out_dir} is in use by another rijke-cosim run; wait for it or choose another --out")
+def _take(lock: Path, out_dir: Path):
+    """The open ``lock`` file, locked; OutputBusy if another run holds it. A run that
+    ends removes the file while it holds it: a lock won on such a removed file is let go
+    and the path opened again (a few times, then it counts as busy)."""
+    for _ in range(5):
+        handle = open(lock, "a")
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            handle.close()
+            break
+        try:
+            if os.stat(lock).st_ino == os.fstat(handle.fileno()).st_ino:
+                return handle
+        except FileNotFoundError:
+            pass
+        handle.close()  # the file it locked was removed meanwhile: try the path again
+    raise OutputBusy(f"{out_dir} is in use by another rijke-cosim run; wait for it or choose another --out")
 
 
 class OutputBusy(CosimError, RuntimeError):
