@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from rijke_cosim.plant import DelayHistory, DuctSimulation, duct_parameters, modal_matrices
+from rijke_cosim.plant import DelayHistory, DuctSimulation, duct_parameters, modal_matrices, plant_model
 
 ETA0, ETA_DOT0 = np.array([0.2, 0.16]), np.array([0.1, -0.2])
 STEPS = [0.02, 0.01, 0.005, 0.0025]
@@ -151,3 +151,34 @@ def test_history_memory_stays_bounded():
     assert len(h) <= 7
     assert len(h.to_arrays()["t"]) == len(h)
     assert len(h._t) < 600  # the discarded samples are dropped now and then, not kept forever
+
+
+@pytest.mark.parametrize("variant", ["expanded", "kings_law"])
+def test_inputs_may_be_any_sequence_of_numbers_of_the_right_length(variant):
+    # the co-simulation hands float64 arrays; a library user may hand lists or integers
+    def run(actuator, disturbance):
+        sim = DuctSimulation(duct_parameters(2, heat_release=variant), ETA0, ETA_DOT0)
+        for _ in range(20):
+            sim.step(0.01, actuator, disturbance)
+        return np.r_[sim.eta, sim.eta_dot]
+
+    reference = run(np.array([1.0, -2.0]), np.array([0.0, 3.0]))
+    assert run([1, -2], (0, 3)).tolist() == reference.tolist()
+    assert run(np.array([1, -2]), [[0.0], [3.0]]).tolist() == reference.tolist()
+    sim = DuctSimulation(duct_parameters(2, heat_release=variant), ETA0, ETA_DOT0)
+    with pytest.raises(ValueError) as refused:
+        sim.step(0.01, [1.0, 2.0, 3.0])
+    assert str(refused.value) == "actuator must have K = 2 entries, got 3"
+    with pytest.raises(ValueError) as refused:
+        sim.step(0.01, [1.0, 2.0], [1.0])
+    assert str(refused.value) == "disturbance must have N = 2 entries, got 1"
+
+
+def test_the_default_internal_step_is_the_documented_one():
+    # README and FMU: max_internal_step defaults to 0.01 (the delayed variants sub-step)
+    h = 0.04
+    default = final_state("kings_law", DuctSimulation.__init__.__defaults__[3], h=h)
+    assert default.tolist() == final_state("kings_law", 0.01, h=h).tolist()
+    assert default.tolist() != final_state("kings_law", 0.04, h=h).tolist()
+    with pytest.raises(AttributeError):  # the derived model is a value: shared, never changed
+        plant_model(duct_parameters(2)).zeta = None
