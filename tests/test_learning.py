@@ -169,8 +169,9 @@ def test_stability_condition_at_and_around_its_boundary():
     assert stability_condition(-0.5, 0.0, settings)  # (2)(3.5) = 7
 
 
-@pytest.mark.parametrize("positions", [(0.25, 0.25), (0.3, 0.3, 0.6)])
+@pytest.mark.parametrize("positions", [(0.25, 0.25), (0.3, 0.3, 0.6), (0.25, 0.25 + 1e-14)])
 def test_a_singular_nominal_input_matrix_is_refused_by_name(positions):
+    # exactly singular, and singular to rounding (a condition number of 1e14 or so)
     from dataclasses import replace
 
     n = len(positions)
