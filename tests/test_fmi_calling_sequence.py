@@ -228,6 +228,7 @@ def test_keyboard_interrupts_in_slave_code_never_escape(fmu):
                 if inside:
                     os.kill(os.getpid(), signal.SIGINT)
                 time.sleep(0.00005)
+        not_ok = []  # the status of every step that was not fmi2OK: each must be fmi2Error
         def run():
             global inside
             last, refused = fmi2Real(), 0
@@ -240,6 +241,8 @@ def test_keyboard_interrupts_in_slave_code_never_escape(fmu):
                     status = probe.step(last.value, 0.01)
                     inside = False
                     refused += status == 3
+                    if status != 0:
+                        not_ok.append(status)
                 except KeyboardInterrupt:  # raised in this loop's own code, next to the call
                     inside = False
         probe.initialize()
@@ -258,7 +261,7 @@ def test_keyboard_interrupts_in_slave_code_never_escape(fmu):
             sender.join()
             if refused:
                 break
-        report(statuses=[3], refused=refused, unchanged=probe.state_bytes() == clean)
+        report(statuses=not_ok, refused=refused, unchanged=probe.state_bytes() == clean)
     """, {"fmu": fmu}, timeout=300)
     check(result, "doStep: interrupted (KeyboardInterrupt); the call was refused and changed nothing")
     assert result["refused"] >= 1, result
