@@ -192,3 +192,29 @@ def test_refusals_name_the_setting():
     with pytest.raises(ValueError) as refused:
         LearningSettings(alpha_d=-0.5).validate()
     assert str(refused.value) == "alpha_d must be finite and >= 0, got -0.5"
+
+
+def test_the_controller_refuses_what_it_cannot_use_by_name():
+    model = nominal_model(duct_parameters(2))
+    for kwargs, message in (
+        (dict(k1_start=float("nan")), "k1_start must be finite, got nan"),
+        (dict(k2_start=float("inf")), "k2_start must be finite, got inf"),
+        (dict(d_hat_start=[0.0, 0.0, 0.0]), "d_hat_start must be 2 finite values, got [0.0, 0.0, 0.0]"),
+        (dict(d_hat_start=[0.0, float("nan")]), "d_hat_start must be 2 finite values, got [0.0, nan]"),
+    ):
+        with pytest.raises(ValueError) as refused:
+            LearningController(model, **kwargs)
+        assert str(refused.value) == message
+    controller = LearningController(model, d_hat_start=[[0.5], [-0.5]])  # any shape of N values
+    assert controller.learning.d_hat.tolist() == [0.5, -0.5] and controller.last_cost == 0.0  # no update yet
+    z = np.array([1.0, 0.8])
+    controller.sample(0.0, z, 0 * z)
+    with pytest.raises(ValueError) as refused:  # a second sample at the same time: no step to learn over
+        controller.sample(0.0, z, 0 * z)
+    assert str(refused.value) == "sample at t = 0.0 is not after the previous one at t = 0.0"
+
+
+def test_saturation_below_one_clips_too():
+    controller = LearningController(nominal_model(duct_parameters(2)), LearningSettings(u_max=0.5))
+    u = controller.sample(0.0, np.array([1.0, 0.8]), np.zeros(2))
+    assert np.abs(u).max() == 0.5
