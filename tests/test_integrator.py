@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from rijke_cosim.plant import DelayHistory, DuctSimulation, duct_parameters, modal_matrices, plant_model
+from rijke_cosim.plant import DelayHistory, DuctSimulation, duct_parameters, modal_acceleration, modal_matrices, plant_model
 
 ETA0, ETA_DOT0 = np.array([0.2, 0.16]), np.array([0.1, -0.2])
 STEPS = [0.02, 0.01, 0.005, 0.0025]
@@ -182,3 +182,36 @@ def test_the_default_internal_step_is_the_documented_one():
     assert default.tolist() != final_state("kings_law", 0.04, h=h).tolist()
     with pytest.raises(AttributeError):  # the derived model is a value: shared, never changed
         plant_model(duct_parameters(2)).zeta = None
+
+
+def test_the_right_hand_side_is_the_state_matrix_the_eigenvalue_tests_check():
+    # modal_acceleration (used by RK4 and the delayed variants) against A of z' = A z, whose
+    # eigenvalues tests/test_growth_rates.py checks against the spec's printed numbers
+    model = plant_model(duct_parameters(2, heat_release="expanded"))
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        eta, eta_dot, held = rng.normal(size=2), rng.normal(size=2), rng.normal(size=2)
+        expected = (model.linear_matrix @ np.r_[eta, eta_dot])[2:] + held
+        got = modal_acceleration(model, eta, eta_dot, float("nan"), held)  # expanded: no delayed value used
+        np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-12)
+
+
+def test_kings_law_without_delay_is_integrated_at_fourth_order():
+    # tau = 0 takes the RK4 path: the error halves 16-fold with the step
+    def final(dt):
+        sim = DuctSimulation(duct_parameters(2, heat_release="kings_law", tau=0.0), ETA0, ETA_DOT0, max_step=dt)
+        sim.step(1.0, np.array([0.3, -0.2]))
+        return np.r_[sim.eta, sim.eta_dot]
+
+    states = [final(dt) for dt in (0.04, 0.02, 0.01, 0.005)]
+    errors = [np.linalg.norm(a - b) for a, b in zip(states, states[1:])]
+    assert observed_orders(errors) == pytest.approx([4.0, 4.0], abs=0.4)
+    assert errors[0] > 1e-10  # the path was stepped, not skipped
+
+
+def test_acoustic_energy_is_the_specs_sum():
+    # spec §1: E = 1/4 sum_j (eta_j^2 + eta_dot_j^2 / (j pi)^2)
+    sim = DuctSimulation(duct_parameters(3, heat_release="expanded"), [0.4, -0.3, 0.2], [1.0, 0.5, -2.0])
+    j = np.arange(1, 4)
+    expected = 0.25 * np.sum(np.array([0.4, -0.3, 0.2]) ** 2 + np.array([1.0, 0.5, -2.0]) ** 2 / (j * np.pi) ** 2)
+    assert sim.acoustic_energy() == pytest.approx(expected, rel=1e-14)
