@@ -218,3 +218,26 @@ def test_saturation_below_one_clips_too():
     controller = LearningController(nominal_model(duct_parameters(2)), LearningSettings(u_max=0.5))
     u = controller.sample(0.0, np.array([1.0, 0.8]), np.zeros(2))
     assert np.abs(u).max() == 0.5
+
+
+def test_rollback_undoes_samples():
+    controller = LearningController(nominal_model(duct_parameters(2)))
+    z1, z2 = np.array([1.0, 0.8]), np.array([0.1, -0.2])
+    controller.sample(0.0, z1, z2)
+    mark, before = controller.checkpoint(), controller.get_state()
+    first = controller.sample(0.01, 0.9 * z1, 1.1 * z2).copy()
+    controller.sample(0.02, 0.8 * z1, 1.2 * z2)
+    controller.rollback(mark)
+    after = controller.get_state()
+    assert sorted(after) == sorted(before) and all(np.array_equal(after[k], before[k]) for k in before)
+    assert controller.sample(0.01, 0.9 * z1, 1.1 * z2).tolist() == first.tolist()
+
+
+def test_controller_values_by_the_fmus_names_and_unknown_ones_refused():
+    from rijke_cosim.controller.learning import learning_controller_from_values
+
+    controller = learning_controller_from_values(2, 2, 4, {"mass_scale": 1.25, "alpha1": 0.5, "k2_start": 2.0})
+    assert (controller.model.mass_scale, controller.settings.alpha1, controller.learning.k2) == (1.25, 0.5, 2.0)
+    with pytest.raises(ValueError) as refused:
+        learning_controller_from_values(2, 2, 4, {"mass_scale": 1.0, "gain": 3.0, "alpha": 1.0})
+    assert str(refused.value) == "unknown controller parameter(s) alpha, gain"
