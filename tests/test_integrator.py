@@ -215,3 +215,15 @@ def test_acoustic_energy_is_the_specs_sum():
     j = np.arange(1, 4)
     expected = 0.25 * np.sum(np.array([0.4, -0.3, 0.2]) ** 2 + np.array([1.0, 0.5, -2.0]) ** 2 / (j * np.pi) ** 2)
     assert sim.acoustic_energy() == pytest.approx(expected, rel=1e-14)
+
+
+@pytest.mark.parametrize("options, message", [
+    (dict(max_step=0.0), "max_internal_step must be finite and > 0, got 0.0"),
+    (dict(max_step=float("nan")), "max_internal_step must be finite and > 0, got nan"),
+    (dict(noise_std=-0.1), "noise_std must be finite and >= 0, got -0.1"),
+    (dict(noise_std=float("inf")), "noise_std must be finite and >= 0, got inf"),
+])
+def test_simulation_settings_out_of_range_are_refused_by_name(options, message):
+    with pytest.raises(ValueError) as refused:
+        DuctSimulation(duct_parameters(2), ETA0, ETA_DOT0, **options)
+    assert str(refused.value) == message
