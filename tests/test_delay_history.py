@@ -66,3 +66,24 @@ def test_a_sliding_window_keeps_the_buffer_bounded():
         h.discard_before(t - 5.0)
     assert len(h) == 6
     assert len(h._t) < 600  # discarded samples are dropped from the lists now and then (every ~256)
+
+
+def test_a_saved_history_is_checked_before_it_is_used():
+    good = history([0.0, 1.0, 2.0]).to_arrays()
+    back = DelayHistory.from_arrays(good)
+    assert [back.value(t) for t in (0.0, 1.5, 2.0)] == [history([0.0, 1.0, 2.0]).value(t) for t in (0.0, 1.5, 2.0)]
+    single = DelayHistory.from_arrays({**good, "t": good["t"][:1], "v": good["v"][:1], "dv": good["dv"][:1]})
+    assert len(single) == 1  # one sample is a history (the start)
+    shapes = "delay history: t, v, dv must be 1-D of one length >= 1; got "
+    for change, message in (
+        ({"t": good["t"][:2]}, shapes + "(2,), (3,), (3,)"),
+        ({"t": good["t"].reshape(3, 1), "v": good["v"].reshape(3, 1), "dv": good["dv"].reshape(3, 1)},
+         shapes + "(3, 1), (3, 1), (3, 1)"),
+        ({"t": good["t"][:0], "v": good["v"][:0], "dv": good["dv"][:0]}, shapes + "(0,), (0,), (0,)"),
+        ({"t": good["t"][::-1].copy()}, "delay history: t must increase and every value be finite"),
+        ({"v": good["v"] * float("nan")}, "delay history: t must increase and every value be finite"),
+        ({"dv": good["dv"] * float("inf")}, "delay history: t must increase and every value be finite"),
+    ):
+        with pytest.raises(ValueError) as refused:
+            DelayHistory.from_arrays({**good, **change})
+        assert str(refused.value) == message
