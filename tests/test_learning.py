@@ -238,6 +238,11 @@ def test_controller_values_by_the_fmus_names_and_unknown_ones_refused():
 
     controller = learning_controller_from_values(2, 2, 4, {"mass_scale": 1.25, "alpha1": 0.5, "k2_start": 2.0})
     assert (controller.model.mass_scale, controller.settings.alpha1, controller.learning.k2) == (1.25, 0.5, 2.0)
+    given = learning_controller_from_values(2, 2, 4, {"k1_start": 3.0, "d_hat_start": [0.5, -0.5]})
+    assert (given.learning.k1, given.learning.k2, given.learning.d_hat.tolist()) == (3.0, 1.0, [0.5, -0.5])
+    defaults = learning_controller_from_values(2, 2, 4, {})  # missing names: the spec's values
+    assert (defaults.model.mass_scale, defaults.learning.k1, defaults.learning.k2) == (1.0, 1.0, 1.0)
+    assert defaults.learning.d_hat.tolist() == [0.0, 0.0] and defaults.settings == LearningSettings()
     with pytest.raises(ValueError) as refused:
         learning_controller_from_values(2, 2, 4, {"mass_scale": 1.0, "gain": 3.0, "alpha": 1.0})
     assert str(refused.value) == "unknown controller parameter(s) alpha, gain"
