@@ -232,8 +232,9 @@ def plot_comparison(results: Sequence, path: Path, atomic: Callable | None = Non
         ax.axhline(level, color="grey", lw=0.6, ls="--")
         ax.text(0, level, text, va="bottom", fontsize="small", color="grey")
     runs, windows, lowest = [], [], []
-    for r, marker in zip((r for r in results if state_norm(r) is not None), _MARKERS * len(results)):
-        norm, t = state_norm(r), r.rows["time"]
+    norms = [(r, norm) for r in results if (norm := state_norm(r)) is not None]
+    for (r, norm), marker in zip(norms, _MARKERS * len(results)):
+        t = r.rows["time"]
         settled = settling_time(t, norm, 1e-2)
         label = r.name + (f": 1 % at $t$ = {settled:.3g}" if np.isfinite(settled) else ": not settled to 1 %")
         # a marker of its own (open, at the settling time on the 1 % line): two runs that
