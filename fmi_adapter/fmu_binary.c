@@ -267,41 +267,39 @@ static PythonApi python; /* resolved once Python is ready */
 /* Does ``candidate`` run Python of the record's version with numpy and scipy? If so, the
  * record takes its executable and library; else ``tried`` gets why not. */
 static int probe_interpreter(const char *candidate, EnvironmentRecord *record, char *tried, size_t size) {
-    size_t used = strlen(tried);
-    char *why = tried + used;
-    size_t room = size - used;
+    char reason[256] = "";
+    char lines[4][4096] = {"", "", "", ""};
+    char library[8200] = "";
     if (access(candidate, X_OK) != 0) {
-        snprintf(why, room, "%s%s: %s", used ? "; " : "", candidate, strerror(errno));
+        snprintf(reason, sizeof reason, "%s", strerror(errno));
+    } else {
+        char command[8400], quoted[8300];
+        size_t n = 0;
+        for (const char *p = candidate; *p && n + 5 < sizeof quoted; p++) { /* inside '...': ' as '\'' */
+            if (*p == '\'') n += (size_t)snprintf(quoted + n, sizeof quoted - n, "'\\''");
+            else quoted[n++] = *p;
+        }
+        quoted[n] = '\0';
+        snprintf(command, sizeof command, "'%s' -I -c \"%s\" 2>/dev/null", quoted, PROBE_SCRIPT);
+        FILE *out = popen(command, "r");
+        for (int i = 0; out && i < 4 && fgets(lines[i], sizeof lines[i], out); i++) trim(lines[i]);
+        if (out) pclose(out);
+        snprintf(library, sizeof library, "%s/%s", lines[1], lines[2]);
+        if (!lines[0][0]) snprintf(reason, sizeof reason, "runs no Python");
+        else if (strcmp(lines[0], record->version))
+            snprintf(reason, sizeof reason, "Python %.20s, not %s", lines[0], record->version);
+        else if (strcmp(lines[3], "ok")) snprintf(reason, sizeof reason, "its environment cannot import numpy and scipy");
+        else if (!lines[2][0] || access(library, R_OK) != 0)
+            snprintf(reason, sizeof reason, "no shared library (libpython) beside it");
+    }
+    if (reason[0]) { /* appended to what was tried before */
+        size_t used = strlen(tried);
+        snprintf(tried + used, size - used, "%s%s: %s", used ? "; " : "", candidate, reason);
         return 0;
     }
-    char command[8400], quoted[8300];
-    size_t n = 0;
-    for (const char *p = candidate; *p && n + 5 < sizeof quoted; p++) { /* inside '...': ' as '\'' */
-        if (*p == '\'') n += (size_t)snprintf(quoted + n, sizeof quoted - n, "'\\''");
-        else quoted[n++] = *p;
-    }
-    quoted[n] = '\0';
-    snprintf(command, sizeof command, "'%s' -I -c \"%s\" 2>/dev/null", quoted, PROBE_SCRIPT);
-    FILE *out = popen(command, "r");
-    char lines[4][4096] = {"", "", "", ""};
-    for (int i = 0; out && i < 4 && fgets(lines[i], sizeof lines[i], out); i++) trim(lines[i]);
-    if (out) pclose(out);
-    char library[8200];
-    snprintf(library, sizeof library, "%s/%s", lines[1], lines[2]);
-    if (!lines[0][0])
-        snprintf(why, room, "%s%s: runs no Python", used ? "; " : "", candidate);
-    else if (strcmp(lines[0], record->version))
-        snprintf(why, room, "%s%s: Python %s, not %s", used ? "; " : "", candidate, lines[0], record->version);
-    else if (strcmp(lines[3], "ok"))
-        snprintf(why, room, "%s%s: its environment cannot import numpy and scipy", used ? "; " : "", candidate);
-    else if (!lines[2][0] || access(library, R_OK) != 0)
-        snprintf(why, room, "%s%s: no shared library (libpython) beside it", used ? "; " : "", candidate);
-    else {
-        snprintf(record->executable, sizeof record->executable, "%s", candidate);
-        snprintf(record->library, sizeof record->library, "%s", library);
-        return 1;
-    }
-    return 0;
+    snprintf(record->executable, sizeof record->executable, "%s", candidate);
+    snprintf(record->library, sizeof record->library, "%s", library);
+    return 1;
 }
 
 /* The recorded interpreter is gone (the environment moved, was rebuilt, or the FMU came
@@ -323,7 +321,8 @@ static int find_interpreter(EnvironmentRecord *record, char *tried, size_t size)
     const char *search = getenv("PATH");
     char folders[8192];
     snprintf(folders, sizeof folders, "%s", search ? search : "");
-    for (char *folder = strtok(folders, ":"); folder; folder = strtok(NULL, ":")) {
+    char *rest = NULL;
+    for (char *folder = strtok_r(folders, ":", &rest); folder; folder = strtok_r(NULL, ":", &rest)) {
         snprintf(candidate, sizeof candidate, "%s/python%s", *folder ? folder : ".", record->version);
         if (access(candidate, F_OK) == 0 && probe_interpreter(candidate, record, tried, size)) return 1;
     }
