@@ -13,14 +13,13 @@ from typing import Any, Mapping
 
 from ..cosim.errors import ComponentError, RunError, StructureError
 from ..cosim.manipulators import Action
+from ..cosim.observers import RECORDED_TYPES
 from ..cosim.structure import Connection, SystemStructure, connect, connect_by_name
 from ..cosim.variables import ModelVariables
 from .scenario import RunSpec, Scenario, ScenarioError
 from .timing import event_step, event_timing
 
 log = logging.getLogger("rijke_cosim.config")
-
-RECORDED_TYPES = ("Real", "Integer", "Boolean")
 
 
 @dataclass
