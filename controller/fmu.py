@@ -1,5 +1,6 @@
-"""LearningController: the controller of :mod:`controller` as an FMI 2.0 co-simulation
-slave (pythonfmu).
+"""LearningController: the controller of :mod:`controller` as an FMI co-simulation
+slave (FMI 2.0 with pythonfmu, FMI 3.0 with pythonfmu3: the builder combines this class
+with one version's glue, fmi_adapter/fmi2.py or fmi3.py).
 
 A thin adapter. At each doStep(t_n, h) it reads the sensor inputs set at t_n, takes
 sample n (learning update for n >= 1, then the command u_n) and outputs u_n, held over
@@ -14,7 +15,6 @@ physical parameters and positions carry the plant's names, so one value can feed
 import math
 
 import numpy as np
-from pythonfmu.default_experiment import DefaultExperiment
 
 from ..fmi_adapter.names import element_name
 from ..fmi_adapter.build_config import build_sizes
@@ -39,7 +39,7 @@ class LearningController(GuardedSlave):
         "linearisation on a nominal modal model; k1, k2 and d_hat learn by gradient descent"
     )
 
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=50.0, step_size=0.01)  # case1's
+    experiment = (0.0, 50.0, 0.01)  # DefaultExperiment (start, stop, step): case1's
 
     def declare(self) -> None:
         n, k, s = self.n_modes, self.n_actuators, self.n_sensors = build_sizes(self.resources)

@@ -5,10 +5,7 @@
  *
  * What it adds to pythonfmu 0.7, and why:
  *  1. Python for hosts that run none (C/C++ tools): pythonfmu's binary does not link
- *     libpython. When no interpreter runs in the process, this binary loads the
- *     libpython recorded in resources/python_environment.txt globally and starts it for
- *     the recorded environment, without signal handlers (the host owns them). A running
- *     interpreter (fmpy, libcosimpy) is used as it is.
+ *     libpython; fmu_runtime.c starts it (shared with the FMI 3.0 binary).
  *  2. No abort at exit: pythonfmu releases its interpreter state twice at exit (a C++
  *     static destructor, then a library destructor on the freed block). Releasing it once,
  *     from an atexit handler that runs before both, leaves them an empty pointer.
@@ -31,8 +28,6 @@
  *     slots) and has the slave undo a step whose outputs are not.
  */
 #define _GNU_SOURCE
-#include <Python.h> /* types and layouts only: every function is looked up with dlsym */
-
 #include <dlfcn.h>
 #include <errno.h>
 #include <math.h>
@@ -46,6 +41,7 @@
 #include <unistd.h>
 
 #include "fmi2Functions.h"
+#include "fmu_runtime.h" /* Python for hosts without one, resource paths, CRC-32 */
 
 enum { TYPE_REAL, TYPE_INTEGER, TYPE_BOOLEAN, TYPE_STRING };
 enum { CAUSALITY_PARAMETER, CAUSALITY_CALCULATED_PARAMETER, CAUSALITY_INPUT, CAUSALITY_OUTPUT, CAUSALITY_LOCAL };
@@ -55,12 +51,12 @@ typedef struct {
     const char *name;
     int type, causality, variability;
     int position; /* index in the shared block (port_block.py), or -1: served by Python */
+    int size;     /* number of values: 1 (FMI 2.0 has no arrays) */
 } VariableInfo;
 
 #include "model_table.h" /* MODEL_GUID, N_VARIABLES, VARIABLES[], N_PORTS, BLOCK_STATUS, BLOCK_SIZE */
 
 #define REAL_LIBRARY "pythonfmu-export.so"
-#define ENVIRONMENT_RECORD "python_environment.txt"
 static const char *const TYPE_NAMES[] = {"Real", "Integer", "Boolean", "String"};
 static const char *const CAUSALITY_NAMES[] = {"parameter", "calculatedParameter", "input", "output", "local"};
 
@@ -163,223 +159,14 @@ static fmi2Status with_slave_status(const Instance *inst, fmi2Status status) {
 #define INSTANCE(c) Instance *inst = (c); if (!inst) return fmi2Error
 #define FORWARD(inst, call) (inst->block[BLOCK_STATUS] = 0, with_slave_status(inst, call))
 
-/* ---- Python for hosts that run none ----------------------------------------------------- */
-
-typedef struct {
-    char library[4096], executable[4096], version[32];
-} EnvironmentRecord;
-
-static int is_folder(const char *path) {
-    struct stat info;
-    return stat(path, &info) == 0 && S_ISDIR(info.st_mode);
-}
-
-static void trim(char *s) {
-    size_t n = strlen(s);
-    while (n && (s[n - 1] == '\n' || s[n - 1] == '\r' || s[n - 1] == ' ' || s[n - 1] == '\t')) s[--n] = '\0';
-    size_t start = strspn(s, " \t");
-    memmove(s, s + start, strlen(s + start) + 1);
-}
-
-/* Read "key = value" lines; returns 0 with a message in error on failure. */
-static int read_record(const char *path, EnvironmentRecord *record, char *error, size_t size) {
-    FILE *f = fopen(path, "r");
-    if (!f) {
-        snprintf(error, size, "cannot read %s (%s)", path, strerror(errno));
-        return 0;
-    }
-    memset(record, 0, sizeof *record);
-    char line[4200];
-    while (fgets(line, sizeof line, f)) {
-        char *eq = strchr(line, '=');
-        if (line[0] == '#' || !eq) continue;
-        *eq = '\0';
-        char *key = line, *value = eq + 1;
-        trim(key);
-        trim(value);
-        if (!strcmp(key, "library")) snprintf(record->library, sizeof record->library, "%s", value);
-        else if (!strcmp(key, "executable")) snprintf(record->executable, sizeof record->executable, "%s", value);
-        else if (!strcmp(key, "version")) snprintf(record->version, sizeof record->version, "%s", value);
-    }
-    fclose(f);
-    if (!record->library[0] || !record->executable[0] || !record->version[0]) {
-        snprintf(error, size, "%s lacks one of library, executable, version", path);
-        return 0;
-    }
-    return 1;
-}
-
-/* "3.11.7 (main, ...)" starts with "3.11" and the next character is no digit. */
-static int same_version(const char *running, const char *recorded) {
-    size_t n = strlen(recorded);
-    return strncmp(running, recorded, n) == 0 && (running[n] < '0' || running[n] > '9');
-}
-
-#define PYTHON_FUNCTIONS(X) \
-    X(Py_IsInitialized) X(Py_GetVersion) X(PyConfig_InitPythonConfig) X(PyConfig_SetBytesString) \
-    X(Py_InitializeFromConfig) X(PyConfig_Clear) X(PyStatus_Exception) X(PyEval_SaveThread) \
-    X(PyGILState_Ensure) X(PyGILState_Release) X(PyFloat_FromDouble) X(PyObject_CallFunctionObjArgs) \
-    X(PyLong_AsLong) X(PyLong_FromLong) X(Py_DecRef) X(PyErr_Clear)
-
-typedef struct {
-#define DECLARE_PY(name) __typeof__(name) *name;
-    PYTHON_FUNCTIONS(DECLARE_PY)
-#undef DECLARE_PY
-} PythonApi;
-
-static int resolve_python(void *handle, PythonApi *py) {
-#define RESOLVE_PY(name) if (!(py->name = (__typeof__(name) *)dlsym(handle, #name))) return 0;
-    PYTHON_FUNCTIONS(RESOLVE_PY)
-#undef RESOLVE_PY
-    return 1;
-}
-
-/* Start the recorded environment's interpreter; a user's PYTHONHOME still wins. */
-static int start_python(const PythonApi *py, const EnvironmentRecord *record, const char *path, char *error,
-                        size_t size) {
-    PyConfig config;
-    py->PyConfig_InitPythonConfig(&config);
-    config.install_signal_handlers = 0; /* the host owns SIGINT and the others */
-    config.parse_argv = 0;
-    PyStatus status = py->PyConfig_SetBytesString(&config, &config.executable, record->executable);
-    if (!py->PyStatus_Exception(status)) status = py->Py_InitializeFromConfig(&config);
-    py->PyConfig_Clear(&config);
-    if (py->PyStatus_Exception(status)) {
-        snprintf(error, size, "Python %s could not start for the environment %s recorded in %s: %s", record->version,
-                 record->executable, path, status.err_msg ? status.err_msg : "unknown reason");
-        return 0;
-    }
-    py->PyEval_SaveThread(); /* release the GIL: pythonfmu takes it for every call */
-    return 1;
-}
-
-static int python_ready = 0;
-static PythonApi python; /* resolved once Python is ready */
-
-#define PYTHON_VARIABLE "RIJKE_COSIM_PYTHON"
-/* What a candidate interpreter prints: its version, its shared library, and whether its
- * environment imports what the FMUs need (the last line is "ok" only if it does). */
-#define PROBE_SCRIPT \
-    "import sys, sysconfig; print('%d.%d' % sys.version_info[:2]); " \
-    "print(sysconfig.get_config_var('LIBDIR') or ''); print(sysconfig.get_config_var('INSTSONAME') or ''); " \
-    "import numpy, scipy; print('ok')"
-
-/* Does ``candidate`` run Python of the record's version with numpy and scipy? If so, the
- * record takes its executable and library; else ``tried`` gets why not. */
-static int probe_interpreter(const char *candidate, EnvironmentRecord *record, char *tried, size_t size) {
-    char reason[256] = "";
-    char lines[4][4096] = {"", "", "", ""};
-    char library[8200] = "";
-    if (access(candidate, X_OK) != 0) {
-        snprintf(reason, sizeof reason, "%s", strerror(errno));
-    } else {
-        char command[8400], quoted[8300];
-        size_t n = 0;
-        for (const char *p = candidate; *p && n + 5 < sizeof quoted; p++) { /* inside '...': ' as '\'' */
-            if (*p == '\'') n += (size_t)snprintf(quoted + n, sizeof quoted - n, "'\\''");
-            else quoted[n++] = *p;
-        }
-        quoted[n] = '\0';
-        snprintf(command, sizeof command, "'%s' -I -c \"%s\" 2>/dev/null", quoted, PROBE_SCRIPT);
-        FILE *out = popen(command, "r");
-        for (int i = 0; out && i < 4 && fgets(lines[i], sizeof lines[i], out); i++) trim(lines[i]);
-        if (out) pclose(out);
-        snprintf(library, sizeof library, "%s/%s", lines[1], lines[2]);
-        if (!lines[0][0]) snprintf(reason, sizeof reason, "runs no Python");
-        else if (strcmp(lines[0], record->version))
-            snprintf(reason, sizeof reason, "Python %.20s, not %s", lines[0], record->version);
-        else if (strcmp(lines[3], "ok")) snprintf(reason, sizeof reason, "its environment cannot import numpy and scipy");
-        else if (!lines[2][0] || access(library, R_OK) != 0)
-            snprintf(reason, sizeof reason, "no shared library (libpython) beside it");
-    }
-    if (reason[0]) { /* appended to what was tried before */
-        size_t used = strlen(tried);
-        snprintf(tried + used, size - used, "%s%s: %s", used ? "; " : "", candidate, reason);
-        return 0;
-    }
-    snprintf(record->executable, sizeof record->executable, "%s", candidate);
-    snprintf(record->library, sizeof record->library, "%s", library);
-    return 1;
-}
-
-/* The recorded interpreter is gone (the environment moved, was rebuilt, or the FMU came
- * to another machine): use one of the same version whose environment imports numpy and
- * scipy. First $RIJKE_COSIM_PYTHON (an interpreter, or an environment's folder), then
- * pythonX.Y on PATH. ``tried`` names each place and why it was not taken. */
-static int find_interpreter(EnvironmentRecord *record, char *tried, size_t size) {
-    char candidate[4200];
-    const char *given = getenv(PYTHON_VARIABLE);
-    if (given && *given) {
-        if (is_folder(given)) {
-            snprintf(candidate, sizeof candidate, "%s/bin/python%s", given, record->version);
-            if (access(candidate, X_OK) != 0) snprintf(candidate, sizeof candidate, "%s/bin/python3", given);
-        } else {
-            snprintf(candidate, sizeof candidate, "%s", given);
-        }
-        if (probe_interpreter(candidate, record, tried, size)) return 1;
-    }
-    const char *search = getenv("PATH");
-    char folders[8192];
-    snprintf(folders, sizeof folders, "%s", search ? search : "");
-    char *rest = NULL;
-    for (char *folder = strtok_r(folders, ":", &rest); folder; folder = strtok_r(NULL, ":", &rest)) {
-        snprintf(candidate, sizeof candidate, "%s/python%s", *folder ? folder : ".", record->version);
-        if (access(candidate, F_OK) == 0 && probe_interpreter(candidate, record, tried, size)) return 1;
-    }
-    if (!tried[0]) snprintf(tried, size, "no python%s on PATH and %s not set", record->version, PYTHON_VARIABLE);
-    return 0;
-}
-
-/* Make sure an interpreter runs in this process (once; under load_lock). */
-static int ensure_python(const char *resources, char *error, size_t size) {
-    if (python_ready) return 1;
-    char path[4096];
-    EnvironmentRecord record;
-    snprintf(path, sizeof path, "%s/%s", resources, ENVIRONMENT_RECORD);
-    if (!read_record(path, &record, error, size)) return 0;
-    const char *fix = "rebuild the FMU (rijke-cosim build) in the environment it should run in, or edit that file";
-    PythonApi py;
-    void *handle = RTLD_DEFAULT;
-    if (!resolve_python(RTLD_DEFAULT, &py)) { /* no Python in the process yet */
-        char tried[4000] = "";
-        if (access(record.executable, X_OK) != 0 && !find_interpreter(&record, tried, sizeof tried)) {
-            snprintf(error, size, "the Python environment %s recorded in %s is missing, and no other of Python %s "
-                     "with numpy and scipy was found (tried: %s); set " PYTHON_VARIABLE " to one, or %s",
-                     record.executable, path, record.version, tried, fix);
-            return 0;
-        }
-        handle = dlopen(record.library, RTLD_NOW | RTLD_GLOBAL);
-        if (!handle || !resolve_python(handle, &py)) {
-            snprintf(error, size, "cannot load the Python library %s recorded in %s (%s); %s", record.library, path,
-                     handle ? "it lacks the Python C API" : dlerror(), fix);
-            return 0;
-        }
-    }
-    const char *running = py.Py_GetVersion();
-    if (!same_version(running, record.version)) {
-        snprintf(error, size, "this FMU was built for Python %s (%s), but the process has Python %.20s; %s",
-                 record.version, path, running, fix);
-        return 0;
-    }
-    if (!py.Py_IsInitialized() && !start_python(&py, &record, path, error, size)) return 0;
-    python = py;
-    python_ready = 1;
-    return 1;
-}
-
 /* Load pythonfmu's binary from this library's own folder (once per process). */
 static int load_real_library(char *error, size_t size) {
-    Dl_info info;
     char path[4096];
     if (real_library) return 1;
-    if (!dladdr((void *)&load_real_library, &info) || !info.dli_fname) {
+    if (!file_beside_binary(REAL_LIBRARY, path, sizeof path)) {
         snprintf(error, size, "the FMU's binary cannot find its own path");
         return 0;
     }
-    snprintf(path, sizeof path, "%s", info.dli_fname);
-    char *slash = strrchr(path, '/');
-    if (slash) *(slash + 1) = '\0'; else path[0] = '\0';
-    strncat(path, REAL_LIBRARY, sizeof path - strlen(path) - 1);
     void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!lib) {
         snprintf(error, size, "cannot load %s: %s", path, dlerror());
@@ -398,34 +185,11 @@ static int load_real_library(char *error, size_t size) {
     return 1;
 }
 
-/* "file:///a%20b/resources" -> "/a b/resources"; 0 if it is no file URI. */
-static int resource_path(const char *uri, char *path, size_t size) {
-    if (!uri) return 0;
-    const char *p = uri;
-    if (!strncmp(p, "file://", 7)) p += 7;
-    else if (!strncmp(p, "file:", 5)) p += 5;
-    else return 0;
-    if (!strncmp(p, "localhost/", 10)) p += 9;
-    size_t n = 0;
-    for (; *p && n + 1 < size; p++) {
-        unsigned int byte;
-        if (*p == '%' && sscanf(p + 1, "%2x", &byte) == 1) {
-            path[n++] = (char)byte;
-            p += 2;
-        } else {
-            path[n++] = *p;
-        }
-    }
-    path[n] = '\0';
-    while (n > 1 && path[n - 1] == '/') path[--n] = '\0';
-    return 1;
-}
-
 /* Python's side of the shared block: the slave of the instance being created asks for it
- * (through ctypes) with the number of ports it expects; NULL if it does not match. */
-double *fmi_adapter_block(size_t ports) {
+ * (through ctypes) with the number of port values it expects; NULL if it does not match. */
+double *fmi_adapter_block(size_t slots) {
     Instance *inst = instance_being_created;
-    if (!inst || ports != N_PORTS) return NULL;
+    if (!inst || slots != BLOCK_SIZE - BLOCK_FIRST_PORT) return NULL;
     inst->attached = 1;
     return inst->block;
 }
@@ -495,7 +259,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     else if (!fmuGUID || strcmp(fmuGUID, MODEL_GUID))
         ok = 0, snprintf(error, sizeof error, "GUID %s does not match this FMU's %s", fmuGUID ? fmuGUID : "(null)",
                          MODEL_GUID);
-    else if (!resource_path(fmuResourceLocation, resources, sizeof resources))
+    else if (!resource_path(fmuResourceLocation, resources, sizeof resources, 0))
         ok = 0, snprintf(error, sizeof error, "resource location %s is not a file URI",
                          fmuResourceLocation ? fmuResourceLocation : "(null)");
     else if (!is_folder(resources))
@@ -829,14 +593,6 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
  * damaged GUID padding, mode or time is refused like damaged data. */
 #define HEADER_SIZE (4 + 64 + 4 + 8 + 8 + 4)
 #define CRC_OFFSET 88
-
-static uint32_t crc32_update(uint32_t crc, const unsigned char *data, size_t n) {
-    for (size_t i = 0; i < n; i++) {
-        crc ^= data[i];
-        for (int k = 0; k < 8; k++) crc = (crc >> 1) ^ (0xedb88320u & (0u - (crc & 1u)));
-    }
-    return crc;
-}
 
 static uint32_t state_crc(const unsigned char *serialised, size_t payload) {
     uint32_t crc = crc32_update(0xffffffffu, serialised, CRC_OFFSET);

@@ -8,8 +8,6 @@ import io
 from typing import Any, Callable, Mapping
 
 import numpy as np
-from pythonfmu import Integer, Real, String
-from pythonfmu.variables import Boolean
 
 from .guard import SlaveError
 
@@ -25,9 +23,12 @@ def snapshot(model: str, initialized: bool, saved: Mapping[str, Any],
     return state
 
 
-def checked(state: Any, model: str, saved: Mapping[str, Any]) -> tuple[dict, dict, bool]:
+def checked(state: Any, model: str, saved: Mapping[str, Any],
+            shapes: Mapping[str, tuple[str, int]]) -> tuple[dict, dict, bool]:
     """(variable values, internal arrays, initialized) of a state, checked against a
-    slave of class ``model`` with the variables ``saved``; SlaveError says what does not fit."""
+    slave of class ``model`` with the variables ``saved`` (name -> variable), whose
+    kinds and sizes ``shapes`` gives (name -> (kind, size)); SlaveError says what does
+    not fit."""
     if not isinstance(state, dict) or not state:
         raise SlaveError("the FMU state is empty or unreadable (it was not saved successfully)")
     saved_model = str(np.asarray(state.get("model", "")))
@@ -35,7 +36,7 @@ def checked(state: Any, model: str, saved: Mapping[str, Any]) -> tuple[dict, dic
         raise SlaveError(f"the state is one of {saved_model or 'an unknown model'}, not of {model}")
     names = {k[4:] for k in state if k.startswith("var:")}
     _require_same_names(saved.keys(), names, "the state does not fit this FMU")
-    values = {name: _state_value(var, state[f"var:{name}"]) for name, var in saved.items()}
+    values = {name: _state_value(name, state[f"var:{name}"], *shapes[name]) for name in saved}
     internal = {k[9:]: np.asarray(v) for k, v in state.items() if k.startswith("internal:")}
     others = set(state) - {"model", "initialized"} - {f"var:{n}" for n in names} - {f"internal:{k}" for k in internal}
     if others:
@@ -89,13 +90,18 @@ def _require_same_names(expected, saved, what: str) -> None:
             for label, names in (("missing", missing), ("unknown", unknown)) if names))
 
 
-def _state_value(var: Any, value: Any) -> Any:
-    """A saved variable's value, checked to be one scalar of the variable's type."""
+_PYTHON_TYPES = {"real": (float, int), "integer": (int,), "boolean": (bool, int), "string": (str,)}
+
+
+def _state_value(name: str, value: Any, kind: str, size: int) -> Any:
+    """A saved variable's value, checked to be one value of the variable's kind (a list
+    of ``size`` of them for an FMI 3.0 array, size > 1)."""
     array = np.asarray(value)
-    if array.shape != ():
-        raise SlaveError(f"the state's value of {var.name} has shape {array.shape}, not a scalar")
-    item = array.item()
-    kinds = {Real: (float, int), Integer: (int,), Boolean: (bool, int), String: (str,)}[type(var)]
-    if not isinstance(item, kinds) or (type(var) is not Boolean and isinstance(item, bool)):
-        raise SlaveError(f"the state's value of {var.name} is {item!r}, not a {type(var).__name__}")
-    return item
+    expected = (size,) if size > 1 else ()
+    if array.shape != expected:
+        raise SlaveError(f"the state's value of {name} has shape {array.shape}, not {expected or 'a scalar'}")
+    items = array.tolist() if size > 1 else [array.item()]
+    for item in items:
+        if not isinstance(item, _PYTHON_TYPES[kind]) or (kind != "boolean" and isinstance(item, bool)):
+            raise SlaveError(f"the state's value of {name} is {item!r}, not a {kind} value")
+    return items if size > 1 else items[0]

@@ -1,11 +1,11 @@
 """Nothing escapes a slave: the failures it reports, Ctrl-C deferred out of its code,
 and the decorator that guards every FMI entry point.
 
-pythonfmu turns a Python exception into fmi2Fatal and leaves the host process unsafe,
-and it can report nothing between fmi2Discard and fmi2Fatal. A guarded entry point
-therefore catches everything (KeyboardInterrupt included), logs it through the FMI
-logger and writes the status into the block shared with the FMU's binary (port_block.py),
-which returns fmi2Error where the slave says so.
+pythonfmu and pythonfmu3 turn a Python exception into fmi2Fatal / fmi3Fatal and leave
+the host process unsafe, and they can report nothing between Discard and Fatal. A
+guarded entry point therefore catches everything (KeyboardInterrupt included), logs it
+through the FMI logger and writes the status into the block shared with the FMU's
+binary (port_block.py), which returns fmi2Error / fmi3Error where the slave says so.
 """
 from __future__ import annotations
 
@@ -19,9 +19,8 @@ import warnings
 from pathlib import Path
 from typing import Any, Callable
 
-from pythonfmu.enums import Fmi2Status
-
-OK, DISCARD, ERROR = int(Fmi2Status.ok), int(Fmi2Status.discard), int(Fmi2Status.error)
+OK, DISCARD, ERROR = 0, 2, 3
+"""fmi2Status and fmi3Status values (the two versions number them alike)."""
 
 
 class SlaveError(Exception):
@@ -90,7 +89,7 @@ warnings.filterwarnings("ignore", category=RuntimeWarning, module=_MODEL_CODE)
 def guarded(call: str, on_failure: Callable[..., Any] = lambda self, *args: None):
     """Run an FMI entry point so that nothing escapes it: a failure (any BaseException,
     KeyboardInterrupt too) is logged and reported, and ``on_failure(self, *args)`` is
-    returned (values of the right count and type for pythonfmu's binary)."""
+    returned (values of the right count and type for the library's binary)."""
     def wrap(method):
         @functools.wraps(method)
         def guarded(self, *args):

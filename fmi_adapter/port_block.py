@@ -2,9 +2,9 @@
 layout, defined here once, and the slave's side of it.
 
 Layout: ``block[STATUS]`` is the status of the slave's last call (the binary returns
-fmi2Error where the slave wrote it); the ports follow from ``block[FIRST_PORT]`` on,
-one double each, in value-reference order: Real inputs and outputs, Integer and Boolean
-outputs. The binary's variable table (binary.py) is generated from
+fmi2Error / fmi3Error where the slave wrote it); the ports follow from
+``block[FIRST_PORT]`` on, one double per value (an FMI 3.0 array port holds its size),
+in value-reference order: Real inputs and outputs, Integer and Boolean outputs. The binary's variable table (binary.py) is generated from
 :func:`port_positions`, so the C side indexes the block as the slave does.
 
 Input arrays are views into the block, and outputs are published into it after every
@@ -19,7 +19,6 @@ from pathlib import Path
 from typing import Any, Callable, Iterable
 
 import numpy as np
-from pythonfmu import Fmi2Causality
 
 from .declarations import Declarations
 from .guard import SlaveError
@@ -31,31 +30,35 @@ FIRST_PORT = 1
 """The block's element holding the first port."""
 
 
-def port_positions(variables: Iterable[tuple[int, str, str]]) -> dict[int, int]:
-    """Value reference -> position in the block, for every port.
+def port_positions(variables: Iterable[tuple[int, str, str, int]]) -> dict[int, int]:
+    """Value reference -> position of its first value in the block, for every port.
 
-    ``variables``: (value reference, type "Real"/"Integer"/"Boolean"/"String", causality).
-    Ports are Real inputs and outputs and Integer/Boolean outputs, in value-reference
-    order. The FMU's binary (from the model description, at build time) and the slave
-    (from its registered variables) both call this: one rule, one layout."""
-    ports = sorted(vr for vr, kind, causality in variables
-                   if (kind == "Real" and causality in ("input", "output"))
-                   or (kind in ("Integer", "Boolean") and causality == "output"))
-    return {vr: FIRST_PORT + slot for slot, vr in enumerate(ports)}
+    ``variables``: (value reference, kind "real"/"integer"/"boolean"/"string",
+    causality, number of values). Ports are Real inputs and outputs and Integer/Boolean
+    outputs, in value-reference order, each taking as many slots as it has values. The
+    FMU's binary (from the model description, at build time) and the slave (from its
+    declared variables) both call this: one rule, one layout."""
+    ports = sorted((vr, size) for vr, kind, causality, size in variables
+                   if (kind == "real" and causality in ("input", "output"))
+                   or (kind in ("integer", "boolean") and causality == "output"))
+    positions, slot = {}, FIRST_PORT
+    for vr, size in ports:
+        positions[vr] = slot
+        slot += size
+    return positions
 
 
-def block_size(n_ports: int) -> int:
-    return FIRST_PORT + n_ports
+def block_size(n_slots: int) -> int:
+    return FIRST_PORT + n_slots
 
 
-def binary_memory(resources: str | None, model: str, n_ports: int, step: Callable, refuse: Callable) -> np.ndarray | None:
+def binary_memory(binary: Path | None, n_slots: int, step: Callable, refuse: Callable) -> np.ndarray | None:
     """The block of the FMU binary instance creating this slave, or None (no such binary
-    in this process: pythonfmu's own binary, a build, a test). The binary also gets the
-    slave's ``step`` and ``refuse`` functions, which it then calls for doStep; the
+    in this process: the library's own binary, a build, a test). The binary also gets
+    the slave's ``step`` and ``refuse`` functions, which it then calls for doStep; the
     caller keeps them alive (the binary's references are borrowed)."""
-    if resources is None:
+    if binary is None:
         return None
-    binary = Path(resources).parent / "binaries" / "linux64" / f"{model}.so"
     try:
         library = ctypes.CDLL(str(binary))
         get_block, take_step_function = library.fmi_adapter_block, library.fmi_adapter_step_function
@@ -63,13 +66,13 @@ def binary_memory(resources: str | None, model: str, n_ports: int, step: Callabl
         return None
     get_block.restype = ctypes.POINTER(ctypes.c_double)
     get_block.argtypes = [ctypes.c_size_t]
-    pointer = get_block(n_ports)
+    pointer = get_block(n_slots)
     if not pointer:
         return None
     take_step_function.restype = None
     take_step_function.argtypes = [ctypes.py_object, ctypes.py_object]
     take_step_function(step, refuse)
-    return np.ctypeslib.as_array(pointer, shape=(block_size(n_ports),))
+    return np.ctypeslib.as_array(pointer, shape=(block_size(n_slots),))
 
 
 class PortBlock:
@@ -83,10 +86,12 @@ class PortBlock:
 
     def __init__(self, slave: Any, declared: Declarations, memory: np.ndarray | None):
         variables = slave.vars
-        positions = self.positions = port_positions(
-            (vr, type(v).__name__, v.causality.name) for vr, v in variables.items())
-        self.values = memory if memory is not None else np.zeros(block_size(len(positions)))
-        self.values[FIRST_PORT:] = [float(variables[vr].getter()) for vr in positions]
+        positions = self.positions = port_positions(slave._port_layout())
+        n_slots = sum(declared.sizes[vr] for vr in positions)
+        self.values = memory if memory is not None else np.zeros(block_size(n_slots))
+        for vr, position in positions.items():
+            value = variables[vr].getter()
+            self.values[position:position + declared.sizes[vr]] = value if isinstance(value, list) else float(value)
         self._declared = declared
         self.published: list[tuple[slice | int, str]] = []  # (where, attribute) copied in by publish()
         self.scalar_inputs: list[tuple[int, str]] = []  # (position, name) pulled by pull_scalar_inputs()
@@ -98,25 +103,26 @@ class PortBlock:
                              for causality, ports in self._finite_ports.items()}
 
     def _attach_arrays(self, slave: Any) -> None:
-        for name, (attribute, vrs, causality) in self._declared.arrays.items():
+        for name, (attribute, vrs, causality, size) in self._declared.arrays.items():
             if vrs and vrs[0] in self.positions:
                 start = self.positions[vrs[0]]
                 if causality == "input" or name in self._declared.in_place:  # the model reads / writes them here
-                    setattr(slave, attribute, self.values[start:start + len(vrs)])
+                    setattr(slave, attribute, self.values[start:start + size])
                 else:
-                    self.published.append((slice(start, start + len(vrs)), attribute))
+                    self.published.append((slice(start, start + size), attribute))
 
     def _attach_scalars(self, variables: dict) -> dict[str, list[tuple[int, str]]]:
-        in_arrays = {vr for _, vrs, _ in self._declared.arrays.values() for vr in vrs}
+        in_arrays = {vr for port in self._declared.arrays.values() for vr in port.vrs}
         ports: dict[str, list[tuple[int, str]]] = {"input": [], "output": []}
         for vr, position in self.positions.items():
             var = variables[vr]
             if vr in in_arrays:
                 continue
-            ports[var.causality.name].append((position, var.name))
-            if var.causality == Fmi2Causality.output:
+            causality = var.causality.name
+            ports[causality].append((position, var.name))
+            if causality == "output":
                 self.published.append((position, var.name))
-            if var.causality == Fmi2Causality.input:  # served from the block, read in advance
+            if causality == "input":  # served from the block, read in advance
                 self.scalar_inputs.append((position, var.name))
                 var.getter = lambda s=position: float(self.values[s])
                 var.setter = lambda value, s=position: self.values.__setitem__(s, value)
@@ -124,8 +130,8 @@ class PortBlock:
 
     def _real_ports(self, causality: str, scalars: list[tuple[int, str]]) -> list[tuple[str, int, int, bool]]:
         """(name, start, stop, is_array) of the Real ports of a causality, by position."""
-        arrays = [(n, self.positions[vrs[0]], self.positions[vrs[0]] + len(vrs), True)
-                  for n, (_, vrs, c) in self._declared.arrays.items() if c == causality and vrs[0] in self.positions]
+        arrays = [(n, self.positions[vrs[0]], self.positions[vrs[0]] + size, True)
+                  for n, (_, vrs, c, size) in self._declared.arrays.items() if c == causality and vrs[0] in self.positions]
         reals = [(n, position, position + 1, False) for position, n in scalars if n in self._declared.units]
         return sorted(arrays + reals, key=lambda port: port[1])
 
@@ -144,14 +150,14 @@ class PortBlock:
         there one after another in this order (value-reference order)."""
         start = stop = None
         for previous, name in zip((None,) + names, names):
-            _, vrs, causality = self._declared.arrays.get(name, (None, [], None))
+            _, vrs, causality, size = self._declared.arrays.get(name, (None, [], None, 0))
             if not (causality == "input" or name in self._declared.in_place):
                 raise ValueError(f"port_view: {name} is neither an input array nor an output array declared in_place")
             first = self.positions[vrs[0]]
             if stop is not None and first != stop:
                 raise ValueError(f"port_view: {name} does not follow {previous} in the block")
             start = first if start is None else start
-            stop = first + len(vrs)
+            stop = first + size
         return self.values[start:stop]
 
     def check_finite(self, causality: str, suffix: Callable[[], str]) -> None:

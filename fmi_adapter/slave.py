@@ -1,11 +1,15 @@
-"""A pythonfmu slave base class that never lets an exception escape.
+"""The base class of the project's models as FMU slaves: a life cycle that never lets an
+exception escape, in either FMI version.
 
 :class:`GuardedSlave` composes the FMU glue, one concern a module:
 
 - variables.py (its base class): declaring and serving variables;
+- fmi2.py, fmi3.py: the glue of one FMI version and its library (pythonfmu,
+  pythonfmu3), which a model class is combined with (:func:`fmi2.fmi2_slave`, the
+  FMI 3.0 entry script); nothing above them names a version;
 - guard.py: every FMI entry point guarded (nothing escapes, KeyboardInterrupt
-  included; failures logged and reported as fmi2Error through the shared block);
-- declarations.py: variables, array ports (``name[i]``, 1-based), units, dependencies;
+  included; failures logged and reported as fmi2Error / fmi3Error through the shared block);
+- declarations.py: variables, array ports, units, dependencies;
 - port_block.py: the block shared with the FMU's binary (status and port values);
 - fmu_state.py: the whole state in FMI get/set state and serialisation, checked as a
   whole before anything is applied;
@@ -21,19 +25,22 @@ import sys
 from typing import Any, Callable
 
 import numpy as np
-from pythonfmu import Fmi2Causality
-from pythonfmu.enums import Fmi2Status
-
 from . import fmu_state
 from .guard import DEFERRED_INTERRUPT, ERROR, OK, SlaveError, failure_message, guarded
 from .port_block import STATUS, PortBlock, binary_memory, port_positions
-from .variables import VariablesSlave
+from .variables import VariablesModel
 
 __all__ = ["ERROR", "OK", "GuardedSlave", "SlaveError"]
 
 
-class GuardedSlave(VariablesSlave):
-    """Base class of the project's FMUs (see the module docstring)."""
+class GuardedSlave(VariablesModel):
+    """Base class of the project's models as FMU slaves (see the module docstring); the
+    class an FMU instantiates combines a model with one version's glue (fmi2.py, fmi3.py)."""
+
+    author: str | None = None
+    description: str | None = None
+    experiment: tuple[float, float, float] = (0.0, 1.0, 0.01)
+    """The DefaultExperiment: start time, stop time, step size."""
 
     variable_length_state: frozenset[str] = frozenset()
     """Internal-state entries whose length may differ from the current one (buffers)."""
@@ -57,15 +64,21 @@ class GuardedSlave(VariablesSlave):
     def _attach_ports(self) -> None:
         """Lay the ports out in the block: the binary's own when this slave runs inside
         the project's FMU binary, a private one otherwise."""
-        n_ports = len(port_positions((vr, type(v).__name__, v.causality.name) for vr, v in self.vars.items()))
+        n_slots = sum(self._declared.sizes[vr] for vr in port_positions(self._port_layout()))
         self._binary_functions = (self._step_for_binary, self._refuse_step_for_binary)  # the binary borrows them
-        memory = binary_memory(self.resources, type(self).__name__, n_ports, *self._binary_functions)
+        binary = self.binary_path(type(self).__name__)
+        memory = binary_memory(binary, n_slots, *self._binary_functions)
         self._ports = PortBlock(self, self._declared, memory)
         self._block = self._ports.values
         self._by_name = {v.name: v for v in self.vars.values()}
         # what an FMU state saves (every variable with a setter), and its parameters
         self._saved_variables = {v.name: v for v in self.vars.values() if v.setter is not None}
-        self._saved_parameters = [n for n, v in self._saved_variables.items() if v.causality == Fmi2Causality.parameter]
+        self._saved_parameters = [n for n, v in self._saved_variables.items() if v.causality.name == "parameter"]
+
+    def _port_layout(self) -> list[tuple[int, str, str, int]]:
+        """(value reference, kind, causality, size) of every variable: port_positions' input."""
+        declared = self._declared
+        return [(vr, declared.kinds[vr], v.causality.name, declared.sizes[vr]) for vr, v in self.vars.items()]
 
     # --- what a model implements -----------------------------------------------------------
 
@@ -107,7 +120,7 @@ class GuardedSlave(VariablesSlave):
     def _fail(self, where: str, exc: BaseException) -> None:
         self._block[STATUS] = ERROR  # first: the binary must see the refusal whatever follows
         try:
-            self.log(failure_message(where, exc), Fmi2Status.error)
+            self.log(failure_message(where, exc), self.STATUS.error)
         except BaseException:  # noqa: BLE001 - a second interrupt while reporting the first
             pass
 
@@ -206,7 +219,7 @@ class GuardedSlave(VariablesSlave):
         except BaseException:  # noqa: BLE001 - the state is unknown now: no further step
             self._initialized = False
             self._block[STATUS] = ERROR
-            self.log("doStep: the refused step could not be rolled back; reset or restore a state", Fmi2Status.error)
+            self.log("doStep: the refused step could not be rolled back; reset or restore a state", self.STATUS.error)
 
     def _check_outputs(self, when: Callable[[], str]) -> None:
         self._ports.check_finite("output", lambda: f"at {when()}: the model diverged; step refused")
@@ -217,7 +230,8 @@ class GuardedSlave(VariablesSlave):
         return fmu_state.snapshot(type(self).__name__, self._initialized, self._saved_variables, self.internal_state)
 
     def _checked_state(self, state: Any) -> tuple[dict, dict, bool]:
-        return fmu_state.checked(state, type(self).__name__, self._saved_variables)
+        sizes = {v.name: (self._declared.kinds[vr], self._declared.sizes[vr]) for vr, v in self.vars.items()}
+        return fmu_state.checked(state, type(self).__name__, self._saved_variables, sizes)
 
     @guarded("getFMUstate", lambda self: {})
     def _get_fmu_state(self) -> dict[str, Any]:

@@ -1,29 +1,32 @@
-"""A pythonfmu slave whose variables are declared and served as this project's FMUs
-need: scalars and array ports (``name[i]``, 1-based) with units and dependencies, start
-values baked in at build time, Real gets and sets served from the array attributes, and
-the model description completed (model_description.py). Every value access is guarded
-(guard.py). :class:`GuardedSlave` (slave.py) adds the life cycle on top.
+"""Declaring and serving variables as this project's FMUs need: scalars and array ports
+with units and dependencies, start values baked in at build time, Real gets and sets
+served from the array attributes. No FMI version here: the glue of a version (fmi2.py,
+fmi3.py) turns each declared variable into its library's variable (an FMI 2.0 array is
+one scalar per element, ``name[i]``, 1-based; an FMI 3.0 array is one variable) and
+calls :meth:`VariablesModel._get_reals` / :meth:`_set_reals` from its get/set entry
+points. :class:`GuardedSlave` (slave.py) adds the life cycle on top.
 """
 from __future__ import annotations
 
 from typing import Any, Callable, Sequence
-from xml.etree.ElementTree import Element
 
 import numpy as np
-from pythonfmu import Fmi2Causality, Fmi2Slave
-from pythonfmu.enums import Fmi2Status
 
-from . import model_description
 from .build_config import read_build_config
 from .declarations import Declarations
-from .guard import SlaveError, default_values, guarded
-from .names import element_name, expand
+from .guard import SlaveError
+from .names import element_index, element_name, is_element_of
 
 
-class VariablesSlave(Fmi2Slave):
+class VariablesModel:
     """Declaring and serving variables (see the module docstring). The subclass lays
     out the ports' block (``_ports``, port_block.py) and ``_by_name`` once the model
-    has declared its variables, and implements :meth:`initialize`."""
+    has declared its variables, and implements :meth:`initialize`. The FMI glue comes
+    after it in the class's bases (so it defines nothing the glue provides) and gives
+    ``vars``, ``log``, ``resources``, ``STATUS`` (the version's status enumeration),
+    ``elementwise_arrays`` (an array is one scalar variable per element, FMI 2.0, or
+    one array variable, FMI 3.0), ``_register(spec) -> value reference`` and
+    ``binary_path(model)``."""
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -42,17 +45,21 @@ class VariablesSlave(Fmi2Slave):
 
     def add_variable(self, name: str, kind: str, causality: str, description: str, getter: Callable[[], Any],
                      setter: Callable[[Any], None] | None = None, variability: str | None = None,
-                     unit: str | None = None) -> None:
-        """Register one scalar variable.
+                     unit: str | None = None, size: int = 0) -> int:
+        """Register one variable; returns its value reference.
 
         kind: real | integer | boolean | string. causality: parameter | input | output |
         calculatedParameter | local. variability defaults to fixed for parameters,
         discrete for non-real variables and continuous otherwise (pythonfmu's own default
         for Integer/Boolean, continuous, is illegal). unit: a key of SI_UNITS
-        (declarations.py); Real variables default to "1" (nondimensional).
+        (declarations.py); Real variables default to "1" (nondimensional). size: 0 for
+        a scalar, else the length of a Real array variable (FMI 3.0 only), whose getter
+        returns a list and whose setter takes one.
         """
-        var = self._declared.variable(name, kind, causality, description, getter, setter, variability, unit)
-        self.register_variable(var, nested=False)
+        spec = self._declared.variable(name, kind, causality, description, getter, setter, variability, unit, size)
+        vr = self._register(spec)
+        self._declared.registered(vr, spec)
+        return vr
 
     def add_scalar(self, name: str, kind: str, causality: str, description: str, **options) -> None:
         """Register the attribute ``self.<name>`` as a scalar variable."""
@@ -62,35 +69,59 @@ class VariablesSlave(Fmi2Slave):
 
     def add_array(self, name: str, size: int, causality: str, description: Callable[[int], str],
                   attribute: str | None = None, in_place: bool = False, **options) -> list[str]:
-        """Register ``self.<attribute>`` (a float array of ``size``) as ``name[1]..name[size]``.
+        """Register ``self.<attribute>`` (a float array of ``size``) as the array port ``name``:
+        ``name[1]..name[size]`` in FMI 2.0, one variable ``name`` of that size in FMI 3.0.
 
-        ``description(i)`` gives the text of element i (1-based). Outputs and parameters
-        are looked up at every access, so the model may replace those arrays; an input
-        array becomes a view into the shared block and must be written in place.
-        ``in_place`` makes an output array such a view too: the model writes it in place
-        (see :meth:`port_view`), so publishing has nothing to copy; the model must then
-        not keep the array as a rollback mark (the next step overwrites it).
-        Returns the names.
+        ``description(i)`` gives the text of element i (1-based; an FMI 3.0 array's
+        description is element 1's with its index left out). Outputs and parameters are
+        looked up at every access, so the model may replace those arrays; an input array
+        becomes a view into the shared block and must be written in place. ``in_place``
+        makes an output array such a view too: the model writes it in place (see
+        :meth:`port_view`), so publishing has nothing to copy; the model must then not
+        keep the array as a rollback mark (the next step overwrites it).
+        Returns the element names (``name[i]``: how the master and results name them in
+        both versions).
         """
         if in_place and causality != "output":
             raise ValueError(f"{name}: in_place is for output arrays ({causality} arrays are never copied)")
         attribute = attribute or name
-        names, vrs = [], []
         writable = causality not in ("output", "calculatedParameter")
-        for i in range(size):
-            def getter(i=i):
-                return float(getattr(self, attribute)[i])
+        if self.elementwise_arrays:
+            vrs = [self._add_element(name, attribute, i, causality, description(i + 1), writable, options)
+                   for i in range(size)]
+        else:
+            vrs = [self._add_whole_array(name, attribute, size, causality, description, writable, options)]
+        self._declared.array(name, attribute, vrs, causality, size, in_place)
+        return [element_name(name, i) for i in range(1, size + 1)]
 
-            def setter(value, i=i):
-                getattr(self, attribute)[i] = value
+    def _add_element(self, name: str, attribute: str, i: int, causality: str, text: str, writable: bool,
+                     options: dict) -> int:
+        def getter():
+            return float(getattr(self, attribute)[i])
 
-            names.append(element_name(name, i + 1))
-            self.add_variable(names[-1], "real", causality, description(i + 1), getter,
-                              setter if writable else None, **options)
-            vrs.append(len(self.vars) - 1)
-            self._declared.element(vrs[-1], attribute, i, writable)
-        self._declared.array(name, attribute, vrs, causality, in_place)
-        return names
+        def setter(value):
+            getattr(self, attribute)[i] = value
+
+        vr = self.add_variable(element_name(name, i + 1), "real", causality, text, getter,
+                               setter if writable else None, **options)
+        self._declared.element(vr, attribute, i, i + 1, writable)
+        return vr
+
+    def _add_whole_array(self, name: str, attribute: str, size: int, causality: str,
+                         description: Callable[[int], str], writable: bool, options: dict) -> int:
+        def getter():
+            return getattr(self, attribute).tolist()
+
+        def setter(values):
+            if len(values) != size:
+                raise SlaveError(f"{name} takes {size} values, got {len(values)}")
+            getattr(self, attribute)[:] = values  # in place: input arrays are views into the block
+
+        text = description(1).replace(" 1 ", " ").replace("_1", "").replace(" 1)", ")")
+        vr = self.add_variable(name, "real", causality, text, getter, setter if writable else None,
+                               size=size, **options)
+        self._declared.element(vr, attribute, 0, size, writable)
+        return vr
 
     def port_view(self, *names: str) -> np.ndarray:
         """One writable view of the shared block over the array ports ``names``, which
@@ -106,43 +137,62 @@ class VariablesSlave(Fmi2Slave):
     def apply_build_defaults(self) -> None:
         """Give parameters the start values baked in at build time (``defaults`` of the
         build configuration; arrays by element name ``x[i]`` or whole)."""
-        by_name = self._by_name
         for name, value in read_build_config(self.resources).get("defaults", {}).items():
-            names = expand(name, by_name)
-            if not names:
-                raise SlaveError(f"build default {name!r} is not a variable of this FMU")
-            values = value if isinstance(value, list) else [value] * len(names)
-            if len(values) != len(names):
-                raise SlaveError(f"build default {name!r} needs {len(names)} values, got {len(values)}")
-            for n, v in zip(names, values):
-                if by_name[n].setter is None or by_name[n].causality != Fmi2Causality.parameter:
-                    raise SlaveError(f"build default {n!r} is not a parameter")
-                by_name[n].setter(v)
+            self._apply_build_default(name, value)
+
+    def _apply_build_default(self, name: str, value: Any) -> None:
+        target = self._array_target(name)
+        if target is not None:  # an array port, or one element of it
+            attribute, start, stop, port = target
+            values = value if isinstance(value, list) else [value] * (stop - start)
+            if len(values) != stop - start:
+                raise SlaveError(f"build default {name!r} needs {stop - start} values, got {len(values)}")
+            if port.causality != "parameter":
+                raise SlaveError(f"build default {name!r} is not a parameter")
+            getattr(self, attribute)[start:stop] = values
+            return
+        var = self._by_name.get(name)
+        if var is None:
+            raise SlaveError(f"build default {name!r} is not a variable of this FMU")
+        if var.setter is None or var.causality.name != "parameter" or isinstance(value, list):
+            raise SlaveError(f"build default {name!r} is not a scalar parameter")
+        var.setter(value)
+
+    def _array_target(self, name: str) -> tuple | None:
+        """(attribute, start, stop, port) if ``name`` is an array port or its element ``port[i]``."""
+        index = element_index(name)
+        for port_name, port in self._declared.arrays.items():
+            if name == port_name:
+                return port.attribute, 0, port.size, port
+            if 0 < index <= port.size and is_element_of(name, port_name):
+                return port.attribute, index - 1, index, port
+        return None
 
     def warn(self, message: str) -> None:
         """Log a warning through the FMI logger."""
-        self.log(message, Fmi2Status.warning)
+        self.log(message, self.STATUS.warning)
 
-    # --- serving values ---------------------------------------------------------------
+    # --- serving values (called by the glue's get/set entry points, which guard them) ----
 
     def _refresh_initial_outputs(self, vrs) -> None:
         """In initialisation mode, outputs follow the parameters and inputs set so far
-        (FMI 2: a master may read them before exitInitializationMode). A failure here is
+        (FMI: a master may read them before exitInitializationMode). A failure here is
         reported by exitInitializationMode."""
-        if any(self.vars[vr].causality in (Fmi2Causality.output, Fmi2Causality.calculatedParameter) for vr in vrs):
+        if self._in_initialization and any(
+                self.vars[vr].causality.name in ("output", "calculatedParameter") for vr in vrs if vr in self.vars):
             try:
                 with np.errstate(all="ignore"):
                     self.initialize()
             except Exception:  # noqa: BLE001 - reported at exitInitializationMode
                 pass
 
-    @guarded("getReal", default_values(0.0))
-    def get_real(self, vrs):
-        if self._in_initialization:
-            self._refresh_initial_outputs(vrs)
+    def _get_reals(self, vrs) -> list[float] | None:
+        """The values of Real value references, or None if one is not Real (the library
+        then reports it)."""
+        self._refresh_initial_outputs(vrs)
         plan = self._declared.plan(vrs, self.vars)
         if plan is None:
-            return super().get_real(vrs)
+            return None
         # slices of whole runs and plain lists: far cheaper than numpy fancy indexing
         out: list[float] = []
         for attribute, start, stop, getter in plan:
@@ -152,46 +202,17 @@ class VariablesSlave(Fmi2Slave):
                 out.append(float(getter()))
         return out
 
-    @guarded("setReal")
-    def set_real(self, vrs, values):
+    def _set_reals(self, vrs, values) -> bool:
+        """Write array elements; False if a reference is not an array element (the library
+        then sets it)."""
         plan = self._declared.plan(vrs, self.vars) if self._declared.writable.issuperset(vrs) else None
         if plan is None:
-            return super().set_real(vrs, values)
+            return False
+        needed = sum(stop - start for _, start, stop, _ in plan)
+        if len(values) != needed:
+            raise SlaveError(f"{needed} values needed for these value references, got {len(values)}")
         position = 0
         for attribute, start, stop, _ in plan:  # only array elements here (see Declarations.writable)
             getattr(self, attribute)[start:stop] = values[position:position + stop - start]
             position += stop - start
-
-    @guarded("getInteger", default_values(0))
-    def get_integer(self, vrs):
-        if self._in_initialization:
-            self._refresh_initial_outputs(vrs)
-        return super().get_integer(vrs)
-
-    @guarded("getBoolean", default_values(False))
-    def get_boolean(self, vrs):
-        if self._in_initialization:
-            self._refresh_initial_outputs(vrs)
-        return super().get_boolean(vrs)
-
-    @guarded("getString", default_values(""))
-    def get_string(self, vrs):
-        return super().get_string(vrs)
-
-    @guarded("setInteger")
-    def set_integer(self, vrs, values):
-        return super().set_integer(vrs, values)
-
-    @guarded("setBoolean")
-    def set_boolean(self, vrs, values):
-        return super().set_boolean(vrs, values)
-
-    @guarded("setString")
-    def set_string(self, vrs, values):
-        return super().set_string(vrs, values)
-
-    # --- model description ---------------------------------------------------------------
-
-    def to_xml(self, model_options: dict[str, str] = dict()) -> Element:  # noqa: B006 - pythonfmu's signature
-        """pythonfmu's model description, completed (model_description.py)."""
-        return model_description.complete(super().to_xml(model_options), list(self.vars.values()), self._declared)
+        return True

@@ -103,7 +103,7 @@ def _source_files() -> list[tuple[str, Path]]:
         root = package_dir(package)
         files += sorted(
             (package, p.relative_to(root)) for p in root.rglob("*")
-            if p.suffix in (".py", ".c") and "__pycache__" not in p.parts
+            if p.suffix in (".py", ".c", ".h") and "__pycache__" not in p.parts
         )
     return files
 
@@ -134,8 +134,9 @@ def check_relocatable(source: str, filename: str = "<source>") -> None:
 # deepest. It keeps a reference to everything it inspects (a full adapter script: a new
 # class and its functions, ~30 KiB, per instance) and releases one reference to the
 # globals that it never took (the namespace is freed after a few instances, and the
-# process crashes). So the script only imports the adapter class (no new class per run)
-# and holds one more reference to its globals each time it runs.
+# process crashes). So the script only fetches the slave class, made once per process
+# by fmi2_slave (no new class per run), and holds one more reference to its globals
+# each time it runs.
 # FMUs built from the same sources share their modules in a process; the first FMU that
 # loaded them may come from a folder that its host has deleted since (fmpy's
 # simulate_fmu does), so the script first lets those packages look in its own copy too.
@@ -152,7 +153,10 @@ for _name in [n for n in _sys.modules if n == "{prefix}" or n.startswith("{prefi
     if _paths is not None and _folder not in _paths:
         _paths.append(_folder)
 
-from {module} import {model}  # noqa: F401,E402 - the class pythonfmu instantiates
+from {prefix}.fmi_adapter.fmi2 import fmi2_slave as _fmi2_slave  # noqa: E402
+from {module} import {model} as _model  # noqa: E402
+
+{model} = _fmi2_slave(_model)  # the class pythonfmu instantiates: the model and the FMI 2.0 glue
 
 globals().setdefault("_references_released_by_pythonfmu", []).append(globals())
 '''

@@ -1,4 +1,6 @@
-"""RijkePlant: the duct of :mod:`plant` as an FMI 2.0 co-simulation slave (pythonfmu).
+"""RijkePlant: the duct of :mod:`plant` as an FMI co-simulation slave (FMI 2.0 with
+pythonfmu, FMI 3.0 with pythonfmu3: the builder combines this class with one version's
+glue, fmi_adapter/fmi2.py or fmi3.py).
 
 A thin adapter: it maps FMI variables to :class:`plant.dynamics.DuctSimulation` and
 back; the physics lives in the plant package. N, K and S are fixed when the FMU is built
@@ -9,7 +11,6 @@ Imports are absolute (``from plant...``): the builder ships these packages under
 unique to their source, so FMUs built from different sources never collide.
 """
 import numpy as np
-from pythonfmu.default_experiment import DefaultExperiment
 
 from ..fmi_adapter.build_config import build_sizes
 from ..fmi_adapter.slave import GuardedSlave
@@ -49,7 +50,7 @@ class RijkePlant(GuardedSlave):
     )
 
     variable_length_state = frozenset({"pending", "history_t", "history_v", "history_dv"})  # buffers
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=50.0, step_size=0.01)  # case1's
+    experiment = (0.0, 50.0, 0.01)  # DefaultExperiment (start, stop, step): case1's
 
     def declare(self) -> None:
         n, k, s = self.n_modes, self.n_actuators, self.n_sensors = build_sizes(self.resources)

@@ -186,7 +186,7 @@ def rewritten(data: bytes, change) -> bytes:
     (lambda a: a.__setitem__("internal:z", np.zeros(7)), "z"),
     (lambda a: a.pop("var:x_f"), "missing x_f"),
     (lambda a: a.__setitem__("var:x_f", np.zeros(3)), "x_f has shape (3,)"),
-    (lambda a: a.__setitem__("var:heat_release", np.array(2.0)), "heat_release is 2.0, not a String"),
+    (lambda a: a.__setitem__("var:heat_release", np.array(2.0)), "heat_release is 2.0, not a string value"),
     (lambda a: a.__setitem__("model", np.array("LearningController")), "the state is one of LearningController"),
     (lambda a: a.__setitem__("surprise", np.array(1.0)), "entries this FMU does not know: surprise"),
 ])

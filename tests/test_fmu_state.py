@@ -9,8 +9,11 @@ import signal
 import numpy as np
 import pytest
 
-from rijke_cosim.controller.fmu import LearningController
-from rijke_cosim.plant.fmu import RijkePlant
+from rijke_cosim.controller.fmu import LearningController as ControllerModel
+from rijke_cosim.fmi_adapter.fmi2 import fmi2_slave
+from rijke_cosim.plant.fmu import RijkePlant as PlantModel
+
+RijkePlant, LearningController = fmi2_slave(PlantModel), fmi2_slave(ControllerModel)
 
 
 @pytest.fixture

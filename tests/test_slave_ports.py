@@ -9,7 +9,10 @@ import pytest
 
 from rijke_cosim.fmi_adapter.port_block import port_positions
 from rijke_cosim.plant import DuctSimulation, default_initial_eta, duct_parameters
-from rijke_cosim.plant.fmu import RijkePlant
+from rijke_cosim.fmi_adapter.fmi2 import fmi2_slave
+from rijke_cosim.plant.fmu import RijkePlant as PlantModel
+
+RijkePlant = fmi2_slave(PlantModel)
 
 
 @pytest.fixture
@@ -44,7 +47,7 @@ def test_outputs_written_in_place_follow_the_library_and_are_served_from_the_blo
         expected = [p[0], p[3], v[0], v[3], library.eta[0], library.eta_dot[1]]
         assert outputs(plant, *SENSED) == expected
         # where the binary looks (its table comes from the same layout function)
-        layout = port_positions((vr, type(v).__name__, v.causality.name) for vr, v in plant.vars.items())
+        layout = port_positions(plant._port_layout())
         positions = [layout[plant._by_name[name].value_reference] for name in SENSED]
         assert plant._block[positions].tolist() == expected  # what the binary answers getReal with
         assert plant.do_step(n * 0.01, 0.01)

@@ -1,0 +1,106 @@
+"""The FMI 2.0 glue: a model (a :class:`~fmi_adapter.slave.GuardedSlave` subclass) as a
+pythonfmu slave. An array is one Real per element, ``name[i]``; the model description
+is pythonfmu's, completed by model_description.py. :func:`fmi2_slave` makes the class
+pythonfmu instantiates (the builder's entry script names it).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from xml.etree.ElementTree import Element
+
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu.default_experiment import DefaultExperiment
+from pythonfmu.enums import Fmi2Initial, Fmi2Status
+from pythonfmu.variables import Boolean
+
+from . import model_description
+from .declarations import VariableSpec
+from .guard import default_values, guarded
+
+_VARIABLES = {"real": Real, "integer": Integer, "boolean": Boolean, "string": String}
+_CAUSALITY = {c.name: c for c in Fmi2Causality}
+_VARIABILITY = {v.name: v for v in Fmi2Variability}
+
+BINARY_FOLDER = "linux64"
+"""Where an FMI 2.0 FMU keeps its Linux x86_64 binary."""
+
+
+class Fmi2Glue(Fmi2Slave):
+    """pythonfmu's side of a model: its variables, get/set entry points (guarded) and
+    model description. Comes after the model in the class's bases."""
+
+    STATUS = Fmi2Status
+    elementwise_arrays = True
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        # pythonfmu's __init__ blanks these; the model's class says them
+        model = type(self)
+        self.author, self.description = getattr(model, "author", None), getattr(model, "description", None)
+        start, stop, step = model.experiment
+        self.default_experiment = DefaultExperiment(start_time=start, stop_time=stop, step_size=step)
+
+    def binary_path(self, model: str) -> Path | None:
+        return None if self.resources is None else Path(self.resources).parent / "binaries" / BINARY_FOLDER / f"{model}.so"
+
+    def _register(self, spec: VariableSpec) -> int:
+        if spec.size:
+            raise ValueError(f"{spec.name}: FMI 2.0 has no array variables (declare its elements)")
+        initial = Fmi2Initial.calculated if spec.causality == "calculatedParameter" else None
+        var = _VARIABLES[spec.kind](spec.name, causality=_CAUSALITY[spec.causality],
+                                    variability=_VARIABILITY[spec.variability], description=spec.description,
+                                    initial=initial, getter=spec.getter, setter=spec.setter)
+        self.register_variable(var, nested=False)
+        return var.value_reference
+
+    @guarded("getReal", default_values(0.0))
+    def get_real(self, vrs):
+        values = self._get_reals(vrs)
+        return super().get_real(vrs) if values is None else values
+
+    @guarded("setReal")
+    def set_real(self, vrs, values):
+        if not self._set_reals(vrs, values):
+            super().set_real(vrs, values)
+
+    @guarded("getInteger", default_values(0))
+    def get_integer(self, vrs):
+        self._refresh_initial_outputs(vrs)
+        return super().get_integer(vrs)
+
+    @guarded("getBoolean", default_values(False))
+    def get_boolean(self, vrs):
+        self._refresh_initial_outputs(vrs)
+        return super().get_boolean(vrs)
+
+    @guarded("getString", default_values(""))
+    def get_string(self, vrs):
+        return super().get_string(vrs)
+
+    @guarded("setInteger")
+    def set_integer(self, vrs, values):
+        return super().set_integer(vrs, values)
+
+    @guarded("setBoolean")
+    def set_boolean(self, vrs, values):
+        return super().set_boolean(vrs, values)
+
+    @guarded("setString")
+    def set_string(self, vrs, values):
+        return super().set_string(vrs, values)
+
+    def to_xml(self, model_options: dict[str, str] = dict()) -> Element:  # noqa: B006 - pythonfmu's signature
+        """pythonfmu's model description, completed (model_description.py)."""
+        return model_description.complete(super().to_xml(model_options), list(self.vars.values()), self._declared)
+
+
+_CLASSES: dict[type, type] = {}
+
+
+def fmi2_slave(model: type) -> type:
+    """The FMI 2.0 slave class of ``model`` (named like it; made once per model, so that
+    pythonfmu, which runs the entry script again for every instance, gets the same class)."""
+    if model not in _CLASSES:
+        _CLASSES[model] = type(model.__name__, (model, Fmi2Glue), {"__module__": model.__module__,
+                                                                    "__doc__": model.__doc__})
+    return _CLASSES[model]
