@@ -227,3 +227,153 @@ def test_simulation_settings_out_of_range_are_refused_by_name(options, message):
     with pytest.raises(ValueError) as refused:
         DuctSimulation(duct_parameters(2), ETA0, ETA_DOT0, **options)
     assert str(refused.value) == message
+
+
+@pytest.mark.parametrize("h", [0.0, -0.01, float("nan"), float("inf")])
+def test_a_step_must_be_finite_and_positive(h):
+    sim = DuctSimulation(duct_parameters(2), ETA0, ETA_DOT0)
+    with pytest.raises(ValueError) as refused:
+        sim.step(h, np.zeros(2))
+    assert str(refused.value) == f"step size must be finite and > 0, got {h!r}"
+    assert sim.time == 0.0 and sim.steps == 0
+
+
+@pytest.mark.parametrize("variant, tau", [("expanded", None), ("linear_delay", None), ("kings_law", None),
+                                          ("kings_law", 0.0)])
+def test_steps_count_communication_steps_whatever_the_sub_steps(variant, tau):
+    # the noise of a reading is a function of this count (DuctSimulation's docstring)
+    overrides = {} if tau is None else {"tau": tau}
+    sim = DuctSimulation(duct_parameters(2, heat_release=variant, **overrides), ETA0, ETA_DOT0, max_step=0.01)
+    for h in (0.01, 0.035, 0.2, 0.01, 0.004):  # one sub-step, several, across t = tau and 2 tau
+        sim.step(h, np.zeros(2))
+    assert sim.steps == 5
+    assert sim.time == pytest.approx(0.259, abs=1e-15)
+
+
+@pytest.mark.parametrize("keyword, value, message", [
+    ("eta_start", [1.0, 2.0, 3.0], "eta_start must have N = 2 entries, got 3"),
+    ("eta_dot_start", [0.0], "eta_dot_start must have N = 2 entries, got 1"),
+    ("eta_start", [1.0, float("nan")], "eta_start must be finite, got [1.0, nan]"),
+    ("eta_dot_start", [float("inf"), 0.0], "eta_dot_start must be finite, got [inf, 0.0]"),
+])
+def test_initial_values_are_refused_by_name(keyword, value, message):
+    with pytest.raises(ValueError) as refused:
+        DuctSimulation(duct_parameters(2), **{keyword: value})
+    assert str(refused.value) == message
+
+
+def test_a_simulation_starts_at_zero_unless_told_and_keeps_its_clock():
+    p = duct_parameters(2, heat_release="linear_delay")
+    assert DuctSimulation(p, ETA0).time == 0.0
+    late = DuctSimulation(p, ETA0, ETA_DOT0, start_time=3.0)
+    late.step(0.3, np.zeros(2))
+    early = DuctSimulation(p, ETA0, ETA_DOT0)
+    early.step(0.3, np.zeros(2))
+    assert late.time == pytest.approx(3.3, abs=1e-15)
+    # the delay equation is autonomous: the same solution, shifted (to round-off in t)
+    np.testing.assert_allclose(late.z, early.z, rtol=1e-12, atol=1e-13)
+
+
+def test_values_by_the_fmus_names_build_the_simulation_they_name():
+    from rijke_cosim.plant.dynamics import duct_simulation_from_values
+
+    values = {"tau": 0.1, "heat_release": "linear_delay", "eta_start": [0.3, -0.1], "eta_dot_start": [0.5, 0.25],
+              "max_internal_step": 0.004, "noise_std": 0.02, "noise_seed": 7}
+    sim = duct_simulation_from_values(2, 2, 4, values, start_time=1.5)
+    assert sim.z.tolist() == [0.3, -0.1, 0.5, 0.25]
+    assert (sim.max_step, sim.noise_std, sim.noise_seed, sim.time) == (0.004, 0.02, 7, 1.5)
+    assert sim.params.tau == 0.1 and sim.params.heat_release == "linear_delay"
+    plain = duct_simulation_from_values(2, 2, 4, {})
+    assert (plain.noise_std, plain.noise_seed, plain.time) == (0.0, 0, 0.0)
+    assert plain.eta.tolist() == [1.0, 0.8]  # the spec's default eta(0) for N = 2 (section 6)
+    assert plain.eta_dot.tolist() == [0.0, 0.0]
+
+
+def test_plant_outputs_are_the_declared_ones_with_the_simulations_values():
+    from rijke_cosim.plant.dynamics import PLANT_OUTPUTS, plant_outputs
+
+    sim = DuctSimulation(duct_parameters(2), ETA0, ETA_DOT0)
+    sim.step(0.05, np.array([0.1, 0.2]))
+    outputs = plant_outputs(sim)
+    assert tuple(outputs) == PLANT_OUTPUTS == ("pressure", "velocity", "eta", "eta_dot", "acoustic_energy")
+    pressure, velocity = sim.measure()
+    assert outputs["pressure"].tolist() == pressure.tolist() and outputs["velocity"].tolist() == velocity.tolist()
+    assert outputs["eta"].tolist() == sim.eta.tolist()
+    assert outputs["eta_dot"].tolist() == sim.eta_dot.tolist()
+    assert outputs["acoustic_energy"] == sim.acoustic_energy()
+
+
+@pytest.mark.parametrize("variant", ["expanded", "linear_delay", "kings_law"])
+def test_an_internal_step_longer_than_the_delay_is_capped_at_it(variant):
+    # the delayed value must come from the history, never from inside the step being
+    # taken: max_internal_step > tau behaves exactly as tau
+    p = duct_parameters(2, heat_release=variant)
+
+    def final(max_step):
+        sim = DuctSimulation(p, ETA0, ETA_DOT0, max_step=max_step)
+        for _ in range(4):
+            sim.step(0.3, np.zeros(2))
+        return sim.z
+
+    assert final(1.0).tolist() == final(p.tau).tolist()
+
+
+@pytest.mark.parametrize("variant", ["linear_delay", "kings_law"])
+def test_without_delay_the_delayed_variants_are_their_undelayed_equations(variant):
+    """At tau = 0 the linear-delay plant is the expanded one at tau = 0 (both linear,
+    integrated exactly); King's law at tau = 0 is integrated by RK4 and agrees with the
+    same linear plant at small amplitude (the difference falls as the amplitude squared)."""
+    def final(v, scale):
+        sim = DuctSimulation(duct_parameters(2, heat_release=v, tau=0.0), scale * ETA0, scale * ETA_DOT0,
+                             max_step=0.001)
+        for _ in range(10):
+            sim.step(0.05, np.zeros(2))
+        return sim.z / scale
+
+    if variant == "linear_delay":
+        assert final(variant, 1.0).tolist() == final("expanded", 1.0).tolist()
+    else:
+        gaps = [np.linalg.norm(final(variant, s) - final("expanded", s)) for s in (1e-2, 5e-3)]
+        assert gaps[0] / gaps[1] == pytest.approx(2.0, rel=0.05) and gaps[0] < 1e-2
+
+
+@pytest.mark.parametrize("variant, tau", [("expanded", None), ("linear_delay", None), ("kings_law", None),
+                                          ("kings_law", 0.0)])
+def test_a_disturbance_is_a_modal_acceleration_like_an_actuators(variant, tau):
+    """Spec eq. (8): d enters each mode's equation as g u does, so a disturbance d and
+    the command u = g^-1 d move the plant alike (to round-off), in every variant and on
+    every integration path (exact, delayed, RK4 without delay)."""
+    overrides = {} if tau is None else {"tau": tau}
+    p = duct_parameters(2, heat_release=variant, **overrides)
+    g = modal_matrices(p).input_matrix
+    d = np.array([0.4, -0.3])
+    by_disturbance = DuctSimulation(p, ETA0, ETA_DOT0, max_step=0.01)
+    by_command = DuctSimulation(p, ETA0, ETA_DOT0, max_step=0.01)
+    for _ in range(20):
+        by_disturbance.step(0.05, np.zeros(2), d)
+        by_command.step(0.05, np.linalg.solve(g, d))
+    np.testing.assert_allclose(by_disturbance.z, by_command.z, rtol=1e-10, atol=1e-12)
+    undisturbed = DuctSimulation(p, ETA0, ETA_DOT0, max_step=0.01)
+    for _ in range(20):
+        undisturbed.step(0.05, np.zeros(2))
+    assert np.linalg.norm(undisturbed.z - by_disturbance.z) > 1e-2  # the disturbance did act
+
+
+@pytest.mark.parametrize("variant", ["expanded", "linear_delay", "kings_law"])
+def test_rollback_returns_to_the_checkpoint_bit_for_bit(variant):
+    sim = DuctSimulation(duct_parameters(2, heat_release=variant), ETA0, ETA_DOT0, noise_std=0.01)
+    sim.step(0.05, np.zeros(2))
+    before, readings = sim.get_state(), [r.tolist() for r in sim.measure()]
+    mark = sim.checkpoint()
+    for _ in range(3):
+        sim.step(0.05, np.array([1.0, -1.0]))
+    sim.rollback(mark)
+    after = sim.get_state()
+    assert after.keys() == before.keys()
+    assert all(np.array_equal(after[k], before[k]) for k in before)
+    assert [r.tolist() for r in sim.measure()] == readings
+    sim.step(0.05, np.zeros(2))  # and it steps on from there as it would have
+    fresh = DuctSimulation(duct_parameters(2, heat_release=variant), ETA0, ETA_DOT0, noise_std=0.01)
+    fresh.step(0.05, np.zeros(2))
+    fresh.step(0.05, np.zeros(2))
+    assert sim.z.tolist() == fresh.z.tolist()
