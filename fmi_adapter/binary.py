@@ -35,7 +35,8 @@ ENVIRONMENT_RECORD = "python_environment.txt"
 
 _TYPES = {"real": "TYPE_REAL", "integer": "TYPE_INTEGER", "boolean": "TYPE_BOOLEAN", "string": "TYPE_STRING"}
 _CAUSALITIES = {"parameter": "CAUSALITY_PARAMETER", "calculatedParameter": "CAUSALITY_CALCULATED_PARAMETER",
-                "input": "CAUSALITY_INPUT", "output": "CAUSALITY_OUTPUT", "local": "CAUSALITY_LOCAL"}
+                "input": "CAUSALITY_INPUT", "output": "CAUSALITY_OUTPUT", "local": "CAUSALITY_LOCAL",
+                "independent": "CAUSALITY_INDEPENDENT"}
 
 
 class BinaryBuildError(RuntimeError):

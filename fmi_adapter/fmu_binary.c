@@ -43,22 +43,11 @@
 #include "fmi2Functions.h"
 #include "fmu_runtime.h" /* Python for hosts without one, resource paths, CRC-32 */
 
-enum { TYPE_REAL, TYPE_INTEGER, TYPE_BOOLEAN, TYPE_STRING };
-enum { CAUSALITY_PARAMETER, CAUSALITY_CALCULATED_PARAMETER, CAUSALITY_INPUT, CAUSALITY_OUTPUT, CAUSALITY_LOCAL };
-enum { VARIABILITY_CONSTANT, VARIABILITY_FIXED, VARIABILITY_TUNABLE, VARIABILITY_DISCRETE, VARIABILITY_CONTINUOUS };
-
-typedef struct {
-    const char *name;
-    int type, causality, variability;
-    int position; /* index in the shared block (port_block.py), or -1: served by Python */
-    int size;     /* number of values: 1 (FMI 2.0 has no arrays) */
-} VariableInfo;
-
 #include "model_table.h" /* MODEL_GUID, N_VARIABLES, VARIABLES[], N_PORTS, BLOCK_STATUS, BLOCK_SIZE */
 
 #define REAL_LIBRARY "pythonfmu-export.so"
 static const char *const TYPE_NAMES[] = {"Real", "Integer", "Boolean", "String"};
-static const char *const CAUSALITY_NAMES[] = {"parameter", "calculatedParameter", "input", "output", "local"};
+static const char *const CAUSALITY_NAMES[] = CAUSALITY_NAME_LIST;
 
 /* ---- pythonfmu's binary ---------------------------------------------------------------- */
 

@@ -20,6 +20,21 @@
 
 #define ENVIRONMENT_RECORD "python_environment.txt"
 
+/* The variable table both binaries index by value reference (model_table.h, written by
+ * fmi_adapter/binary.py from the model description). */
+enum { TYPE_REAL, TYPE_INTEGER, TYPE_BOOLEAN, TYPE_STRING };
+enum { CAUSALITY_PARAMETER, CAUSALITY_CALCULATED_PARAMETER, CAUSALITY_INPUT, CAUSALITY_OUTPUT, CAUSALITY_LOCAL,
+       CAUSALITY_INDEPENDENT /* FMI 3.0's time: the binary answers it */ };
+enum { VARIABILITY_CONSTANT, VARIABILITY_FIXED, VARIABILITY_TUNABLE, VARIABILITY_DISCRETE, VARIABILITY_CONTINUOUS };
+
+typedef struct {
+    const char *name;
+    int type, causality, variability;
+    int position; /* index of its first value in the shared block (port_block.py), or -1: served by Python */
+    int size;     /* number of values: 1, or an FMI 3.0 array's length */
+} VariableInfo;
+#define CAUSALITY_NAME_LIST {"parameter", "calculatedParameter", "input", "output", "local", "independent"}
+
 #define PYTHON_FUNCTIONS(X) \
     X(Py_IsInitialized) X(Py_GetVersion) X(PyConfig_InitPythonConfig) X(PyConfig_SetBytesString) \
     X(Py_InitializeFromConfig) X(PyConfig_Clear) X(PyStatus_Exception) X(PyEval_SaveThread) \

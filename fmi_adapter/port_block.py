@@ -52,11 +52,13 @@ def block_size(n_slots: int) -> int:
     return FIRST_PORT + n_slots
 
 
-def binary_memory(binary: Path | None, n_slots: int, step: Callable, refuse: Callable) -> np.ndarray | None:
+def binary_memory(binary: Path | None, n_slots: int, step: Callable, refuse: Callable,
+                  setup: Callable) -> np.ndarray | None:
     """The block of the FMU binary instance creating this slave, or None (no such binary
     in this process: the library's own binary, a build, a test). The binary also gets
-    the slave's ``step`` and ``refuse`` functions, which it then calls for doStep; the
-    caller keeps them alive (the binary's references are borrowed)."""
+    the slave's ``step`` and ``refuse`` functions, which it then calls for doStep, and
+    (the FMI 3.0 binary, which passes the start time on itself) ``setup``; the caller
+    keeps them alive (the binary's references are borrowed)."""
     if binary is None:
         return None
     try:
@@ -72,6 +74,11 @@ def binary_memory(binary: Path | None, n_slots: int, step: Callable, refuse: Cal
     take_step_function.restype = None
     take_step_function.argtypes = [ctypes.py_object, ctypes.py_object]
     take_step_function(step, refuse)
+    take_setup_function = getattr(library, "fmi_adapter_setup_function", None)
+    if take_setup_function is not None:
+        take_setup_function.restype = None
+        take_setup_function.argtypes = [ctypes.py_object]
+        take_setup_function(setup)
     return np.ctypeslib.as_array(pointer, shape=(block_size(n_slots),))
 
 

@@ -65,7 +65,8 @@ class GuardedSlave(VariablesModel):
         """Lay the ports out in the block: the binary's own when this slave runs inside
         the project's FMU binary, a private one otherwise."""
         n_slots = sum(self._declared.sizes[vr] for vr in port_positions(self._port_layout()))
-        self._binary_functions = (self._step_for_binary, self._refuse_step_for_binary)  # the binary borrows them
+        self._binary_functions = (self._step_for_binary, self._refuse_step_for_binary,
+                                  self.setup_experiment)  # the binary borrows them
         binary = self.binary_path(type(self).__name__)
         memory = binary_memory(binary, n_slots, *self._binary_functions)
         self._ports = PortBlock(self, self._declared, memory)

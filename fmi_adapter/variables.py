@@ -73,7 +73,7 @@ class VariablesModel:
         ``name[1]..name[size]`` in FMI 2.0, one variable ``name`` of that size in FMI 3.0.
 
         ``description(i)`` gives the text of element i (1-based; an FMI 3.0 array's
-        description is element 1's with its index left out). Outputs and parameters are
+        description is ``description("i")``, the element's text with its index written i). Outputs and parameters are
         looked up at every access, so the model may replace those arrays; an input array
         becomes a view into the shared block and must be written in place. ``in_place``
         makes an output array such a view too: the model writes it in place (see
@@ -117,7 +117,7 @@ class VariablesModel:
                 raise SlaveError(f"{name} takes {size} values, got {len(values)}")
             getattr(self, attribute)[:] = values  # in place: input arrays are views into the block
 
-        text = description(1).replace(" 1 ", " ").replace("_1", "").replace(" 1)", ")")
+        text = description("i")  # type: ignore[arg-type] - the texts only format the index
         vr = self.add_variable(name, "real", causality, text, getter, setter if writable else None,
                                size=size, **options)
         self._declared.element(vr, attribute, 0, size, writable)

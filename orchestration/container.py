@@ -38,7 +38,7 @@ from xml.etree import ElementTree as ET
 from fmu_manipulation_toolbox.assembly import AssemblyNode
 
 from .config.scenario import Experiment, Scenario, ScenarioError
-from .config.system import System
+from .config.system import System, require_fmi2
 from .cosim.variables import value_text
 from .results import atomic_write
 from .run import prepare_system
@@ -53,6 +53,7 @@ def export_fmu(scenario: Scenario, path: Path, run: str | None = None, fmu_dir: 
     if path.is_dir():
         raise ScenarioError(f"{path} is a folder; give the .fmu file to write")
     system = prepare_system(scenario, scenario.one_run(run), fmu_dir)
+    require_fmi2(system, "export-fmu", "the FMU container (fmu-manipulation-toolbox) holds FMI 2.0 FMUs only")
     order = system.structure.order
     with tempfile.TemporaryDirectory(prefix="rijke_container_") as tmp:
         node = _assembly(system, order, Path(tmp), _model_identifier(path))

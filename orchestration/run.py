@@ -18,6 +18,7 @@ from .build import fmu_paths
 from .config.scenario import RunSpec, Scenario
 from .config.system import System, resolve
 from .cosim.component import FMUComponent
+from .cosim.opening import open_component
 from .cosim.errors import ComponentError, RunError, StructureError
 from .cosim.execution import INTERRUPTED, Execution, run_to_end
 from .cosim.interrupts import deferred_interrupt
@@ -48,7 +49,7 @@ def _start(system: System) -> Master:
     try:
         with deferred_interrupt() as interrupt:  # Ctrl-C must not land in the FMUs' Python code
             for name, path in system.fmus.items():
-                components[name] = FMUComponent(name, path, system.models[name])
+                components[name] = open_component(name, path, system.models[name])
             master = Master(components, system.structure, e.algorithm, e.initial_exchange)
             master.initialize(e.start_time, e.stop_time, system.values)
         if interrupt.requested:

@@ -24,7 +24,7 @@ from xml.etree import ElementTree as ET
 
 from .build import BuildOptions, build_fmu
 from .config.scenario import Scenario, ScenarioError
-from .config.system import System
+from .config.system import System, require_fmi2
 from .cosim.variables import value_text
 from .results import atomic_write
 from .run import prepare_system
@@ -60,6 +60,8 @@ def export_ssp(scenario: Scenario, path: Path, run: str | None = None) -> Path:
     with tempfile.TemporaryDirectory(prefix="rijke_ssp_") as tmp:
         # FMUs built plain, to learn their variables
         system = prepare_system(scenario, spec, fmu_dir=Path(tmp))
+        require_fmi2(system, "export-ssp", "its array variables would need SSP 2.0 connectors, and the SSP "
+                     "tools here read FMI 3.0 arrays as scalars (OMSimulator) or run FMI 2.0 only (fmpy)")
         fmus = dict(system.fmus)
         for name, comp in system.scenario.components.items():
             if comp.model is not None:  # built again with the values baked in

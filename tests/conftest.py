@@ -51,16 +51,19 @@ def fmu_dir(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def build(fmu_dir):
-    """build(model, modes=2, actuators=None, sensors=4) -> path, cached per configuration."""
+    """build(model, modes=2, actuators=None, sensors=4, fmi_version="2.0") -> path, cached
+    per configuration."""
     cache = {}
 
-    def _build(model: str, modes: int = 2, actuators: int | None = None, sensors: int = 4):
-        options = BuildOptions(modes, actuators or modes, sensors)
+    def _build(model: str, modes: int = 2, actuators: int | None = None, sensors: int = 4, fmi_version="2.0"):
+        options = BuildOptions(modes, actuators or modes, sensors, fmi_version=fmi_version)
         key = (model, options)
         if key not in cache:
-            path = build_fmu(model, options, fmu_dir / f"{model}_N{modes}_K{options.actuators}_S{sensors}.fmu")
+            suffix = "_fmi3" if fmi_version == "3.0" else ""
+            path = build_fmu(model, options, fmu_dir / f"{model}_N{modes}_K{options.actuators}_S{sensors}{suffix}.fmu")
             assert validate_fmu(str(path)) == [], f"fmpy.validation: {path.name}"
-            assert fmutool_problems(path) == [], f"fmutool: {path.name}"
+            if fmi_version == "2.0":  # fmutool checks FMI 2.0 only
+                assert fmutool_problems(path) == [], f"fmutool: {path.name}"
             cache[key] = path
         return cache[key]
 

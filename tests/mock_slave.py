@@ -26,6 +26,7 @@ class MockChannel:
         self.names = names
         self.values = (ctypes.c_double * len(names))()
         self.array = np.frombuffer(self.values, dtype=np.float64)
+        self.takes_pointer = True  # as the FMI 2.0 channel: it copies from any buffer
 
 
 class MockSlave:

@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ..config.choices import FMI_VERSIONS
 from .common import positive_int
 
 REQUIRES = ("..build",)
@@ -15,6 +16,8 @@ def register(commands) -> None:
     b.add_argument("--modes", type=positive_int, default=2, help="number of acoustic modes N (default 2)")
     b.add_argument("--actuators", type=positive_int, default=None, help="number of actuators K (default N)")
     b.add_argument("--sensors", type=positive_int, default=4, help="number of sensors S >= N (default 4)")
+    b.add_argument("--fmi-version", choices=FMI_VERSIONS, default="2.0",
+                   help="FMI version of the FMUs (default 2.0; 3.0 names them *_fmi3.fmu)")
     b.add_argument("--out", default="fmus", help="folder for the FMUs (default fmus/)")
     b.set_defaults(func=handle, requires=REQUIRES)
 
@@ -22,10 +25,10 @@ def register(commands) -> None:
 def handle(args: argparse.Namespace) -> int:
     from ..build import RECIPES, BuildOptions, build_fmu, fmu_file_name
 
-    options = BuildOptions(args.modes, args.actuators or args.modes, args.sensors)
+    options = BuildOptions(args.modes, args.actuators or args.modes, args.sensors, fmi_version=args.fmi_version)
     options.validate()
     out = Path(args.out)
     for model in RECIPES:
         path = build_fmu(model, options, out / fmu_file_name(model, options))  # the name runs look for
-        print(f"built {path} (N={options.modes}, K={options.actuators}, S={options.sensors})")
+        print(f"built {path} (FMI {options.fmi_version}, N={options.modes}, K={options.actuators}, S={options.sensors})")
     return 0

@@ -12,6 +12,10 @@ ALGORITHM_NAMES: tuple[str, ...] = tuple(ALGORITHMS)
 MODEL_NAMES: tuple[str, ...] = ("RijkePlant", "LearningController")
 """``components.NAME.model``: the FMUs ``rijke-cosim build`` makes (see build.RECIPES)."""
 
+FMI_VERSIONS: tuple[str, ...] = ("2.0", "3.0")
+"""``components.NAME.fmi_version``, ``build --fmi-version``: the built-in models come in
+both (pythonfmu and pythonfmu3); 2.0 is the default."""
+
 PLANT_VARIANTS: tuple[str, ...] = tuple(HEAT_RELEASE_VARIANTS)
 """``--plant-variant``, a study's ``plant_variant``: the plant role's ``heat_release``."""
 

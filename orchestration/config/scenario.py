@@ -17,7 +17,7 @@ from typing import Any
 
 from ..cosim.errors import CosimError, StructureError
 from ..cosim.structure import check_order
-from .choices import ALGORITHM_NAMES, BUILD_KEYS, EVENT_ALIGNMENTS, MODEL_NAMES, PLANT_VARIANT_PARAMETER
+from .choices import ALGORITHM_NAMES, BUILD_KEYS, EVENT_ALIGNMENTS, FMI_VERSIONS, MODEL_NAMES, PLANT_VARIANT_PARAMETER
 from .schema import SchemaError, check
 from .timing import on_grid
 
@@ -36,6 +36,8 @@ class ComponentSpec:
     fmu: Path | None = None
     parameters: dict[str, Any] = field(default_factory=dict)
     free_inputs: tuple[str, ...] = ()
+    fmi_version: str | None = None
+    """The FMI version of a built-in model's FMU, "2.0" if not given (an ``fmu`` file says its own)."""
 
 
 @dataclass(frozen=True)
@@ -230,6 +232,10 @@ def _validate_components(s: Scenario) -> None:
             raise ScenarioError(f"component {c.name}: give exactly one of model = ... or fmu = ...")
         if c.model is not None and c.model not in MODEL_NAMES:
             raise ScenarioError(f"component {c.name}: unknown model {c.model!r}; built-in: {', '.join(MODEL_NAMES)}")
+        if c.fmi_version is not None and c.fmi_version not in FMI_VERSIONS:
+            raise ScenarioError(f"component {c.name}: fmi_version {c.fmi_version!r} is not one of {', '.join(FMI_VERSIONS)}")
+        if c.fmu is not None and c.fmi_version is not None:
+            raise ScenarioError(f"component {c.name}: fmi_version is for built-in models; an fmu file says its own")
     for role, comp in s.roles.items():
         if comp not in s.components:
             raise ScenarioError(f"role {role} = {comp!r} is not a component")
@@ -279,7 +285,7 @@ def parse_scenario(data: dict[str, Any], source: Path | None = None) -> Scenario
         if fmu is not None and not fmu.is_absolute() and source is not None:
             fmu = source.parent / fmu
         components[comp_name] = ComponentSpec(comp_name, spec.model, fmu, dict(spec.parameters),
-                                              tuple(spec.free_inputs))
+                                              tuple(spec.free_inputs), spec.fmi_version)
     connections = []
     for i, c in enumerate(f.connections):
         if c.by_name is not None and c.from_ is None and c.to is None:

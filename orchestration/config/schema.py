@@ -16,7 +16,7 @@ from typing import Annotated, Any, Literal
 from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
 
 from ..cosim.errors import CosimError
-from .choices import ALGORITHM_NAMES, EVENT_ALIGNMENTS, MODEL_NAMES, ROLE_NAMES
+from .choices import ALGORITHM_NAMES, EVENT_ALIGNMENTS, FMI_VERSIONS, MODEL_NAMES, ROLE_NAMES
 
 NAME_PATTERN = r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$"
 """Scenario, run and component names: letters, digits, _ - . (not first), no separators."""
@@ -74,6 +74,7 @@ class ExperimentFile(_Strict):
 
 class ComponentFile(_Strict):
     model: Literal[MODEL_NAMES] | None = None
+    fmi_version: Literal[FMI_VERSIONS] | None = None
     fmu: Text | None = None
     parameters: dict[Text, Any] = {}
     free_inputs: list[Text] = []

@@ -72,6 +72,15 @@ def resolve(scenario: Scenario, fmus: Mapping[str, Path], spec: RunSpec | None =
     return System(scenario, dict(fmus), models, structure, values, actions, recorded, timing)
 
 
+def require_fmi2(system: System, what: str, why: str) -> None:
+    """Refuse (ScenarioError, naming the component) a system with an FMI 3.0 component,
+    for a ``what`` that ``why`` says cannot take one."""
+    fmi3 = [name for name, model in system.models.items() if model.fmi_version != "2.0"]
+    if fmi3:
+        raise ScenarioError(f"{what}: component {fmi3[0]} is an FMI 3.0 FMU; {why}. Use the FMI 2.0 build "
+                            "of the built-in models (fmi_version = \"2.0\", the default) for it")
+
+
 def component_values(scenario: Scenario, models: dict[str, ModelVariables]) -> dict[str, dict[str, Any]]:
     """Start values per component: the shared values (for every component that has the
     variable) and then the component's own parameters."""

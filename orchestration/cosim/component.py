@@ -1,4 +1,5 @@
-"""One FMI 2.0 co-simulation FMU instance, through fmpy's FMU2Slave. FMI only: no physics.
+"""One FMI 2.0 co-simulation FMU instance, through fmpy's FMU2Slave (component3.py: the
+same for FMI 3.0; opening.py picks by the FMU). FMI only: no physics.
 
 Instances are created with logging on and a logger callback of their own, so the FMU's
 messages (including the reason for an fmi2Error) reach the user and the error messages
@@ -71,6 +72,7 @@ class Channel:
         gets: (FMI type, call) per FMI get that fills ``values``; each call returns the status
         set: for Reals, the fmi2SetReal call that takes the values (a ctypes array of
             this size, or a pointer to as many doubles) and returns the status
+        takes_pointer: set takes a pointer too (an FMI 3.0 channel may take only ``values``)
     """
 
     def __init__(self, variables: list[Variable], dll: Any, handle: ctypes.c_void_p):
@@ -95,6 +97,7 @@ class Channel:
                 start += len(run)
         self.set = (functools.partial(_unchecked(dll.fmi2SetReal), *_arguments(handle, variables))
                     if self.kind == "Real" else None)
+        self.takes_pointer = True  # set may take a pointer into another component's buffer
 
 
 def _arguments(handle: ctypes.c_void_p, variables: list[Variable]) -> tuple:
@@ -263,30 +266,22 @@ class FMUComponent:
         if not isinstance(value, allowed) or (isinstance(value, bool) and bool not in allowed):
             kind = _VALUE_KINDS.get(var.type, "a string")
             raise ComponentError(f"{self.name}.{name} ({var.type} {var.causality}) takes {kind}, not {value!r}")
-        if var.type == "Real":
-            self._call(f"setting {name}", self.fmu.setReal, vr, [float(value)])
-        elif var.type in ("Integer", "Enumeration"):
-            self._call(f"setting {name}", self.fmu.setInteger, vr, [int(value)])
-        elif var.type == "Boolean":
-            self._call(f"setting {name}", self.fmu.setBoolean, vr, [bool(value)])
-        else:
-            self._call(f"setting {name}", self.fmu.setString, vr, [str(value)])
+        converted = {"Real": float, "Integer": int, "Enumeration": int, "Boolean": bool}.get(var.type, str)(value)
+        self._call(f"setting {name}", self._accessor("set", var.type), vr, [converted])
 
     def get_value(self, name: str):
         var = self.variable(name)
-        vr = [var.value_reference]
-        if var.type == "Real":
-            return self._call(f"getting {name}", self.fmu.getReal, vr)[0]
-        if var.type in ("Integer", "Enumeration"):
-            return self._call(f"getting {name}", self.fmu.getInteger, vr)[0]
-        if var.type == "Boolean":
-            return bool(self._call(f"getting {name}", self.fmu.getBoolean, vr)[0])
-        return self._call(f"getting {name}", self.fmu.getString, vr)[0].decode()
+        value = self._call(f"getting {name}", self._accessor("get", var.type), [var.value_reference])[0]
+        return bool(value) if var.type == "Boolean" else value.decode() if isinstance(value, bytes) else value
+
+    def _accessor(self, verb: str, kind: str):
+        """fmpy's get or set method for variables of this FMI 2.0 type."""
+        name = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean"}.get(kind, "String")
+        return getattr(self.fmu, f"{verb}{name}")
 
     def get_many(self, kind: str, value_references: list[int]) -> list:
         """Values of one type (Real, Integer or Boolean) in one FMI call."""
-        get = {"Real": self.fmu.getReal, "Integer": self.fmu.getInteger, "Boolean": self.fmu.getBoolean}[kind]
-        return self._call(f"get{kind}", get, value_references)
+        return self._call(f"get{kind}", self._accessor("get", kind), value_references)
 
     # --- life cycle --------------------------------------------------------------------
 

@@ -21,7 +21,7 @@ class Link:
         self.source, self.target = source, target
         self.channel = target.channel(inputs)
         self.indices = source.output_indices(outputs)
-        pointer = source.output_pointer(outputs)
+        pointer = source.output_pointer(outputs) if self.channel.takes_pointer else None
         self._gathers = pointer is None
         # what the target's setReal takes: the source's buffer, or this link's channel
         self.values = self.channel.values if self._gathers else pointer

@@ -1,6 +1,11 @@
 """What the master knows of a component before it exists: its variables, read from the
 FMU's model description (no FMU is instantiated here), and the folder each FMU file is
-extracted to (once per process and file version)."""
+extracted to (once per process and file version).
+
+FMI 2.0 and FMI 3.0 FMUs alike: an FMI 3.0 array variable ``x`` of size n is known here
+by its elements ``x[1]`` .. ``x[n]`` (fmi_adapter.names), as an FMI 2.0 FMU names its
+scalars, so that connections, events and results treat both versions alike; the FMI
+3.0 types Float64 and Int32 are the master's Real and Integer."""
 from __future__ import annotations
 
 import atexit
@@ -11,8 +16,12 @@ from typing import Any
 
 from fmpy import extract, read_model_description
 
-from ...fmi_adapter.names import expand
+from ...fmi_adapter.names import element_name, expand
 from .errors import ComponentError
+
+FMI_TYPES = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean", "String": "String"}
+"""FMI 3.0 types as the master's (FMI 2.0) types; others keep their FMI 3.0 name (they
+are neither connected nor recorded)."""
 
 _extracted: dict[tuple[str, float], str] = {}
 
@@ -40,10 +49,14 @@ class Variable:
 
     name: str
     value_reference: int
-    type: str  # Real | Integer | Boolean | String | Enumeration
+    type: str  # Real | Integer | Boolean | String | Enumeration (FMI 3.0: see FMI_TYPES)
     causality: str
     variability: str
     start: object
+    element: int = -1
+    """The index (0-based) of this element in its FMI 3.0 array variable, or -1."""
+    size: int = 1
+    """The number of values of the FMI variable behind it (an FMI 3.0 array's length)."""
 
 
 class ModelVariables:
@@ -68,22 +81,22 @@ class ModelVariables:
             md = read_model_description(str(self.path))
         except Exception as exc:  # fmpy raises plain exceptions for unreadable FMUs
             raise ComponentError(f"{name}: cannot read {self.path}: {exc}") from exc
-        if md.fmiVersion != "2.0" or md.coSimulation is None:
-            raise ComponentError(f"{name}: {self.path} is not an FMI 2.0 co-simulation FMU")
+        if md.fmiVersion not in ("2.0", "3.0") or md.coSimulation is None:
+            raise ComponentError(f"{name}: {self.path} is not an FMI 2.0 or 3.0 co-simulation FMU")
         self.model_description = md
-        self.variables = {
-            v.name: Variable(v.name, v.valueReference, v.type, v.causality, v.variability, v.start)
-            for v in md.modelVariables
-        }
+        self.fmi_version = md.fmiVersion
+        self.variables = {v.name: v for variable in md.modelVariables for v in _known_as(variable)}
+        elements = {v.name: [e.name for e in _known_as(v)] for v in md.modelVariables}
         self.feedthrough = {
-            unknown.variable.name: None if unknown.dependencies is None
-            else {d.name for d in unknown.dependencies if d.causality == "input"}
-            for unknown in md.outputs
+            out: None if unknown.dependencies is None
+            else {e for d in unknown.dependencies if d.causality == "input" for e in elements[d.name]}
+            for unknown in md.outputs for out in elements[unknown.variable.name]
         }
         self.real_outputs = [v.name for v in self.variables.values() if v.causality == "output" and v.type == "Real"]
 
     def names(self, causality: str) -> list[str]:
         return [v.name for v in self.variables.values() if v.causality == causality]
+
 
     def variable(self, name: str) -> Variable:
         try:
@@ -131,3 +144,30 @@ def value_text(kind: str, value: Any) -> str:
     if kind in ("Integer", "Enumeration"):
         return str(int(value))
     return str(value)
+
+
+def _array_size(variable) -> int:
+    size = 1
+    for dimension in variable.dimensions or []:
+        if dimension.start is None:
+            raise ComponentError(f"{variable.name}: an array sized by a structural parameter is not supported")
+        size *= int(dimension.start)
+    return size
+
+
+def _known_as(variable) -> list[Variable]:
+    """A model-description variable as the master knows it: itself, or (an FMI 3.0 array)
+    its elements, each with its start value."""
+    kind = FMI_TYPES.get(variable.type, variable.type) if hasattr(variable, "dimensions") else variable.type
+    dimensions = getattr(variable, "dimensions", None)
+    if not dimensions:
+        start = variable.start
+        if kind == "Real" and isinstance(start, str):
+            start = float(start)
+        return [Variable(variable.name, variable.valueReference, kind, variable.causality, variable.variability, start)]
+    size = _array_size(variable)
+    starts = str(variable.start).split() if variable.start is not None else [None] * size
+    convert = float if kind == "Real" else (lambda text: text)
+    return [Variable(element_name(variable.name, i + 1), variable.valueReference, kind, variable.causality,
+                     variable.variability, None if text is None else convert(text), i, size)
+            for i, text in enumerate(starts)]

@@ -1,0 +1,210 @@
+"""One FMI 3.0 co-simulation FMU instance, through fmpy's FMU3Slave: the same component
+as :class:`~.component.FMUComponent` (same names, channels, life cycle and errors) for the
+other version. FMI only: no physics.
+
+FMI 3.0 gets and sets whole variables, where the master (variables.py) knows an array
+``x`` by its elements ``x[i]``: a channel reads and writes the whole arrays its elements
+belong to, and a set of some elements of an array writes the array with the others as
+the master last set them (it is their only writer: inputs and parameters).
+"""
+from __future__ import annotations
+
+import ctypes
+import functools
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+from fmpy.fmi3 import FMU3Slave, fmi3Boolean, fmi3Float64, fmi3Int32, fmi3LogMessageCallback, fmi3ValueReference
+
+from .component import FMUComponent, _unchecked
+from .errors import ComponentError
+from .variables import ModelVariables, Variable, extracted
+
+_C_TYPES = {"Real": fmi3Float64, "Integer": fmi3Int32, "Boolean": fmi3Boolean}
+_FUNCTIONS = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
+
+
+class _WholeVariables:
+    """The FMI variables behind some element names of one type: their value references,
+    a buffer for all their values, and where each element lies in it."""
+
+    def __init__(self, variables: list[Variable], kind: str, dll, handle: ctypes.c_void_p):
+        offsets: dict[int, int] = {}
+        sizes: list[int] = []
+        for v in variables:
+            if v.value_reference not in offsets:
+                offsets[v.value_reference] = sum(sizes)
+                sizes.append(v.size)
+        self.vrs = list(offsets)
+        self.size = sum(sizes)
+        self.positions = np.array([offsets[v.value_reference] + max(v.element, 0) for v in variables], dtype=int)
+        self.whole = self.positions.tolist() == list(range(self.size))  # the elements are the variables, in order
+        self.buffer = (_C_TYPES[kind] * self.size)()
+        self.view = np.ctypeslib.as_array(self.buffer)
+        references = (fmi3ValueReference * len(self.vrs))(*self.vrs)
+        arguments = (handle, references, ctypes.c_size_t(len(self.vrs)))
+        n_values = ctypes.c_size_t(self.size)
+        raw_get = _unchecked(getattr(dll, f"fmi3Get{_FUNCTIONS[kind]}"))
+        self.get = functools.partial(raw_get, *arguments, self.buffer, n_values)
+        if kind == "Real":
+            raw_set = _unchecked(dll.fmi3SetFloat64)
+            self.set_from = lambda values: raw_set(*arguments, values, n_values)  # noqa: E731
+
+
+class Channel3:
+    """:class:`~.component.Channel` for an FMI 3.0 instance (the same attributes): Reals,
+    or Integers and Booleans (Int32 and Boolean, read into one int buffer).
+
+    A channel whose elements are whole variables, in order (the usual case: every output,
+    an array port connected element by element) reads into and writes from ``values``
+    directly; otherwise the values are gathered from, or scattered into, the variables'
+    own buffer, and a set writes the other elements as ``mirror`` holds them."""
+
+    def __init__(self, variables: list[Variable], dll, handle: ctypes.c_void_p, mirror: Callable):
+        types = {v.type for v in variables}
+        self.kind = "Integer" if types and types <= {"Integer", "Boolean"} else "Real"
+        if self.kind == "Real" and types - {"Real"}:
+            raise ComponentError(f"a channel holds Reals, or Integers and Booleans: {[v.name for v in variables]}")
+        runs = {"Real": list(variables)} if self.kind == "Real" else {
+            kind: [v for v in variables if v.type == kind] for kind in ("Integer", "Boolean")}
+        self.names = [v.name for run in runs.values() for v in run]
+        groups = [(kind, _WholeVariables(run, kind, dll, handle)) for kind, run in runs.items() if run]
+        self.takes_pointer = self.kind == "Real" and len(groups) == 1 and groups[0][1].whole
+        if self.takes_pointer:
+            group = groups[0][1]
+            self.values, self.array = group.buffer, group.view
+            self.gets = [("Real", group.get)]
+            self.set = group.set_from
+            return
+        c_type = fmi3Float64 if self.kind == "Real" else ctypes.c_int
+        self.values = (c_type * len(self.names))()
+        self.array = np.ctypeslib.as_array(self.values)
+        self.gets, start = [], 0
+        for kind, group in groups:
+            self.gets.append((kind, functools.partial(self._gather, group, slice(start, start + len(group.positions)))))
+            start += len(group.positions)
+        self.set = functools.partial(self._scatter, groups[0][1], mirror, variables) if self.kind == "Real" else None
+
+    def _gather(self, group: _WholeVariables, where: slice) -> int:
+        status = group.get()
+        self.array[where] = group.view[group.positions]
+        return status
+
+    def _scatter(self, group: _WholeVariables, mirror: Callable, variables: list[Variable], values) -> int:
+        """Set the variables with these elements from ``values`` (a ctypes array of the
+        channel's size) and the rest from the component's mirror."""
+        offset = 0
+        for vr in group.vrs:
+            current = mirror(vr)
+            group.view[offset:offset + current.size] = current
+            offset += current.size
+        group.view[group.positions] = np.ctypeslib.as_array(values)[: len(group.positions)]
+        status = group.set_from(group.buffer)
+        offset = 0
+        for vr in group.vrs:  # what was set is what the master last set
+            current = mirror(vr)
+            current[:] = group.view[offset:offset + current.size]
+            offset += current.size
+        return status
+
+
+class FMU3Component(FMUComponent):
+    """An instantiated FMI 3.0 co-simulation FMU, addressed by element names (see the
+    module docstring); everything else as :class:`~.component.FMUComponent`."""
+
+    def __init__(self, name: str, path: Path, model: ModelVariables | None = None):
+        self.name = name
+        self.path = Path(path)
+        self.model = model or ModelVariables(name, self.path)
+        md = self.model_description = self.model.model_description
+        self.variables, self.feedthrough = self.model.variables, self.model.feedthrough
+        self.messages: list[tuple[int, str]] = []
+        self._mirrors: dict[int, np.ndarray] = {}
+        self._start_time, self._stop_time = 0.0, None
+        try:
+            self.fmu = FMU3Slave(guid=md.guid, unzipDirectory=extracted(self.path),
+                                 modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+            self.fmu.instantiate(loggingOn=True, logMessage=self._log_message3)
+        except Exception as exc:
+            raise ComponentError(f"{name}: cannot instantiate {self.path.name}: {self.last_error() or exc}") from exc
+        self._handle = ctypes.c_void_p(self.fmu.component)
+        self._step_flags = [fmi3Boolean(), fmi3Boolean(), fmi3Boolean(), fmi3Float64()]
+        raw = _unchecked(self.fmu.dll.fmi3DoStep)
+        flags = [ctypes.byref(f) for f in self._step_flags]
+        self._raw_do_step3 = lambda t, h: raw(self._handle, fmi3Float64(t), fmi3Float64(h), fmi3Boolean(True), *flags)
+        self.real_outputs = self.model.real_outputs
+        self._outputs = self.channel(self.real_outputs)
+        self._changes = 0
+        self._outputs_read_at = -1
+
+    def _log_message3(self, env, status, category, message) -> None:
+        # FMI 3.0 passes the message as text, not a printf format
+        self._log_message(env, b"", status, category, message.replace(b"%", b"%%") if message else b"")
+
+    def channel(self, names: list[str]) -> Channel3:
+        try:
+            return Channel3([self.variable(n) for n in names], self.fmu.dll, self._handle, self._mirror)
+        except ComponentError as exc:
+            raise ComponentError(f"{self.name}: {exc}") from None
+
+    def do_step(self, t: float, h: float) -> None:
+        self._changes += 1
+        status = self._raw_do_step3(t, h)
+        if status > 1:
+            self._raise(f"doStep at t = {t:g}", status)
+
+    # --- values by element ---------------------------------------------------------------
+
+    def _mirror(self, vr: int) -> np.ndarray:
+        """The values the master last set (else the start values) of the Real variable
+        ``vr``: what a set of some of its elements writes to the others."""
+        if vr not in self._mirrors:
+            elements = sorted((v for v in self.variables.values() if v.value_reference == vr), key=lambda v: v.element)
+            self._mirrors[vr] = np.array([float(v.start) if v.start is not None else 0.0 for v in elements])
+        return self._mirrors[vr]
+
+    def set_value(self, name: str, value) -> None:
+        var = self.variable(name)
+        if var.element < 0:
+            return super().set_value(name, value)
+        if not isinstance(value, (int, float)) or isinstance(value, bool):
+            raise ComponentError(f"{self.name}.{name} ({var.type} {var.causality}) takes a number, not {value!r}")
+        values = self._mirror(var.value_reference).copy()
+        values[var.element] = float(value)
+        self._call(f"setting {name}", self.fmu.setFloat64, [var.value_reference], values.tolist())
+        self._mirrors[var.value_reference] = values
+
+    def get_value(self, name: str):
+        var = self.variable(name)
+        if var.element >= 0:
+            return self._call(f"getting {name}", self.fmu.getFloat64, [var.value_reference], var.size)[var.element]
+        return super().get_value(name)
+
+    def _accessor(self, verb: str, kind: str):
+        """fmpy's get or set method for variables of this (master's) type."""
+        name = {"Real": "Float64", "Integer": "Int32", "Enumeration": "Int64", "Boolean": "Boolean"}.get(kind, "String")
+        return getattr(self.fmu, f"{verb}{name}")
+
+    # --- life cycle --------------------------------------------------------------------
+
+    def setup(self, start_time: float, stop_time: float) -> None:
+        self._start_time, self._stop_time = start_time, stop_time  # FMI 3.0: given at enterInitializationMode
+
+    def enter_initialization(self) -> None:
+        self._call("enterInitializationMode", self.fmu.enterInitializationMode, None, self._start_time,
+                   self._stop_time)
+
+    def get_state(self):
+        return self._call("getFMUState", self.fmu.getFMUState)
+
+    def set_state(self, state) -> None:
+        self._call("setFMUState", self.fmu.setFMUState, state)
+        for vr, values in self._mirrors.items():  # the restored inputs and parameters
+            values[:] = self._call("getFloat64", self.fmu.getFloat64, [vr], values.size)
+
+    def serialize_state(self, state) -> bytes:
+        return bytes(self._call("serializeFMUState", self.fmu.serializeFMUState, state))
+
+    def deserialize_state(self, data: bytes):
+        return self._call("deserializeFMUState", self.fmu.deserializeFMUState, data)
