@@ -262,3 +262,94 @@ def test_omsimulator_reads_fmi3_arrays_as_scalars_and_the_fmu_refuses_that(omsim
     log = proc.stdout + proc.stderr
     assert proc.returncode >= 0, f"killed by signal {-proc.returncode}"
     assert "fmi3GetFloat64: 1 values given for 1 value references that hold 4" in log
+
+
+def test_the_model_description_is_honest_about_arrays_units_flags_and_dependencies(fmi3):
+    """Every array of the FMI 2.0 FMUs is one variable with its dimension (the FMI 2.0
+    FMU's elements, in order); units as in FMI 2.0; the capabilities the binary has; the
+    actuator depends on the sensor inputs directly, the plant's outputs on none."""
+    from fmpy import read_model_description
+
+    for model in MODELS:
+        three = read_model_description(str(fmi3[model]))
+        assert (three.defaultExperiment.startTime, three.defaultExperiment.stopTime,
+                three.defaultExperiment.stepSize) == ("0.0", "50.0", "0.01")
+        cs = three.coSimulation
+        assert cs.canGetAndSetFMUstate and cs.canSerializeFMUstate and cs.canHandleVariableCommunicationStepSize
+        assert not cs.needsExecutionTool and not cs.hasEventMode
+        arrays = {v.name: int(v.dimensions[0].start) for v in three.modelVariables if v.dimensions}
+        assert arrays, model
+        variables = {v.name: v for v in three.modelVariables}
+        assert all(variables[name].type == "Float64" for name in arrays)
+        assert {v.unit for v in three.modelVariables if v.type == "Float64"} >= {"1"}
+        assert [v.name for v in three.modelVariables if v.causality == "independent"] == ["time"]
+        feedthrough = {u.variable.name: sorted(d.name for d in u.dependencies) for u in three.outputs}
+        if model == "RijkePlant":
+            assert arrays == {"zeta": 2, "x_actuator": 2, "alpha_actuator": 2, "x_sensor": 4, "eta_start": 2,
+                              "eta_dot_start": 2, "actuator": 2, "disturbance": 2, "pressure": 4, "velocity": 4,
+                              "eta": 2, "eta_dot": 2}
+            assert variables["p0"].unit == "Pa" and variables["pressure"].causality == "output"
+            assert all(deps == [] for deps in feedthrough.values())
+        else:
+            assert feedthrough["actuator"] == ["eta", "eta_dot", "pressure", "velocity"]
+            assert feedthrough["k1"] == []
+
+
+def test_a_moved_fmu_finds_another_python_as_the_fmi2_fmus_do(fmusim, fmi3, tmp_path):
+    """The recorded interpreter gone: RIJKE_COSIM_PYTHON names another of the same version
+    (the shared runtime of both binaries, fmu_runtime.c); without one the FMU says what it
+    tried, and the C host gets no instance, not a crash."""
+    import sys
+    import zipfile
+
+    moved = tmp_path / "moved.fmu"
+    with zipfile.ZipFile(fmi3["RijkePlant"]) as src, zipfile.ZipFile(moved, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item.filename)
+            if item.filename == "resources/python_environment.txt":
+                data = b"\n".join(b"executable = /gone/venv/bin/python3" if line.startswith(b"executable") else line
+                                  for line in data.splitlines()) + b"\n"
+            dst.writestr(item, data)
+
+    def run(fmu, **environment):
+        out = tmp_path / f"{fmu.stem}_{environment.get('RIJKE_COSIM_PYTHON', 'home').replace('/', '_')}.csv"
+        proc = subprocess.run([str(fmusim), "--interface-type", "cs", "--stop-time", "0.5", "--output-file",
+                               str(out), str(fmu)], env={**EMPTY_ENVIRONMENT, **environment},
+                              capture_output=True, text=True, timeout=300)
+        return proc, out
+
+    home, home_csv = run(fmi3["RijkePlant"])
+    found, found_csv = run(moved, RIJKE_COSIM_PYTHON=sys.executable)
+    lost, _ = run(moved, RIJKE_COSIM_PYTHON="/nowhere/python")
+    assert home.returncode == 0 and found.returncode == 0, found.stderr[-2000:]
+    assert found_csv.read_text() == home_csv.read_text()
+    assert lost.returncode > 0, f"killed by signal {-lost.returncode}"
+    assert "/gone/venv/bin/python3" in lost.stdout + lost.stderr and "/nowhere/python" in lost.stdout + lost.stderr
+
+
+def test_the_command_line_runs_a_scenario_with_fmi3_fmus(tmp_path):
+    """``run --fmi-version 3.0`` builds and uses the FMI 3.0 FMUs (in the working folder's
+    fmus/, beside the FMI 2.0 ones) and writes the CSV an FMI 2.0 run writes."""
+    import sys
+    from pathlib import Path
+
+    exe = Path(sys.executable).with_name("rijke-cosim")
+    for version in ("2.0", "3.0"):
+        proc = subprocess.run([str(exe), "run", "case1", "--stop-time", "1", "--fmi-version", version,
+                               "--out", str(tmp_path / version)], cwd=tmp_path, capture_output=True, text=True)
+        assert proc.returncode == 0, proc.stderr
+    assert sorted(p.name for p in (tmp_path / "fmus").glob("*.fmu")) == [
+        "LearningController.fmu", "LearningController_fmi3.fmu", "RijkePlant.fmu", "RijkePlant_fmi3.fmu"]
+    assert (tmp_path / "3.0" / "case1.csv").read_text() == (tmp_path / "2.0" / "case1.csv").read_text()
+
+
+@pytest.mark.parametrize("component, message", [
+    ({"model": "RijkePlant", "fmi_version": "1.0"}, "fmi_version"),
+    ({"fmu": "x.fmu", "fmi_version": "3.0"}, "fmi_version is for built-in models; an fmu file says its own"),
+])
+def test_a_scenarios_fmi_version_is_checked(component, message):
+    from rijke_cosim.orchestration.config.scenario import ScenarioError, parse_scenario
+
+    with pytest.raises(ScenarioError) as refused:
+        parse_scenario({"name": "s", "components": {"plant": component}})
+    assert message in str(refused.value) and "plant" in str(refused.value)

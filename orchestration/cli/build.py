@@ -4,7 +4,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..config.choices import FMI_VERSIONS
 from .common import positive_int
 
 REQUIRES = ("..build",)
@@ -12,6 +11,8 @@ REQUIRES = ("..build",)
 
 
 def register(commands) -> None:
+    from ..config.choices import FMI_VERSIONS
+
     b = commands.add_parser("build", help="build the FMUs into fmus/", description="Build both FMUs.")
     b.add_argument("--modes", type=positive_int, default=2, help="number of acoustic modes N (default 2)")
     b.add_argument("--actuators", type=positive_int, default=None, help="number of actuators K (default N)")

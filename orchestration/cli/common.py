@@ -32,7 +32,7 @@ def add_figure_options(p: argparse.ArgumentParser, dpi: int = 120) -> None:
 
 def scenario_options() -> dict[str, dict]:
     """The options of the commands that take a scenario, by name (one help text each)."""
-    from ..config.choices import ALGORITHM_NAMES, PLANT_VARIANTS
+    from ..config.choices import ALGORITHM_NAMES, FMI_VERSIONS, PLANT_VARIANTS
 
     return {
         "step": dict(type=float, help="communication step h (nondimensional; default: the scenario's)"),
@@ -43,6 +43,8 @@ def scenario_options() -> dict[str, dict]:
         "set": dict(action="append", default=[], metavar="COMPONENT.NAME=VALUE",
                     help="set a parameter or start value (TOML value; repeatable); shared.NAME for a shared value"),
         "fmu-dir": dict(default=None, help="where the FMUs are built and found (default fmus/)"),
+        "fmi-version": dict(choices=list(FMI_VERSIONS),
+                            help="FMI version of every built-in model's FMU (default: the scenario's, else 2.0)"),
     }
 
 
@@ -84,7 +86,7 @@ def scenario_of(args):
     return load_scenario(args.scenario).with_overrides(
         step=getattr(args, "step", None), stop_time=getattr(args, "stop_time", None),
         algorithm=getattr(args, "algorithm", None), plant_variant=getattr(args, "plant_variant", None),
-        sets=parse_sets(getattr(args, "set", [])))
+        sets=parse_sets(getattr(args, "set", [])), fmi_version=getattr(args, "fmi_version", None))
 
 
 def print_result(result, out_dir: Path, figure_format: str = "png") -> None:

@@ -14,7 +14,7 @@ REQUIRES = ("..run", "..results", "..rijke.summary", "..rijke.plots")
 def register(commands) -> None:
     r = commands.add_parser("run", help="co-simulate a scenario; write CSV, JSON and PNG results",
                             description="Co-simulate every run of a scenario; write CSV, JSON and PNG results.")
-    add_scenario_options(r, "step", "stop-time", "algorithm", "plant-variant", "set")
+    add_scenario_options(r, "step", "stop-time", "algorithm", "plant-variant", "set", "fmi-version")
     r.add_argument("--out", help="output folder (default results/<scenario>)")
     add_figure_options(r)
     r.add_argument("--monolithic", action="store_true",

@@ -110,10 +110,12 @@ class Scenario:
         algorithm: str | None = None,
         plant_variant: str | None = None,
         sets: dict[str, Any] | None = None,
+        fmi_version: str | None = None,
     ) -> "Scenario":
         """A copy with command-line overrides applied and validated.
 
-        ``sets`` maps 'component.variable' (or 'shared.name') to a value.
+        ``sets`` maps 'component.variable' (or 'shared.name') to a value; ``fmi_version``
+        is given to every built-in model's component.
         """
         experiment = self.experiment
         if step is not None:
@@ -127,6 +129,10 @@ class Scenario:
         if algorithm is not None:
             experiment = replace(experiment, algorithm=algorithm)
         scenario = replace(self, experiment=experiment)
+        if fmi_version is not None:
+            scenario = replace(scenario, components={
+                name: replace(c, fmi_version=fmi_version) if c.model is not None else c
+                for name, c in scenario.components.items()})
         all_sets = dict(sets or {})
         if plant_variant is not None:
             plant = self.roles.get("plant")
