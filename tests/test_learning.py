@@ -246,3 +246,11 @@ def test_controller_values_by_the_fmus_names_and_unknown_ones_refused():
     with pytest.raises(ValueError) as refused:
         learning_controller_from_values(2, 2, 4, {"mass_scale": 1.0, "gain": 3.0, "alpha": 1.0})
     assert str(refused.value) == "unknown controller parameter(s) alpha, gain"
+
+
+def test_a_fresh_controllers_state_is_numbers_only():
+    """Before its first sample (an FMU just initialised) the state still serialises: every
+    entry a number array (FMU states hold no objects; fmi_adapter/fmu_state.py)."""
+    state = LearningController(nominal_model(duct_parameters(2))).get_state()
+    assert all(np.asarray(v).dtype.kind in "biuf" for v in state.values()), state
+    assert np.isnan(state["last_time"]) and state["samples"] == 0
