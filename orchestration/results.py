@@ -1,14 +1,18 @@
-"""Result files: a run's rows as CSV (``fmpy.util.write_csv``), its JSON summary
+"""Result files: a run's rows as CSV (fmpy's result format), its JSON summary
 (rijke/summary.py) and its figures (rijke/plots.py). Every file is written to a
 temporary name and renamed into place, so a reader never sees half a file; a run that
-stopped early is written all the same, marked incomplete. Also the lock that keeps two
-runs out of one folder, and a reader of any FMI tool's result CSV.
+stopped early is written all the same, marked incomplete. A run with an output folder
+streams its rows (:class:`ResultStream`): the CSV is written as they are recorded, the
+summary's figures are computed on the way, and only the rows the figures need are kept,
+so a run of any length takes the same memory. Also the lock that keeps two runs out of
+one folder, and a reader of any FMI tool's result CSV.
 """
 from __future__ import annotations
 
 import csv
 import fcntl
 import json
+import math
 import os
 import tempfile
 from contextlib import contextmanager
@@ -19,8 +23,9 @@ import numpy as np
 from fmpy.util import write_csv
 
 from .cosim.errors import CosimError
+from .cosim.observers import Recorder
 from .cosim.result import RunResult
-from .rijke.summary import summarize
+from .rijke.summary import RunFigures, summarize
 
 def _umask() -> int:
     mask = os.umask(0o022)
@@ -131,15 +136,106 @@ def numeric(rows: np.ndarray) -> np.ndarray:
     return rows.astype(dtype)
 
 
+KEEP_ALL_ROWS = 50_000
+"""A streamed run keeps every row for its figures up to this many rows (12 MB at 30
+columns); a longer one keeps those of :data:`FIGURE_BUCKETS` time buckets' envelopes."""
+FIGURE_BUCKETS = 2000
+"""Buckets of a long run's figures: in each, the rows where a column or ||eta|| is
+smallest or largest, and its first and last (some 1000 pixels wide: no visible change)."""
+
+
+def check_run_name(name: str, out_dir: Path) -> None:
+    if Path(name).name != name or name in ("", ".", ".."):
+        raise ValueError(f"run name {name!r} is not a plain file name; it would write outside {out_dir}")
+
+
+class ResultStream:
+    """A recorder's sink (cosim/observers.py) that writes the run's CSV as the rows come
+    (a temporary file beside ``path``, renamed into place by :meth:`close`, whatever the
+    run's end), feeds the summary's figures of merit, and keeps the rows its figures need.
+
+    Args:
+        path: the CSV to write.
+        recorder: the run's recorder (its columns; made with a block of rows and no sink).
+        capacity: the rows the run will record at most (to size the figures' buckets).
+        roles: the scenario's roles (for the figures of merit and ||eta||'s envelope).
+    """
+
+    def __init__(self, path: Path, recorder: Recorder, capacity: int, roles: dict[str, str]):
+        self.path = Path(path)
+        self.fields = list(recorder.fields)
+        self.types = [recorder.types[q] for q in self.fields]
+        self._order = np.array([recorder.columns[q] for q in self.fields], dtype=int)
+        self._integral = [j for j, kind in enumerate(self.types) if kind != np.float64]
+        self.figures = RunFigures(roles, self.fields)
+        self._bucket = 1 if capacity <= KEEP_ALL_ROWS else math.ceil(capacity / FIGURE_BUCKETS)
+        self._kept: list[tuple[np.ndarray, np.ndarray]] = []
+        self.rows = 0
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd, self._tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", dir=self.path.parent)
+        self._file = os.fdopen(fd, "w")
+        self._file.write(",".join(f'"{n}"' for n in ["time", *self.fields]) + "\n")
+        recorder.sink = self
+
+    def __call__(self, times: np.ndarray, data: np.ndarray) -> None:
+        block = data[:, self._order]  # the result's column order (a copy: the recorder reuses data)
+        self._write(times, block)
+        self._keep(times.copy(), block)
+        self.figures.update(times, block)
+        self.rows += len(times)
+
+    def _write(self, times: np.ndarray, block: np.ndarray) -> None:
+        """fmpy's result format, as fmpy.util.write_csv writes it: each float as Python's
+        repr (the shortest text that reads back to the same double), Integers and
+        Booleans as integers."""
+        columns = [times.tolist(), *(block[:, j].tolist() for j in range(block.shape[1]))]
+        for j in self._integral:
+            columns[j + 1] = block[:, j].astype(np.int64).tolist()
+        self._file.write("".join(",".join(map(repr, row)) + "\n" for row in zip(*columns)))
+
+    def _keep(self, times: np.ndarray, block: np.ndarray) -> None:
+        if self._bucket == 1:
+            self._kept.append((times, block))
+            return
+        eta = self.figures.eta
+        norm = np.linalg.norm(block[:, eta], axis=1)[:, None] if eta else np.empty((len(times), 0))
+        values = np.hstack([block, norm])
+        buckets = (self.rows + np.arange(len(times))) // self._bucket
+        edges = np.flatnonzero(np.diff(buckets)) + 1
+        chosen = []
+        for a, b in zip(np.r_[0, edges], np.r_[edges, len(times)]):
+            segment = values[a:b]
+            chosen += [a, b - 1, *(a + np.nanargmin(segment, axis=0)), *(a + np.nanargmax(segment, axis=0))] \
+                if np.isfinite(segment).any(axis=0).all() else list(range(a, b))
+        rows = np.unique(chosen)
+        self._kept.append((times[rows], block[rows]))
+
+    def close(self, complete: bool) -> RunResult:
+        """Finish the CSV (whole, up to the last row recorded) and move it into place;
+        returns a RunResult stub with the kept rows, the figures and the CSV's path."""
+        self._file.close()
+        os.chmod(self._tmp, 0o666 & ~_umask())
+        os.replace(self._tmp, self.path)
+        times = np.concatenate([t for t, _ in self._kept]) if self._kept else np.zeros(0)
+        block = np.vstack([b for _, b in self._kept]) if self._kept else np.zeros((0, len(self.fields)))
+        rows = np.zeros(len(times), dtype=[("time", np.float64)] + list(zip(self.fields, self.types)))
+        rows["time"] = times
+        for j, name in enumerate(self.fields):
+            rows[name] = block[:, j]
+        return RunResult("", "", rows, figures=self.figures.figures(complete) if self._bucket > 1 else None,
+                         csv=self.path)
+
+
 def write_results(result: RunResult, out_dir: Path, plots: bool = True, fmt: str = "png", dpi: int = 120) -> list[Path]:
-    """Write <name>.csv, <name>.json and (optionally) the figures (``fmt``: png, pdf,
-    svg; ``dpi`` for png); return the paths."""
+    """Write <name>.csv (unless the run streamed it there), <name>.json and (optionally)
+    the figures (``fmt``: png, pdf, svg; ``dpi`` for png); return the paths."""
     out_dir = Path(out_dir)
-    if Path(result.name).name != result.name or result.name in ("", ".", ".."):
-        raise ValueError(f"run name {result.name!r} is not a plain file name; it would write outside {out_dir}")
+    check_run_name(result.name, out_dir)
     summary = summarize(result)
+    csv_path = out_dir / f"{result.name}.csv"
     files = [
-        atomic_write(out_dir / f"{result.name}.csv", lambda p: write_csv(str(p), numeric(result.rows))),
+        csv_path if result.csv == csv_path else
+        atomic_write(csv_path, lambda p: write_csv(str(p), numeric(result.rows))),
         atomic_write(out_dir / f"{result.name}.json",
                 lambda p: p.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")),
     ]

@@ -20,13 +20,13 @@ from .config.system import System, resolve
 from .cosim.component import FMUComponent
 from .cosim.opening import open_component
 from .cosim.errors import ComponentError, RunError, StructureError
-from .cosim.execution import INTERRUPTED, Execution, run_to_end
+from .cosim.execution import COMPLETE, INTERRUPTED, Execution, run_to_end
 from .cosim.interrupts import deferred_interrupt
 from .cosim.manipulators import EventSchedule
 from .cosim.master import Master
-from .cosim.observers import DivergenceGuard, Progress, Recorder
+from .cosim.observers import STREAM_BLOCK, DivergenceGuard, Progress, Recorder
 from .cosim.result import RunResult
-from .results import OutputBusy, output_lock, write_results
+from .results import OutputBusy, ResultStream, check_run_name, output_lock, write_results
 from .rijke.roles import plant_variant, state_columns
 
 __all__ = ["RunError", "prepare_system", "run", "run_cosimulation"]
@@ -76,18 +76,23 @@ def _settings(system: System, master: Master) -> dict:
 
 
 def run_cosimulation(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: Path | None = None,
-                     progress: bool = False) -> RunResult:
+                     progress: bool = False, stream_to: Path | None = None) -> RunResult:
     """Co-simulate one run of ``scenario`` through FMI. Never raises for a failure that
     happens after the start: the result says ``failed``, ``diverged`` or
-    ``interrupted`` and keeps every row up to the last completed communication point."""
+    ``interrupted`` and keeps every row up to the last completed communication point.
+    With ``stream_to`` (a CSV path) the rows go there as they are recorded and the result
+    keeps those its figures need (results.ResultStream): memory does not grow with the run."""
     spec = spec or scenario.run_specs()[0]
     system = prepare_system(scenario, spec, fmu_dir)
     scenario, e = system.scenario, system.scenario.experiment
     master = _start(system)
     settings = _settings(system, master)
 
-    recorder = Recorder.of_components(master.components, system.recorded, e.n_steps // e.output_every + 1,
-                                      e.output_every)
+    capacity = e.n_steps // e.output_every + 1
+    recorder = Recorder.of_components(master.components, system.recorded,
+                                      capacity if stream_to is None else min(capacity, STREAM_BLOCK), e.output_every)
+    if stream_to is not None:
+        ResultStream(stream_to, recorder, capacity, scenario.roles)
     observers: list = [recorder]
     state, label = state_columns(scenario.roles, [q for q, _, _ in system.recorded])
     if state:
@@ -95,13 +100,15 @@ def run_cosimulation(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: P
     bar = Progress(e.n_steps, spec.name, progress)
     execution = Execution(master, e.start_time, e.step, e.n_steps, observers + [bar],
                           [EventSchedule(system.actions, master.components)])
+    status = None
     try:
         status, error, wall = run_to_end(execution, lambda: recorder.last_time, (ComponentError,))
     finally:
         bar.close()
         master.free()
-    return RunResult(spec.name, scenario.name, recorder.rows(), status, error, wall, execution.steps, settings,
-                     dict(scenario.roles))
+        rows, figures, csv = recorder.finish(status == COMPLETE)  # also when something escaped: nothing is lost
+    return RunResult(spec.name, scenario.name, rows, status, error, wall, execution.steps, settings,
+                     dict(scenario.roles), figures, csv)
 
 
 def run(scenario: Scenario, out_dir: Path | None = None, mode: str = "cosimulation", fmu_dir: Path | None = None,
@@ -125,12 +132,18 @@ def _runs(scenario: Scenario, out_dir: Path | None, mode: str, fmu_dir: Path | N
           figures: dict) -> list[RunResult]:
     results = []
     for spec in scenario.run_specs():
+        stream_to = None
+        if out_dir is not None:
+            check_run_name(spec.name, out_dir)
+            stream_to = out_dir / f"{spec.name}.csv"
         if mode == "monolithic":
             from .rijke.monolithic import run_monolithic
 
-            result = run_monolithic(scenario, spec, progress)
+            stream = None if stream_to is None else (lambda recorder, capacity: ResultStream(
+                stream_to, recorder, capacity, scenario.roles))
+            result = run_monolithic(scenario, spec, progress, stream)
         else:
-            result = run_cosimulation(scenario, spec, fmu_dir, progress)
+            result = run_cosimulation(scenario, spec, fmu_dir, progress, stream_to)
         if out_dir is not None:
             write_results(result, out_dir, **figures)
         results.append(result)

@@ -164,7 +164,11 @@ def test_ctrl_c_during_a_run_keeps_its_partial_results_every_time(tmp_path):
         out = tmp_path / f"out{attempt}"
         proc = subprocess.Popen([str(exe), "run", "case1", "--stop-time", "5000", "--out", str(out)], cwd=tmp_path,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        time.sleep(2.0 + 0.3 * attempt)
+        # while the FMUs step: once the run has streamed rows to its (temporary) CSV
+        deadline = time.monotonic() + 120
+        while not any(p.stat().st_size > 100_000 for p in out.glob(".case1.csv.*")) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(0.3 * attempt)
         proc.send_signal(signal.SIGINT)
         stdout, stderr = proc.communicate(timeout=120)
         assert proc.returncode == 130, f"try {attempt}: exit {proc.returncode}\n{stderr[-2000:]}"

@@ -19,24 +19,35 @@ from .execution import DIVERGED
 
 RECORDED_TYPES = {"Real": np.float64, "Integer": np.int32, "Boolean": np.bool_}
 
+STREAM_BLOCK = 4096
+"""The rows a recorder with a sink holds before it hands them on."""
+
 
 class Recorder:
     """Records ``columns`` ((name, numpy type) pairs) at the start and every ``interval``
     steps, up to ``capacity`` rows, into a preallocated float matrix. Each reader
     ``(read, first, stop)`` fills the slice [first, stop) of a row with ``read()``.
-    ``fields`` orders the result's columns (default: as ``columns``)."""
+    ``fields`` orders the result's columns (default: as ``columns``).
+
+    With a ``sink`` the matrix holds a block of ``capacity`` rows only: each full block
+    (and the last, at :meth:`flush`) goes to ``sink(times, data)`` (shapes (n,), (n,
+    columns), the recorder's column order; reused after the call), so a run of any length
+    takes the same memory."""
 
     def __init__(self, columns: list[tuple[str, type]], readers: list[tuple[Callable, int, int]], capacity: int,
-                 interval: int = 1, fields: list[str] | None = None):
+                 interval: int = 1, fields: list[str] | None = None,
+                 sink: Callable[[np.ndarray, np.ndarray], None] | None = None):
         self.interval = interval
         self.fields = fields or [name for name, _ in columns]
-        self._types = dict(columns)
+        self.types = dict(columns)
         self.columns = {name: i for i, (name, _) in enumerate(columns)}
         self._readers = [(read, slice(first, stop)) for read, first, stop in readers]
         self.times = np.zeros(capacity)
         self.data = np.zeros((capacity, len(columns)))
         self.n_rows = 0
         self.row = self.data[0]  # the last row recorded (a view of data)
+        self.sink = sink
+        self._flushed_rows, self._flushed_time = 0, math.nan
 
     @classmethod
     def of_components(cls, components: dict[str, FMUComponent], recorded: list[tuple[str, str, str]],
@@ -62,19 +73,47 @@ class Recorder:
 
     def observe(self, steps: int, t: float) -> None:
         n = self.n_rows
+        if n == len(self.times) and self.sink is not None:
+            self.flush()
+            n = 0
         self.times[n] = t
         row = self.row = self.data[n]
         for read, columns in self._readers:
             row[columns] = read()
         self.n_rows = n + 1
 
+    def flush(self) -> None:
+        """Hand the rows held to the sink (a recorder without one keeps them)."""
+        n = self.n_rows
+        if self.sink is None or n == 0:
+            return
+        self.sink(self.times[:n], self.data[:n])
+        self._flushed_rows += n
+        self._flushed_time = float(self.times[n - 1])
+        self.n_rows = 0
+
+    def finish(self, complete: bool) -> tuple[np.ndarray, dict | None, object]:
+        """(rows, figures, csv) of the run: the rows held and no more (no sink), or what the
+        sink's ``close(complete)`` returns (its kept rows, figures of merit and file)."""
+        if self.sink is None:
+            return self.rows(), None, None
+        self.flush()
+        done = self.sink.close(complete)
+        return done.rows, done.figures, done.csv
+
+    @property
+    def rows_recorded(self) -> int:
+        return self._flushed_rows + self.n_rows
+
     @property
     def last_time(self) -> float:
+        if self.n_rows == 0 and self._flushed_rows:
+            return self._flushed_time
         return float(self.times[max(self.n_rows - 1, 0)])
 
     def rows(self) -> np.ndarray:
-        """The recorded rows as a structured array: "time" and one field per column."""
-        rows = np.zeros(self.n_rows, dtype=[("time", np.float64)] + [(q, self._types[q]) for q in self.fields])
+        """The rows held as a structured array: "time" and one field per column."""
+        rows = np.zeros(self.n_rows, dtype=[("time", np.float64)] + [(q, self.types[q]) for q in self.fields])
         rows["time"] = self.times[:self.n_rows]
         for q, i in self.columns.items():
             rows[q] = self.data[:self.n_rows, i]

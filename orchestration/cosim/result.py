@@ -25,6 +25,10 @@ class RunResult:
         steps: communication steps taken
         settings: step, algorithm, ... (copied into the summary)
         roles: role -> component name
+        figures: the summary's figures of merit, computed as the rows were recorded, when
+            ``rows`` is not every row (a long run streamed to its CSV keeps only the rows
+            its figures need: results.py), else None (the summary computes them from rows)
+        csv: the CSV the rows were streamed to as they were recorded, or None
     """
 
     name: str
@@ -36,6 +40,8 @@ class RunResult:
     steps: int = 0
     settings: dict[str, Any] = field(default_factory=dict)
     roles: dict[str, str] = field(default_factory=dict)
+    figures: dict[str, Any] | None = None
+    csv: Any = None
 
     @property
     def complete(self) -> bool:

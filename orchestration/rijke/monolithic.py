@@ -9,7 +9,7 @@ output at t_n is the one its FMU shows after the step that ends at t_n.
 """
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -19,9 +19,9 @@ from ...fmi_adapter.names import element_names
 from ...plant.dynamics import PLANT_OUTPUTS, SIMULATION_VALUE_NAMES, duct_simulation_from_values, plant_outputs
 from ..config.scenario import RunSpec, Scenario
 from ..config.timing import event_step, event_timing
-from ..cosim.execution import Execution, run_to_end
+from ..cosim.execution import COMPLETE, Execution, run_to_end
 from ..cosim.manipulators import Action, EventSchedule
-from ..cosim.observers import DivergenceGuard, Progress, Recorder
+from ..cosim.observers import STREAM_BLOCK, DivergenceGuard, Progress, Recorder
 from ..cosim.result import RunResult
 from .roles import state_columns
 
@@ -93,8 +93,11 @@ def _recorder(loop: ClosedLoop, scenario: Scenario, capacity: int, interval: int
     return Recorder(columns, [(read, 0, len(columns))], capacity, interval)
 
 
-def run_monolithic(scenario: Scenario, spec: RunSpec | None = None, progress: bool = False) -> RunResult:
-    """One run of a plant + controller scenario with the library code, no FMI."""
+def run_monolithic(scenario: Scenario, spec: RunSpec | None = None, progress: bool = False,
+                   stream: Callable[[Recorder, int], Any] | None = None) -> RunResult:
+    """One run of a plant + controller scenario with the library code, no FMI. ``stream``,
+    given the recorder (of a block of STREAM_BLOCK rows) and the rows the run will record,
+    attaches a sink to it (the co-simulation's results.ResultStream)."""
     spec = spec or scenario.run_specs()[0]
     scenario = scenario.with_values(spec.sets)
     if set(scenario.roles) != {"plant", "controller"}:
@@ -108,19 +111,24 @@ def run_monolithic(scenario: Scenario, spec: RunSpec | None = None, progress: bo
     ctl = learning_controller_from_values(n, k, s, ctl_values)
     loop = ClosedLoop(plant, ctl, feedback, delay_steps=1 if e.algorithm == "jacobi" else 0)
 
-    recorder = _recorder(loop, scenario, e.n_steps // e.output_every + 1, e.output_every)
+    capacity = e.n_steps // e.output_every + 1
+    recorder = _recorder(loop, scenario, capacity if stream is None else min(capacity, STREAM_BLOCK), e.output_every)
+    if stream is not None:
+        stream(recorder, capacity)
     state, label = state_columns(scenario.roles, recorder.fields)
     bar = Progress(e.n_steps, spec.name, progress)
     events = EventSchedule(_disturbance_actions(scenario), {scenario.roles["plant"]: _PlantInputs(loop)})
     execution = Execution(loop, e.start_time, e.step, e.n_steps,
                           [recorder, DivergenceGuard(recorder, state, e.max_state_norm, label), bar], [events])
+    status = None
     try:
         with np.errstate(all="ignore"):  # a diverging loop is reported by the guard
             status, error, wall = run_to_end(execution, lambda: recorder.last_time)
     finally:
         bar.close()
+        rows, figures, csv = recorder.finish(status == COMPLETE)
     settings = {"step": e.step, "stop_time": e.stop_time, "algorithm": e.algorithm, "mode": "monolithic",
                 "plant_variant": plant.params.heat_release,
                 "events": event_timing(scenario.events, e.start_time, e.step)}
-    return RunResult(spec.name, scenario.name, recorder.rows(), status, error, wall, execution.steps, settings,
-                     dict(scenario.roles))
+    return RunResult(spec.name, scenario.name, rows, status, error, wall, execution.steps, settings,
+                     dict(scenario.roles), figures, csv)

@@ -88,11 +88,22 @@ def _figure(result):
     return fig, ax
 
 
+def _settled(result, t: np.ndarray, norm: np.ndarray, fraction: float) -> float:
+    """The settling time to ``fraction`` of ||eta(0)||: the summary's, computed from every
+    row as they were recorded, where the result keeps only its figures' rows (a long
+    streamed run, results.py); else from the rows. NaN if not settled."""
+    from ...controller.performance import settling_time
+
+    if result.figures is not None:
+        key = {1e-2: "settling_time_1pct", 1e-3: "settling_time_0.1pct"}[fraction]
+        value = result.figures.get(key)
+        return float("nan") if value is None else float(value)
+    return settling_time(t, norm, fraction)
+
+
 def _modes(result, plant: str, out_dir: Path, atomic, fmt: str, dpi: int) -> Path:
     """The modes over time, and ||eta|| on a log scale: the settling times marked (a
     controlled run) or the fitted growth rate (a run without controller)."""
-    from ...controller.performance import settling_time
-
     rows, t = result.rows, result.rows["time"]
     fig, (ax, axn) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True, constrained_layout=True,
                                   gridspec_kw={"height_ratios": [3, 2]})
@@ -107,7 +118,7 @@ def _modes(result, plant: str, out_dir: Path, atomic, fmt: str, dpi: int) -> Pat
     _log_floor(axn, norm)
     if result.roles.get("controller") is not None:
         for fraction, text, style in ((1e-2, "1 %", "--"), (1e-3, "0.1 %", ":")):
-            settled = settling_time(t, norm, fraction)
+            settled = _settled(result, t, norm, fraction)
             axn.axhline(fraction * norm[0], color="0.5", lw=0.6, ls=style)
             if np.isfinite(settled):
                 axn.axvline(settled, color="tab:blue", lw=0.8, ls=style,
@@ -225,8 +236,6 @@ def plot_comparison(results: Sequence, path: Path, atomic: Callable | None = Non
                     dpi: int = 120) -> Path:
     """||eta(t)|| / ||eta(0)|| of several runs on a log scale, each run's 1 % settling time
     marked and its timed events shaded; the settings the runs share in the caption."""
-    from ...controller.performance import settling_time
-
     fig, ax = plt.subplots(figsize=(9, 4.8), constrained_layout=True)
     for level, text in ((1e-2, "1 %"), (1e-3, "0.1 %")):
         ax.axhline(level, color="grey", lw=0.6, ls="--")
@@ -235,7 +244,7 @@ def plot_comparison(results: Sequence, path: Path, atomic: Callable | None = Non
     norms = [(r, norm) for r in results if (norm := state_norm(r)) is not None]
     for (r, norm), marker in zip(norms, _MARKERS * len(results)):
         t = r.rows["time"]
-        settled = settling_time(t, norm, 1e-2)
+        settled = _settled(r, t, norm, 1e-2)
         label = r.name + (f": 1 % at $t$ = {settled:.3g}" if np.isfinite(settled) else ": not settled to 1 %")
         # a marker of its own (open, at the settling time on the 1 % line): two runs that
         # settle at nearly the same time stay told apart

@@ -5,7 +5,10 @@ from __future__ import annotations
 
 from typing import Any
 
-from ...controller.performance import controller_figures, modal_figures
+import numpy as np
+
+from ...controller.performance import ControllerFigures, ModalFigures
+from ...fmi_adapter.names import expand
 from ..cosim.result import RunResult
 from .roles import STATE
 
@@ -16,8 +19,47 @@ STUDY_METRICS = (
 """The summary entries a study's table has per run, after the run's values."""
 
 
+class RunFigures:
+    """The closed loop's figures of merit of a run whose columns are ``fields`` (names
+    ``component.variable``, "time" not among them), fed blocks of rows in time order: a
+    long run's rows as they are recorded (results.py streams them), or all rows at once."""
+
+    def __init__(self, roles: dict[str, str], fields: list[str]):
+        index = {name: i for i, name in enumerate(fields)}
+
+        def columns(prefix: str) -> list[int]:
+            return [index[n] for n in expand(prefix, fields) if n != prefix]
+
+        plant, controller = roles.get("plant"), roles.get("controller")
+        self.eta = columns(f"{plant}.{STATE}") if plant is not None else []
+        self._modal = ModalFigures() if self.eta else None
+        self._controller = ControllerFigures() if controller is not None else None
+        if self._controller is not None:
+            self._actuator, self._d_hat = columns(f"{controller}.actuator"), columns(f"{controller}.d_hat")
+            self._final = {n: index[f"{controller}.{n}"] for n in ("k1", "k2", "cost") if f"{controller}.{n}" in index}
+            self._stability = index.get(f"{controller}.stability_condition_met")
+        self.rows = 0
+
+    def update(self, time: np.ndarray, block: np.ndarray) -> None:
+        """``block``: shape (rows, len(fields)), the rows at ``time``."""
+        if self._modal is not None:
+            self._modal.update(time, block[:, self.eta])
+        if self._controller is not None:
+            self._controller.update(block[:, self._actuator], {n: block[:, i] for n, i in self._final.items()},
+                                    block[:, self._d_hat],
+                                    None if self._stability is None else block[:, self._stability])
+        self.rows += len(time)
+
+    def figures(self, complete: bool) -> dict:
+        if not self.rows:
+            return {}
+        figures = self._modal.figures(complete) if self._modal is not None else {}
+        return figures | (self._controller.figures() if self._controller is not None else {})
+
+
 def summarize(result: RunResult) -> dict[str, Any]:
-    """The JSON summary of ``result`` (see the module docstring)."""
+    """The JSON summary of ``result`` (see the module docstring). Its figures of merit are
+    the ones computed on the way (``result.figures``, a streamed run), else from its rows."""
     rows = result.rows
     summary: dict[str, Any] = {
         "name": result.name,
@@ -31,21 +73,14 @@ def summarize(result: RunResult) -> dict[str, Any]:
         "wall_time_s": result.wall_time,
         "steps_per_second": result.steps / result.wall_time if result.wall_time > 0 else None,
     }
-    plant, controller = result.roles.get("plant"), result.roles.get("controller")
-    if plant is not None and len(rows) and result.columns(f"{plant}.{STATE}"):
-        summary.update(modal_figures(rows["time"], result.matrix(f"{plant}.{STATE}"), result.complete))
-    if controller is not None and len(rows):
-        summary.update(_controller_summary(result, controller))
-    return summary
-
-
-def _controller_summary(result: RunResult, controller: str) -> dict[str, Any]:
-    rows = result.rows
-    final = {n: float(rows[f"{controller}.{n}"][-1]) for n in ("k1", "k2", "cost")
-             if f"{controller}.{n}" in rows.dtype.names}
-    stability = f"{controller}.stability_condition_met"
-    return controller_figures(result.matrix(f"{controller}.actuator"), final, result.matrix(f"{controller}.d_hat"),
-                              bool(rows[stability][0]) if stability in rows.dtype.names else None)
+    if result.figures is not None:
+        return summary | result.figures
+    fields = [n for n in rows.dtype.names if n != "time"]
+    figures = RunFigures(result.roles, fields)
+    if len(rows):
+        figures.update(rows["time"], np.column_stack([rows[n].astype(float) for n in fields]) if fields
+                       else np.empty((len(rows), 0)))
+    return summary | figures.figures(result.complete)
 
 
 def summary_line(result: RunResult) -> str:
