@@ -23,6 +23,7 @@ import numpy as np
 from fmpy.util import write_csv
 
 from .cosim.errors import CosimError
+from .csv_rows import RowWriter, RowWriterProcess
 from .cosim.observers import Recorder
 from .cosim.result import RunResult
 from .rijke.summary import RunFigures, summarize
@@ -173,25 +174,19 @@ class ResultStream:
         self.rows = 0
         self.path.parent.mkdir(parents=True, exist_ok=True)
         fd, self._tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", dir=self.path.parent)
-        self._file = os.fdopen(fd, "w")
-        self._file.write(",".join(f'"{n}"' for n in ["time", *self.fields]) + "\n")
+        with os.fdopen(fd, "w") as header:
+            header.write(",".join(f'"{n}"' for n in ["time", *self.fields]) + "\n")
+        # a long run has its rows formatted beside it, on another core (csv_rows.py)
+        self._writer = (RowWriter(self._tmp, self._integral) if capacity <= KEEP_ALL_ROWS
+                        else RowWriterProcess(self._tmp, len(self.fields), self._integral))
         recorder.sink = self
 
     def __call__(self, times: np.ndarray, data: np.ndarray) -> None:
         block = data[:, self._order]  # the result's column order (a copy: the recorder reuses data)
-        self._write(times, block)
+        self._writer.write(times, block)
         self._keep(times.copy(), block)
         self.figures.update(times, block)
         self.rows += len(times)
-
-    def _write(self, times: np.ndarray, block: np.ndarray) -> None:
-        """fmpy's result format, as fmpy.util.write_csv writes it: each float as Python's
-        repr (the shortest text that reads back to the same double), Integers and
-        Booleans as integers."""
-        columns = [times.tolist(), *(block[:, j].tolist() for j in range(block.shape[1]))]
-        for j in self._integral:
-            columns[j + 1] = block[:, j].astype(np.int64).tolist()
-        self._file.write("".join(",".join(map(repr, row)) + "\n" for row in zip(*columns)))
 
     def _keep(self, times: np.ndarray, block: np.ndarray) -> None:
         if self._bucket == 1:
@@ -213,7 +208,7 @@ class ResultStream:
     def close(self, complete: bool) -> RunResult:
         """Finish the CSV (whole, up to the last row recorded) and move it into place;
         returns a RunResult stub with the kept rows, the figures and the CSV's path."""
-        self._file.close()
+        self._writer.close()
         os.chmod(self._tmp, 0o666 & ~_umask())
         os.replace(self._tmp, self.path)
         times = np.concatenate([t for t, _ in self._kept]) if self._kept else np.zeros(0)

@@ -15,7 +15,20 @@ import numpy as np  # noqa: E402
 from .roles import state_norm  # noqa: E402
 
 
+def _fit_legends(fig) -> None:
+    """Widen the right margin of a figure with fixed margins (_RUN_MARGINS) to its widest
+    legend beside the axes: one text measurement instead of a whole layout pass."""
+    legends = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
+    if not legends or fig.get_layout_engine() is not None:
+        return
+    renderer = fig.canvas.get_renderer()
+    width = max(legend.get_window_extent(renderer).width for legend in legends) / fig.dpi  # inches
+    fig.subplots_adjust(right=max(0.5, 1.0 - (width + 0.2) / fig.get_figwidth()))
+
+
 def _save(fig, path: Path, atomic: Callable | None, fmt: str = "png", dpi: int = 120) -> Path:
+    _fit_legends(fig)
+
     def write(target: Path) -> None:
         fig.savefig(target, dpi=dpi, format=fmt)
 
@@ -82,8 +95,14 @@ def _event_windows(ax, result) -> None:
                    label=f"event on {ev['set']}" if i == 0 else None)
 
 
+# A run's figures have fixed margins, the legends in the right one: matplotlib's
+# constrained layout took half of a short run's time (0.8 s of its four figures here).
+_RUN_MARGINS = dict(left=0.1, right=0.8, bottom=0.11, top=0.86)
+
+
 def _figure(result):
-    fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    fig.subplots_adjust(**_RUN_MARGINS)
     fig.suptitle(_caption(result), fontsize="small", color="0.3")
     return fig, ax
 
@@ -105,8 +124,8 @@ def _modes(result, plant: str, out_dir: Path, atomic, fmt: str, dpi: int) -> Pat
     """The modes over time, and ||eta|| on a log scale: the settling times marked (a
     controlled run) or the fitted growth rate (a run without controller)."""
     rows, t = result.rows, result.rows["time"]
-    fig, (ax, axn) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True, constrained_layout=True,
-                                  gridspec_kw={"height_ratios": [3, 2]})
+    fig, (ax, axn) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True, gridspec_kw={"height_ratios": [3, 2]})
+    fig.subplots_adjust(**{**_RUN_MARGINS, "bottom": 0.08, "top": 0.9, "hspace": 0.12})
     fig.suptitle(_caption(result), fontsize="small", color="0.3")
     _lines(ax, t, {c.split(".", 1)[1]: rows[c] for c in result.columns(f"{plant}.eta")},
            r"modal amplitude $\eta_j$ [-]", "modes")
