@@ -5,7 +5,9 @@
 A grid of ``--runs`` runs of case1 (mass uncertainty s spread over [0.8, 1.2]) at
 h = 0.01. Reports runs/s for each worker count and the parallel efficiency
 (throughput with W workers / (W x throughput with 1)). The cluster's start-up is not
-timed. This machine has as many cores as `nproc` says; more workers than cores only
+timed. First, in this process, the fixed cost of one run of a sweep (what run_one does
+for a run of one step: load, instantiate, initialise, step once, summarise, its row) beside
+the cost of a macro step (from a run of --stop-time), and their ratio. This machine has as many cores as `nproc` says; more workers than cores only
 measure contention.
 """
 from __future__ import annotations
@@ -14,6 +16,7 @@ import argparse
 import os
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -35,9 +38,10 @@ def main() -> None:
         "grid": {"controller.mass_scale": [float(s) for s in np.linspace(0.8, 1.2, args.runs)]},
     })
     print(f"# {os.cpu_count()} cores; {args.runs} runs of case1, {args.stop_time:g} time units at h = 0.01")
-    print(f"{'workers':>7} {'wall [s]':>9} {'runs/s':>8} {'efficiency':>11}")
     with tempfile.TemporaryDirectory() as tmp:
         base = _prepare(study, Path(tmp))
+        fixed_cost(base, study.runs[0][1], tmp, args.stop_time)
+        print(f"{'workers':>7} {'wall [s]':>9} {'runs/s':>8} {'efficiency':>11}")
         single = None
         for workers in args.workers:
             with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
@@ -53,6 +57,22 @@ def main() -> None:
             throughput = len(rows) / wall
             single = single or throughput
             print(f"{workers:>7} {wall:9.2f} {throughput:8.2f} {throughput / (workers * single):11.2f}")
+
+
+def fixed_cost(base, values: dict, fmu_dir: str, stop_time: float, repeats: int = 20) -> None:
+    """Print the fixed cost of one run of a sweep and the cost of a macro step."""
+    def seconds(scenario, n: int) -> float:
+        run_one(scenario, "warm", values, fmu_dir)
+        start = time.perf_counter()
+        for _ in range(n):
+            assert run_one(scenario, "r", values, fmu_dir)["status"] == "complete"
+        return (time.perf_counter() - start) / n
+
+    one_step = seconds(replace(base, experiment=replace(base.experiment, stop_time=base.experiment.step)), repeats)
+    long = seconds(replace(base, experiment=replace(base.experiment, stop_time=stop_time)), 3)
+    step = (long - one_step) / (round(stop_time / base.experiment.step) - 1)
+    print(f"# fixed cost of one run {one_step * 1e3:.1f} ms, a macro step {step * 1e6:.1f} us: "
+          f"the fixed cost is {one_step / step:.0f} macro steps")
 
 
 if __name__ == "__main__":

@@ -145,19 +145,26 @@ def cost_gradient(c: np.ndarray, z1: np.ndarray, z2: np.ndarray) -> tuple[float,
     return -float(c.dot(z1)), -float(c.dot(z2)), -c
 
 
+def gain_update(k1: float, k2: float, c_z1: float, c_z2: float, h: float, settings: LearningSettings
+                ) -> tuple[float, float]:
+    """The gains after one explicit-Euler step of gradient descent over h, from c^T z1 and
+    c^T z2: k <- k - h alpha dC/dk with dC/dk_i = -c^T z_i (:func:`cost_gradient`),
+    written k + h alpha c^T z_i (the same numbers to the last bit: negation is exact)."""
+    return k1 + h * settings.alpha1 * c_z1, k2 + h * settings.alpha2 * c_z2
+
+
+def estimate_update(d_hat: np.ndarray, c: np.ndarray, h: float, settings: LearningSettings) -> np.ndarray:
+    """d_hat after one explicit-Euler step over h: d_hat - h alpha_d dC/dd_hat = d_hat + h alpha_d c."""
+    return d_hat + h * settings.alpha_d * c
+
+
 def learning_update(
     state: LearningState, c: np.ndarray, z1: np.ndarray, z2: np.ndarray, h: float, settings: LearningSettings
 ) -> LearningState:
-    """One explicit-Euler step of gradient descent over h: theta <- theta - h alpha dC/dtheta.
-
-    With dC/dtheta = -(c^T z1, c^T z2, c) (:func:`cost_gradient`) written out as
-    theta + h alpha (c^T z1, c^T z2, c): the same numbers to the last bit (negation is
-    exact), one array operation fewer per sample."""
-    return LearningState(
-        k1=state.k1 + h * settings.alpha1 * float(c.dot(z1)),
-        k2=state.k2 + h * settings.alpha2 * float(c.dot(z2)),
-        d_hat=state.d_hat + h * settings.alpha_d * c,
-    )
+    """One explicit-Euler step of gradient descent over h: theta <- theta - h alpha dC/dtheta
+    (:func:`gain_update`, :func:`estimate_update`)."""
+    k1, k2 = gain_update(state.k1, state.k2, float(c.dot(z1)), float(c.dot(z2)), h, settings)
+    return LearningState(k1, k2, estimate_update(state.d_hat, c, h, settings))
 
 
 def control_law(model: NominalModel, state: LearningState, z1: np.ndarray, z2: np.ndarray, u_max: float = 0.0) -> np.ndarray:
@@ -168,6 +175,36 @@ def control_law(model: NominalModel, state: LearningState, z1: np.ndarray, z2: n
     u = (model.linearising_gain.dot(np.concatenate((z1, z2)))
          - model.input_inverse.dot(state.k1 * z1 + state.k2 * z2 + state.d_hat))
     return np.clip(u, -u_max, u_max) if u_max > 0 else u
+
+
+def linear_map(function, n_in: int) -> np.ndarray:
+    """The matrix of a linear ``function`` of a vector of ``n_in`` values: its columns are
+    the function's values at the unit vectors."""
+    unit = np.eye(n_in)
+    return np.column_stack([function(unit[k]) for k in range(n_in)])
+
+
+def sample_matrix(model: NominalModel, settings: LearningSettings) -> np.ndarray:
+    """What a sample computes linearly, as one matrix built from the equations above
+    (:func:`target_error`, :func:`control_law`): from v = (z1, z2, z2', d_hat), shape
+    (4N,), its product gives, stacked, c (N), the command for k1 = k2 = 0 (K), the
+    command's change per unit of h alpha_d c, of k1 and of k2 (K each) — so that with
+    the updated k1, k2, d_hat = d_hat + h alpha_d c (:func:`learning_update`),
+    u = (1, h alpha_d, k1, k2) . those four K-blocks. Shape (N + 4K, 4N)."""
+    n = model.stiffness.shape[0]
+
+    def command(k1: float, k2: float, z1, z2, d_hat):
+        return control_law(model, LearningState(k1, k2, d_hat), z1, z2)
+
+    def rows(v: np.ndarray) -> np.ndarray:
+        z1, z2, z2_dot, d_hat = v[:n], v[n:2 * n], v[2 * n:3 * n], v[3 * n:]
+        c, zero = target_error(z1, z2, z2_dot, settings), np.zeros(n)
+        return np.concatenate((c, command(0.0, 0.0, z1, z2, d_hat),
+                               command(0.0, 0.0, zero, zero, c) - command(0.0, 0.0, zero, zero, zero),
+                               command(1.0, 0.0, z1, z2, zero) - command(0.0, 0.0, z1, z2, zero),
+                               command(0.0, 1.0, z1, z2, zero) - command(0.0, 0.0, z1, z2, zero)))
+
+    return linear_map(rows, 4 * n)
 
 
 class LearningController:
@@ -197,6 +234,9 @@ class LearningController:
         self.last_z2 = np.zeros(n)
         self.last_cost = 0.0
         self.command = np.zeros(model.input_matrix.shape[1])
+        # a sample's linear part as one product (prepared once: it depends on no state)
+        self._sample_matrix = sample_matrix(model, settings)
+        self._n, self._k = n, model.input_matrix.shape[1]
 
     @property
     def stability_condition_met(self) -> bool:
@@ -209,18 +249,31 @@ class LearningController:
     def sample(self, t: float, z1: np.ndarray, z2: np.ndarray) -> np.ndarray:
         """Take sample n at time t from the modal state (z1, z2) = (eta, eta_dot): update
         the learning state (n >= 1), then return and hold u_n, shape (K,)."""
-        if self.samples > 0:
-            h = t - self.last_time
-            if not h > 0:
-                raise ValueError(f"sample at t = {t!r} is not after the previous one at t = {self.last_time!r}")
-            z2_dot = (z2 - self.last_z2) / h  # backward difference: z2' is not measured
-            c = target_error(z1, z2, z2_dot, self.settings)
-            self.last_cost = cost(c)
-            self.learning = learning_update(self.learning, c, z1, z2, h, self.settings)
-        self.command = control_law(self.model, self.learning, z1, z2, self.settings.u_max)
+        if self.samples == 0:
+            self.command = control_law(self.model, self.learning, z1, z2, self.settings.u_max)
+        else:
+            self.command = self._learn_and_command(t, z1, z2)
         self.last_time, self.last_z2 = float(t), np.array(z2, dtype=float)
         self.samples += 1
         return self.command
+
+    def _learn_and_command(self, t: float, z1: np.ndarray, z2: np.ndarray) -> np.ndarray:
+        """Sample n >= 1: the learning update over h = t - t_(n-1), then u_n; every linear
+        part in one product with the prepared matrix (sample_matrix), the rest on floats."""
+        h = t - self.last_time
+        if not h > 0:
+            raise ValueError(f"sample at t = {t!r} is not after the previous one at t = {self.last_time!r}")
+        n, k, settings, learning = self._n, self._k, self.settings, self.learning
+        z2_dot = (z2 - self.last_z2) / h  # backward difference: z2' is not measured
+        v = np.concatenate((z1, z2, z2_dot, learning.d_hat))
+        r = self._sample_matrix.dot(v)
+        c = r[:n]
+        c_z1, c_z2 = v[:2 * n].reshape(2, n).dot(c).tolist()
+        self.last_cost = cost(c)
+        k1, k2 = gain_update(learning.k1, learning.k2, c_z1, c_z2, h, settings)
+        self.learning = LearningState(k1, k2, estimate_update(learning.d_hat, c, h, settings))
+        u = np.array((1.0, h * settings.alpha_d, k1, k2)).dot(r[n:].reshape(4, k))
+        return np.clip(u, -settings.u_max, settings.u_max) if settings.u_max > 0 else u
 
     def checkpoint(self) -> tuple:
         """A cheap marker for :meth:`rollback`: sample() replaces, never mutates, its state."""

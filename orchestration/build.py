@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import ast
 import fcntl
+import functools
 import hashlib
 import importlib
 import importlib.metadata
@@ -124,11 +125,21 @@ def _library_versions() -> str:
 
 def source_hash() -> str:
     """A hash of every shipped source file and the versions of pythonfmu and pythonfmu3
-    (12 hex digits)."""
+    (12 hex digits). Computed again only when a file's size or modification time changed
+    (a sweep asks for it at every run)."""
+    roots = {package: package_dir(package) for package in SHIPPED_PACKAGES}
+    files = tuple((package, relative.as_posix(), (roots[package] / relative).stat().st_mtime_ns,
+                   (roots[package] / relative).stat().st_size) for package, relative in _source_files())
+    return _hash_of(files, tuple(str(roots[p]) for p in SHIPPED_PACKAGES))
+
+
+@functools.lru_cache(maxsize=4)
+def _hash_of(files: tuple, roots: tuple) -> str:
     digest = hashlib.sha256(_library_versions().encode())
-    for package, relative in _source_files():
-        digest.update(f"{package}/{relative.as_posix()}".encode())
-        digest.update((package_dir(package) / relative).read_bytes())
+    folders = dict(zip(SHIPPED_PACKAGES, map(Path, roots)))
+    for package, relative, _, _ in files:
+        digest.update(f"{package}/{relative}".encode())
+        digest.update((folders[package] / relative).read_bytes())
     return digest.hexdigest()[:12]
 
 
@@ -233,6 +244,15 @@ def _config(options: BuildOptions, digest: str, model: str) -> dict:
 
 def fmu_build_info(fmu: Path) -> dict | None:
     """The build configuration recorded in an FMU, or None if it has none."""
+    try:
+        stat = Path(fmu).stat()
+    except OSError:
+        return None
+    return _build_info(str(Path(fmu).resolve()), stat.st_mtime_ns, stat.st_size)
+
+
+@functools.lru_cache(maxsize=64)
+def _build_info(fmu: str, mtime_ns: int, size: int) -> dict | None:
     try:
         with zipfile.ZipFile(fmu) as z:
             return json.loads(z.read(f"resources/{BUILD_CONFIG}"))

@@ -9,6 +9,7 @@ scalars, so that connections, events and results treat both versions alike; the 
 from __future__ import annotations
 
 import atexit
+import functools
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,6 +33,13 @@ def _cleanup_extracted() -> None:
 
 
 atexit.register(_cleanup_extracted)
+
+
+@functools.lru_cache(maxsize=64)
+def _model_description(path: str, mtime_ns: int, size: int):
+    """fmpy's model description of the FMU at ``path``, read once per file version (a
+    sweep opens the same FMUs at every run; nothing here changes what fmpy returns)."""
+    return read_model_description(path)
 
 
 def extracted(path: Path) -> str:
@@ -78,7 +86,8 @@ class ModelVariables:
         if not self.path.is_file():
             raise ComponentError(f"{name}: FMU file {self.path} does not exist")
         try:
-            md = read_model_description(str(self.path))
+            stat = self.path.stat()
+            md = _model_description(str(self.path.resolve()), stat.st_mtime_ns, stat.st_size)
         except Exception as exc:  # fmpy raises plain exceptions for unreadable FMUs
             raise ComponentError(f"{name}: cannot read {self.path}: {exc}") from exc
         if md.fmiVersion not in ("2.0", "3.0") or md.coSimulation is None:
