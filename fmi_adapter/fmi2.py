@@ -5,7 +5,6 @@ pythonfmu instantiates (the builder's entry script names it).
 """
 from __future__ import annotations
 
-from pathlib import Path
 from xml.etree.ElementTree import Element
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
@@ -32,16 +31,8 @@ class Fmi2Glue(Fmi2Slave):
     STATUS = Fmi2Status
     elementwise_arrays = True
 
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        # pythonfmu's __init__ blanks these; the model's class says them
-        model = type(self)
-        self.author, self.description = getattr(model, "author", None), getattr(model, "description", None)
-        start, stop, step = model.experiment
-        self.default_experiment = DefaultExperiment(start_time=start, stop_time=stop, step_size=step)
-
-    def binary_path(self, model: str) -> Path | None:
-        return None if self.resources is None else Path(self.resources).parent / "binaries" / BINARY_FOLDER / f"{model}.so"
+    DEFAULT_EXPERIMENT = DefaultExperiment
+    BINARY_FOLDER = BINARY_FOLDER
 
     def _register(self, spec: VariableSpec) -> int:
         if spec.size:

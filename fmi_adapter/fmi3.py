@@ -9,7 +9,6 @@ this glue and ``Fmi3Slave`` among its bases (orchestration/build.py).
 """
 from __future__ import annotations
 
-from pathlib import Path
 from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu3 import Boolean, Dimension, Fmi3Causality, Fmi3Slave, Fmi3Status, Fmi3Variability, Float64, Int32, String
@@ -58,16 +57,8 @@ class Fmi3Glue(Fmi3Slave):
     STATUS = Fmi3Status
     elementwise_arrays = False
 
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        # pythonfmu3's __init__ blanks these; the model's class says them
-        model = type(self)
-        self.author, self.description = getattr(model, "author", None), getattr(model, "description", None)
-        start, stop, step = model.experiment
-        self.default_experiment = DefaultExperiment(start_time=start, stop_time=stop, step_size=step)
-
-    def binary_path(self, model: str) -> Path | None:
-        return None if self.resources is None else Path(self.resources).parent / "binaries" / BINARY_FOLDER / f"{model}.so"
+    DEFAULT_EXPERIMENT = DefaultExperiment
+    BINARY_FOLDER = BINARY_FOLDER
 
     def _register(self, spec: VariableSpec) -> int:
         if not self.vars:

@@ -75,12 +75,6 @@ static pthread_mutex_t load_lock = PTHREAD_MUTEX_INITIALIZER;
  * stepping stays concurrent (as concurrent as the GIL lets it be). */
 static pthread_mutex_t create_lock = PTHREAD_MUTEX_INITIALIZER;
 static void *real_library = NULL;
-static void (*release_pythonfmu_state)(void) = NULL;
-
-/* pythonfmu's state, released once before its own two releases at exit (see 2. above). */
-static void release_pythonfmu_at_exit(void) {
-    if (release_pythonfmu_state) release_pythonfmu_state();
-}
 
 /* ---- instances ------------------------------------------------------------------------- */
 
@@ -150,26 +144,16 @@ static fmi2Status with_slave_status(const Instance *inst, fmi2Status status) {
 
 /* Load pythonfmu's binary from this library's own folder (once per process). */
 static int load_real_library(char *error, size_t size) {
-    char path[4096];
     if (real_library) return 1;
-    if (!file_beside_binary(REAL_LIBRARY, path, sizeof path)) {
-        snprintf(error, size, "the FMU's binary cannot find its own path");
-        return 0;
-    }
-    void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
-    if (!lib) {
-        snprintf(error, size, "cannot load %s: %s", path, dlerror());
-        return 0;
-    }
+    void *lib = open_library_beside(REAL_LIBRARY, error, size);
+    if (!lib) return 0;
 #define RESOLVE(name) \
     if (!(real.name = (name##TYPE *)dlsym(lib, #name))) { \
-        snprintf(error, size, "%s lacks %s", path, #name); \
+        snprintf(error, size, "%s lacks %s", REAL_LIBRARY, #name); \
         return 0; \
     }
     FMI2_CS_FUNCTIONS(RESOLVE)
 #undef RESOLVE
-    release_pythonfmu_state = (void (*)(void))dlsym(lib, "finalizePythonInterpreter");
-    atexit(release_pythonfmu_at_exit); /* registered after pythonfmu's destructors: runs first */
     real_library = lib;
     return 1;
 }
@@ -183,29 +167,14 @@ double *fmi_adapter_block(size_t slots) {
     return inst->block;
 }
 
-/* The block positions of the Real inputs and of the Real outputs (the same for every
- * instance; found once, under load_lock). */
-typedef struct {
-    int positions[N_PORTS > 0 ? N_PORTS : 1];
-    int n;
-} PortList;
-static PortList real_inputs = {{0}, -1}, real_outputs = {{0}, -1};
+/* The block slots of the Real inputs and outputs (the same for every instance; found
+ * once, under load_lock). */
+static int real_inputs[BLOCK_SIZE], real_outputs[BLOCK_SIZE], n_real_inputs = -1, n_real_outputs = 0;
 
 static void find_real_ports(void) {
-    if (real_inputs.n >= 0) return;
-    real_inputs.n = real_outputs.n = 0;
-    for (int i = 0; i < N_VARIABLES; i++) {
-        const VariableInfo *v = &VARIABLES[i];
-        if (v->type != TYPE_REAL || v->position < 0) continue;
-        if (v->causality == CAUSALITY_INPUT) real_inputs.positions[real_inputs.n++] = v->position;
-        if (v->causality == CAUSALITY_OUTPUT) real_outputs.positions[real_outputs.n++] = v->position;
-    }
-}
-
-static int all_finite(const Instance *inst, const PortList *ports) {
-    for (int i = 0; i < ports->n; i++)
-        if (!isfinite(inst->block[ports->positions[i]])) return 0;
-    return 1;
+    if (n_real_inputs >= 0) return;
+    n_real_inputs = real_port_slots(VARIABLES, N_VARIABLES, CAUSALITY_INPUT, real_inputs);
+    n_real_outputs = real_port_slots(VARIABLES, N_VARIABLES, CAUSALITY_OUTPUT, real_outputs);
 }
 
 /* The slave of the instance being created hands over two functions (see 8. above):
@@ -385,33 +354,13 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     return then_mode(inst, FORWARD(inst, real.fmi2ExitInitializationMode(inst->inner)), MODE_STEP_COMPLETE);
 }
 
-#define STEP_REFUSED 1
-#define STEP_LOGGED 2
-
 /* doStep through the slave's step function (see 8. above). A Python exception cannot
  * escape the slave's guard; were one to, it is cleared here and the step refused. */
 static fmi2Status step_directly(Instance *inst, double t, double h) {
     inst->block[BLOCK_STATUS] = 0;
-    PyGILState_STATE gil = python.PyGILState_Ensure();
-    PyObject *t_object = python.PyFloat_FromDouble(t), *h_object = python.PyFloat_FromDouble(h);
-    PyObject *finite_object = python.PyLong_FromLong(all_finite(inst, &real_inputs));
-    PyObject *result = t_object && h_object && finite_object
-                           ? python.PyObject_CallFunctionObjArgs(inst->step, t_object, h_object, finite_object, NULL)
-                           : NULL;
-    long outcome = result ? python.PyLong_AsLong(result) : -1;
-    if (outcome < 0) python.PyErr_Clear();
-    if (result) python.Py_DecRef(result);
-    if (outcome >= 0 && !(outcome & STEP_REFUSED) && !all_finite(inst, &real_outputs)) {
-        PyObject *refused = python.PyObject_CallFunctionObjArgs(inst->refuse_step, NULL);
-        if (refused) python.Py_DecRef(refused);
-        else python.PyErr_Clear();
-        outcome |= STEP_REFUSED | STEP_LOGGED; /* refuse_step logged why */
-        inst->block[BLOCK_STATUS] = fmax(inst->block[BLOCK_STATUS], fmi2Error); /* refused, whatever it managed to log */
-    }
-    if (t_object) python.Py_DecRef(t_object);
-    if (h_object) python.Py_DecRef(h_object);
-    if (finite_object) python.Py_DecRef(finite_object);
-    python.PyGILState_Release(gil);
+    long outcome = call_step(inst->step, inst->refuse_step, t, h,
+                             slots_finite(inst->block, real_inputs, n_real_inputs), inst->block, BLOCK_STATUS,
+                             real_outputs, n_real_outputs, fmi2Error);
     fmi2Status status = outcome < 0 ? refuse(inst, "fmi2DoStep", "the slave's step function failed unexpectedly")
                         : with_slave_status(inst, (outcome & STEP_REFUSED) ? fmi2Discard : fmi2OK);
     if (outcome > 0 && (outcome & STEP_LOGGED)) {
@@ -577,16 +526,8 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
     return status;
 }
 
-/* Serialised: magic, GUID (zero-padded), mode, time, payload size, CRC-32, payload. The
- * CRC covers everything but itself: the header's fields as much as the payload, so that a
- * damaged GUID padding, mode or time is refused like damaged data. */
-#define HEADER_SIZE (4 + 64 + 4 + 8 + 8 + 4)
-#define CRC_OFFSET 88
-
-static uint32_t state_crc(const unsigned char *serialised, size_t payload) {
-    uint32_t crc = crc32_update(0xffffffffu, serialised, CRC_OFFSET);
-    return ~crc32_update(crc, serialised + HEADER_SIZE, payload);
-}
+/* Serialised: the header of fmu_runtime.h (magic, GUID, mode, time, size, CRC-32), then the
+ * library's payload. */
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size) {
     INSTANCE(c);
@@ -596,7 +537,7 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_
     fmi2Status status = FORWARD(inst, real.fmi2SerializedFMUstateSize(inst->inner, s->inner, &payload));
     if (status > fmi2Warning) return status;
     if (payload == 0) return refuse(inst, "fmi2SerializedFMUstateSize", "the slave could not serialise its state");
-    *size = HEADER_SIZE + payload;
+    *size = STATE_HEADER_SIZE + payload;
     return status;
 }
 
@@ -604,46 +545,37 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte b
     INSTANCE(c);
     State *s = own_state(inst, "fmi2SerializeFMUstate", state);
     if (!s) return fmi2Error;
-    if (!bytes || size <= HEADER_SIZE) return refuse(inst, "fmi2SerializeFMUstate", "buffer of %zu bytes too small", size);
-    uint64_t payload = size - HEADER_SIZE;
+    if (!bytes || size <= STATE_HEADER_SIZE) return refuse(inst, "fmi2SerializeFMUstate", "buffer of %zu bytes too small", size);
+    uint64_t payload = size - STATE_HEADER_SIZE;
     unsigned char *out = (unsigned char *)bytes;
-    fmi2Status status = FORWARD(inst, real.fmi2SerializeFMUstate(inst->inner, s->inner, (fmi2Byte *)out + HEADER_SIZE,
+    fmi2Status status = FORWARD(inst, real.fmi2SerializeFMUstate(inst->inner, s->inner, (fmi2Byte *)out + STATE_HEADER_SIZE,
                                                                  payload));
     if (status > fmi2Warning) return status;
-    uint32_t magic = STATE_MAGIC, mode = (uint32_t)s->mode;
-    memcpy(out, &magic, 4);
-    memset(out + 4, 0, 64);
-    memcpy(out + 4, s->guid, strlen(s->guid));
-    memcpy(out + 68, &mode, 4);
-    memcpy(out + 72, &s->time, 8);
-    memcpy(out + 80, &payload, 8);
-    uint32_t crc = state_crc(out, payload);
-    memcpy(out + CRC_OFFSET, &crc, 4);
+    state_header_write(out, STATE_MAGIC, s->guid, (uint32_t)s->mode, s->time, payload);
     return status;
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state) {
     INSTANCE(c);
     const char *call = "fmi2DeSerializeFMUstate";
-    const unsigned char *in = (const unsigned char *)bytes;
-    uint32_t magic = 0, mode = 0, crc = 0;
+    uint32_t mode = 0;
     uint64_t payload = 0;
-    char guid[65] = "";
+    double time = 0.0;
+    char found[65];
     if (!state) return refuse(inst, call, "NULL state pointer");
-    if (!bytes || size <= HEADER_SIZE) return refuse(inst, call, "%zu bytes are no serialised state of this FMU", size);
-    memcpy(&magic, in, 4);
-    memcpy(guid, in + 4, 64);
-    memcpy(&mode, in + 68, 4);
-    memcpy(&payload, in + 80, 8);
-    memcpy(&crc, in + CRC_OFFSET, 4);
-    if (magic != STATE_MAGIC) return refuse(inst, call, "the bytes are no serialised state of this FMU");
-    if (strcmp(guid, MODEL_GUID)) return refuse(inst, call, "the state belongs to another FMU (GUID %.40s), not %s", guid, MODEL_GUID);
-    if (payload != size - HEADER_SIZE || mode > MODE_TERMINATED || state_crc(in, payload) != crc)
-        return refuse(inst, call, "the serialised state is damaged (size or checksum do not match)");
+    switch (state_header_read((const unsigned char *)bytes, size, STATE_MAGIC, MODEL_GUID, MODE_TERMINATED, &mode,
+                              &time, &payload, found)) {
+    case STATE_TOO_SHORT: return refuse(inst, call, "%zu bytes are no serialised state of this FMU", size);
+    case STATE_NOT_OURS: return refuse(inst, call, "the bytes are no serialised state of this FMU");
+    case STATE_OTHER_FMU:
+        return refuse(inst, call, "the state belongs to another FMU (GUID %.40s), not %s", found, MODEL_GUID);
+    case STATE_DAMAGED: return refuse(inst, call, "the serialised state is damaged (size or checksum do not match)");
+    case STATE_FITS: break;
+    }
     State *s = *state ? own_state(inst, call, *state) : calloc(1, sizeof(State));
     if (!s) return *state ? fmi2Error : refuse(inst, call, "out of memory");
     fmi2FMUstate inner = NULL;
-    fmi2Status status = FORWARD(inst, real.fmi2DeSerializeFMUstate(inst->inner, bytes + HEADER_SIZE, payload, &inner));
+    fmi2Status status = FORWARD(inst, real.fmi2DeSerializeFMUstate(inst->inner, bytes + STATE_HEADER_SIZE, payload, &inner));
     if (status > fmi2Warning) {
         if (inner) real.fmi2FreeFMUstate(inst->inner, &inner);
         if (!*state) free(s);
@@ -653,7 +585,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size
     s->magic = STATE_MAGIC;
     snprintf(s->guid, sizeof s->guid, "%s", MODEL_GUID);
     s->mode = (Mode)mode;
-    memcpy(&s->time, in + 72, 8);
+    s->time = time;
     s->inner = inner;
     *state = s;
     return status;

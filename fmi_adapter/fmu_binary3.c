@@ -62,11 +62,6 @@ static struct {
 static pthread_mutex_t load_lock = PTHREAD_MUTEX_INITIALIZER;
 static pthread_mutex_t create_lock = PTHREAD_MUTEX_INITIALIZER; /* one Python slave created at a time */
 static void *real_library = NULL;
-static void (*release_pythonfmu_state)(void) = NULL;
-
-static void release_pythonfmu_at_exit(void) {
-    if (release_pythonfmu_state) release_pythonfmu_state();
-}
 
 /* ---- instances ------------------------------------------------------------------------- */
 
@@ -116,26 +111,16 @@ static fmi3Status with_slave_status(const Instance *inst, fmi3Status status) {
 #define FORWARD(inst, call) (inst->block[BLOCK_STATUS] = 0, with_slave_status(inst, call))
 
 static int load_real_library(char *error, size_t size) {
-    char path[4096];
     if (real_library) return 1;
-    if (!file_beside_binary(REAL_LIBRARY, path, sizeof path)) {
-        snprintf(error, size, "the FMU's binary cannot find its own path");
-        return 0;
-    }
-    void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
-    if (!lib) {
-        snprintf(error, size, "cannot load %s: %s", path, dlerror());
-        return 0;
-    }
+    void *lib = open_library_beside(REAL_LIBRARY, error, size);
+    if (!lib) return 0;
 #define RESOLVE(name) \
     if (!(real.name = (name##TYPE *)dlsym(lib, #name))) { \
-        snprintf(error, size, "%s lacks %s", path, #name); \
+        snprintf(error, size, "%s lacks %s", REAL_LIBRARY, #name); \
         return 0; \
     }
     FMI3_FORWARDED(RESOLVE)
 #undef RESOLVE
-    release_pythonfmu_state = (void (*)(void))dlsym(lib, "finalizePythonInterpreter");
-    atexit(release_pythonfmu_at_exit); /* registered after pythonfmu3's destructors: runs first */
     real_library = lib;
     return 1;
 }
@@ -162,29 +147,14 @@ void fmi_adapter_setup_function(PyObject *setup) {
     if (inst && inst->attached) inst->setup = setup;
 }
 
-/* The block slots of the Float64 inputs and outputs (found once, under load_lock). */
-typedef struct {
-    int slots[BLOCK_SIZE];
-    int n;
-} SlotList;
-static SlotList real_inputs = {{0}, -1}, real_outputs = {{0}, -1};
+/* The block slots of the Real inputs and outputs (the same for every instance; found
+ * once, under load_lock). */
+static int real_inputs[BLOCK_SIZE], real_outputs[BLOCK_SIZE], n_real_inputs = -1, n_real_outputs = 0;
 
 static void find_real_ports(void) {
-    if (real_inputs.n >= 0) return;
-    real_inputs.n = real_outputs.n = 0;
-    for (int i = 0; i < N_VARIABLES; i++) {
-        const VariableInfo *v = &VARIABLES[i];
-        if (v->type != TYPE_REAL || v->position < 0) continue;
-        SlotList *list = v->causality == CAUSALITY_INPUT ? &real_inputs
-                         : v->causality == CAUSALITY_OUTPUT ? &real_outputs : NULL;
-        for (int k = 0; list && k < v->size; k++) list->slots[list->n++] = v->position + k;
-    }
-}
-
-static int all_finite(const Instance *inst, const SlotList *list) {
-    for (int i = 0; i < list->n; i++)
-        if (!isfinite(inst->block[list->slots[i]])) return 0;
-    return 1;
+    if (n_real_inputs >= 0) return;
+    n_real_inputs = real_port_slots(VARIABLES, N_VARIABLES, CAUSALITY_INPUT, real_inputs);
+    n_real_outputs = real_port_slots(VARIABLES, N_VARIABLES, CAUSALITY_OUTPUT, real_outputs);
 }
 
 static void free_instance(Instance *inst) {
@@ -370,32 +340,12 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance c) {
     return then_mode(inst, FORWARD(inst, real.fmi3ExitInitializationMode(inst->inner)), MODE_STEP);
 }
 
-#define STEP_REFUSED 1
-#define STEP_LOGGED 2
-
 /* doStep through the slave's step function (see 8. above). */
 static fmi3Status step_directly(Instance *inst, double t, double h) {
     inst->block[BLOCK_STATUS] = 0;
-    PyGILState_STATE gil = python.PyGILState_Ensure();
-    PyObject *t_object = python.PyFloat_FromDouble(t), *h_object = python.PyFloat_FromDouble(h);
-    PyObject *finite_object = python.PyLong_FromLong(all_finite(inst, &real_inputs));
-    PyObject *result = t_object && h_object && finite_object
-                           ? python.PyObject_CallFunctionObjArgs(inst->step, t_object, h_object, finite_object, NULL)
-                           : NULL;
-    long outcome = result ? python.PyLong_AsLong(result) : -1;
-    if (outcome < 0) python.PyErr_Clear();
-    if (result) python.Py_DecRef(result);
-    if (outcome >= 0 && !(outcome & STEP_REFUSED) && !all_finite(inst, &real_outputs)) {
-        PyObject *refused = python.PyObject_CallFunctionObjArgs(inst->refuse_step, NULL);
-        if (refused) python.Py_DecRef(refused);
-        else python.PyErr_Clear();
-        outcome |= STEP_REFUSED | STEP_LOGGED;
-        inst->block[BLOCK_STATUS] = fmax(inst->block[BLOCK_STATUS], fmi3Error);
-    }
-    if (t_object) python.Py_DecRef(t_object);
-    if (h_object) python.Py_DecRef(h_object);
-    if (finite_object) python.Py_DecRef(finite_object);
-    python.PyGILState_Release(gil);
+    long outcome = call_step(inst->step, inst->refuse_step, t, h,
+                             slots_finite(inst->block, real_inputs, n_real_inputs), inst->block, BLOCK_STATUS,
+                             real_outputs, n_real_outputs, fmi3Error);
     fmi3Status status = outcome < 0 ? refuse(inst, "fmi3DoStep", "the slave's step function failed unexpectedly")
                         : with_slave_status(inst, (outcome & STEP_REFUSED) ? fmi3Discard : fmi3OK);
     if (outcome > 0 && (outcome & STEP_LOGGED)) {
@@ -655,15 +605,8 @@ fmi3Status fmi3FreeFMUState(fmi3Instance c, fmi3FMUState *state) {
     return status;
 }
 
-/* Serialised: magic, token (zero-padded), mode, time, payload size, CRC-32, payload; the
- * CRC covers everything but itself (as in the FMI 2.0 binary). */
-#define HEADER_SIZE (4 + 64 + 4 + 8 + 8 + 4)
-#define CRC_OFFSET 88
-
-static uint32_t state_crc(const unsigned char *serialised, size_t payload) {
-    uint32_t crc = crc32_update(0xffffffffu, serialised, CRC_OFFSET);
-    return ~crc32_update(crc, serialised + HEADER_SIZE, payload);
-}
+/* Serialised: the header of fmu_runtime.h (magic, token, mode, time, size, CRC-32), then the
+ * library's payload. */
 
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance c, fmi3FMUState state, size_t *size) {
     INSTANCE(c);
@@ -674,7 +617,7 @@ fmi3Status fmi3SerializedFMUStateSize(fmi3Instance c, fmi3FMUState state, size_t
     fmi3Status status = FORWARD(inst, real.fmi3SerializedFMUStateSize(inst->inner, s->inner, &payload));
     if (status > fmi3Warning) return status;
     if (payload == 0) return refuse(inst, "fmi3SerializedFMUStateSize", "the slave could not serialise its state");
-    *size = HEADER_SIZE + payload;
+    *size = STATE_HEADER_SIZE + payload;
     return status;
 }
 
@@ -682,47 +625,35 @@ fmi3Status fmi3SerializeFMUState(fmi3Instance c, fmi3FMUState state, fmi3Byte by
     INSTANCE(c);
     State *s = own_state(inst, "fmi3SerializeFMUState", state);
     if (!s) return fmi3Error;
-    if (!bytes || size <= HEADER_SIZE) return refuse(inst, "fmi3SerializeFMUState", "buffer of %zu bytes too small", size);
-    uint64_t payload = size - HEADER_SIZE;
+    if (!bytes || size <= STATE_HEADER_SIZE) return refuse(inst, "fmi3SerializeFMUState", "buffer of %zu bytes too small", size);
+    uint64_t payload = size - STATE_HEADER_SIZE;
     unsigned char *out = (unsigned char *)bytes;
-    fmi3Status status = FORWARD(inst, real.fmi3SerializeFMUState(inst->inner, s->inner, out + HEADER_SIZE, payload));
+    fmi3Status status = FORWARD(inst, real.fmi3SerializeFMUState(inst->inner, s->inner, out + STATE_HEADER_SIZE, payload));
     if (status > fmi3Warning) return status;
-    uint32_t magic = STATE_MAGIC, mode = (uint32_t)s->mode;
-    memcpy(out, &magic, 4);
-    memset(out + 4, 0, 64);
-    memcpy(out + 4, s->token, strlen(s->token));
-    memcpy(out + 68, &mode, 4);
-    memcpy(out + 72, &s->time, 8);
-    memcpy(out + 80, &payload, 8);
-    uint32_t crc = state_crc(out, payload);
-    memcpy(out + CRC_OFFSET, &crc, 4);
+    state_header_write(out, STATE_MAGIC, s->token, (uint32_t)s->mode, s->time, payload);
     return status;
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte bytes[], size_t size, fmi3FMUState *state) {
     INSTANCE(c);
     const char *call = "fmi3DeserializeFMUState";
-    const unsigned char *in = (const unsigned char *)bytes;
-    uint32_t magic = 0, mode = 0, crc = 0;
+    uint32_t mode = 0;
     uint64_t payload = 0;
     double time = 0.0;
-    char token[65] = "";
+    char found[65];
     if (!state) return refuse(inst, call, "NULL state pointer");
-    if (!bytes || size <= HEADER_SIZE) return refuse(inst, call, "%zu bytes are no serialised state of this FMU", size);
-    memcpy(&magic, in, 4);
-    memcpy(token, in + 4, 64);
-    memcpy(&mode, in + 68, 4);
-    memcpy(&time, in + 72, 8);
-    memcpy(&payload, in + 80, 8);
-    memcpy(&crc, in + CRC_OFFSET, 4);
-    if (magic != STATE_MAGIC) return refuse(inst, call, "the bytes are no serialised state of this FMU");
-    if (strcmp(token, MODEL_GUID))
-        return refuse(inst, call, "the state belongs to another FMU (token %.40s), not %s", token, MODEL_GUID);
-    if (payload != size - HEADER_SIZE || mode > MODE_TERMINATED || state_crc(in, payload) != crc)
-        return refuse(inst, call, "the serialised state is damaged (size or checksum do not match)");
+    switch (state_header_read((const unsigned char *)bytes, size, STATE_MAGIC, MODEL_GUID, MODE_TERMINATED, &mode,
+                              &time, &payload, found)) {
+    case STATE_TOO_SHORT: return refuse(inst, call, "%zu bytes are no serialised state of this FMU", size);
+    case STATE_NOT_OURS: return refuse(inst, call, "the bytes are no serialised state of this FMU");
+    case STATE_OTHER_FMU:
+        return refuse(inst, call, "the state belongs to another FMU (token %.40s), not %s", found, MODEL_GUID);
+    case STATE_DAMAGED: return refuse(inst, call, "the serialised state is damaged (size or checksum do not match)");
+    case STATE_FITS: break;
+    }
     if (*state && !own_state(inst, call, *state)) return fmi3Error;
     fmi3FMUState inner = NULL;
-    fmi3Status status = FORWARD(inst, real.fmi3DeserializeFMUState(inst->inner, bytes + HEADER_SIZE, payload, &inner));
+    fmi3Status status = FORWARD(inst, real.fmi3DeserializeFMUState(inst->inner, bytes + STATE_HEADER_SIZE, payload, &inner));
     if (status > fmi3Warning) {
         if (inner) real.fmi3FreeFMUState(inst->inner, &inner);
         return status;

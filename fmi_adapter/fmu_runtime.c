@@ -3,6 +3,7 @@
 #include "fmu_runtime.h"
 
 #include <dlfcn.h>
+#include <math.h>
 #include <errno.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -246,4 +247,103 @@ int file_beside_binary(const char *name, char *path, size_t size) {
     if (slash) *(slash + 1) = '\0'; else path[0] = '\0';
     strncat(path, name, size - strlen(path) - 1);
     return 1;
+}
+
+static void (*release_library_state)(void) = NULL;
+
+static void release_library_state_at_exit(void) {
+    if (release_library_state) release_library_state();
+}
+
+void *open_library_beside(const char *name, char *error, size_t size) {
+    char path[4096];
+    if (!file_beside_binary(name, path, sizeof path)) {
+        snprintf(error, size, "the FMU's binary cannot find its own path");
+        return NULL;
+    }
+    void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!lib) {
+        snprintf(error, size, "cannot load %s: %s", path, dlerror());
+        return NULL;
+    }
+    release_library_state = (void (*)(void))dlsym(lib, "finalizePythonInterpreter");
+    atexit(release_library_state_at_exit); /* registered after the library's destructors: runs first */
+    return lib;
+}
+
+int real_port_slots(const VariableInfo *variables, int n_variables, int causality, int *slots) {
+    int n = 0;
+    for (int i = 0; i < n_variables; i++) {
+        const VariableInfo *v = &variables[i];
+        if (v->type != TYPE_REAL || v->position < 0 || v->causality != causality) continue;
+        for (int k = 0; k < v->size; k++) slots[n++] = v->position + k;
+    }
+    return n;
+}
+
+int slots_finite(const double *block, const int *slots, int n) {
+    for (int i = 0; i < n; i++)
+        if (!isfinite(block[slots[i]])) return 0;
+    return 1;
+}
+
+long call_step(PyObject *step, PyObject *refuse_step, double t, double h, int inputs_finite, double *block,
+               int status_slot, const int *output_slots, int n_outputs, int error_status) {
+    PyGILState_STATE gil = python.PyGILState_Ensure();
+    PyObject *t_object = python.PyFloat_FromDouble(t), *h_object = python.PyFloat_FromDouble(h);
+    PyObject *finite_object = python.PyLong_FromLong(inputs_finite);
+    PyObject *result = t_object && h_object && finite_object
+                           ? python.PyObject_CallFunctionObjArgs(step, t_object, h_object, finite_object, NULL)
+                           : NULL;
+    long outcome = result ? python.PyLong_AsLong(result) : -1;
+    if (outcome < 0) python.PyErr_Clear();
+    if (result) python.Py_DecRef(result);
+    if (outcome >= 0 && !(outcome & STEP_REFUSED) && !slots_finite(block, output_slots, n_outputs)) {
+        PyObject *refused = python.PyObject_CallFunctionObjArgs(refuse_step, NULL);
+        if (refused) python.Py_DecRef(refused);
+        else python.PyErr_Clear();
+        outcome |= STEP_REFUSED | STEP_LOGGED; /* refuse_step logged why */
+        block[status_slot] = fmax(block[status_slot], error_status); /* refused, whatever it managed to log */
+    }
+    if (t_object) python.Py_DecRef(t_object);
+    if (h_object) python.Py_DecRef(h_object);
+    if (finite_object) python.Py_DecRef(finite_object);
+    python.PyGILState_Release(gil);
+    return outcome;
+}
+
+#define CRC_OFFSET 88
+
+static uint32_t state_crc(const unsigned char *serialised, size_t payload) {
+    uint32_t crc = crc32_update(0xffffffffu, serialised, CRC_OFFSET);
+    return ~crc32_update(crc, serialised + STATE_HEADER_SIZE, payload);
+}
+
+void state_header_write(unsigned char *out, uint32_t magic, const char *token, uint32_t mode, double time,
+                        uint64_t payload) {
+    memcpy(out, &magic, 4);
+    memset(out + 4, 0, 64);
+    memcpy(out + 4, token, strnlen(token, 63));
+    memcpy(out + 68, &mode, 4);
+    memcpy(out + 72, &time, 8);
+    memcpy(out + 80, &payload, 8);
+    uint32_t crc = state_crc(out, payload);
+    memcpy(out + CRC_OFFSET, &crc, 4);
+}
+
+StateCheck state_header_read(const unsigned char *in, size_t size, uint32_t magic, const char *token,
+                             uint32_t max_mode, uint32_t *mode, double *time, uint64_t *payload, char found[65]) {
+    uint32_t seen = 0, crc = 0;
+    memset(found, 0, 65);
+    if (!in || size <= STATE_HEADER_SIZE) return STATE_TOO_SHORT;
+    memcpy(&seen, in, 4);
+    memcpy(found, in + 4, 64);
+    memcpy(mode, in + 68, 4);
+    memcpy(time, in + 72, 8);
+    memcpy(payload, in + 80, 8);
+    memcpy(&crc, in + CRC_OFFSET, 4);
+    if (seen != magic) return STATE_NOT_OURS;
+    if (strcmp(found, token)) return STATE_OTHER_FMU;
+    if (*payload != size - STATE_HEADER_SIZE || *mode > max_mode || state_crc(in, *payload) != crc) return STATE_DAMAGED;
+    return STATE_FITS;
 }

@@ -64,4 +64,46 @@ int file_beside_binary(const char *name, char *path, size_t size);
 
 uint32_t crc32_update(uint32_t crc, const unsigned char *data, size_t n);
 
+/* ---- the library's binary, beside this one ------------------------------------------- */
+
+/* dlopen the library's own binary ``name`` from this binary's folder (RTLD_LOCAL), and
+ * have its interpreter state released once, early at exit (before the library's own two
+ * releases: see fmu_binary.c, 2.). NULL with a message in ``error`` if it cannot be. */
+void *open_library_beside(const char *name, char *error, size_t size);
+
+/* ---- the block shared with the Python slave (port_block.py) ------------------------- */
+
+/* The block slots of every value of the Real variables of ``causality`` that live in the
+ * block, into ``slots`` (room for all of them); returns how many. */
+int real_port_slots(const VariableInfo *variables, int n_variables, int causality, int *slots);
+
+int slots_finite(const double *block, const int *slots, int n);
+
+#define STEP_REFUSED 1 /* the outcome of call_step: bit 0, the step was refused */
+#define STEP_LOGGED 2  /* bit 1: log messages wait in the slave's queue */
+
+/* doStep through the slave's step function: step(t, h, inputs_finite) -> outcome bits;
+ * if the Real outputs at ``output_slots`` are then not finite, refuse_step() undoes the
+ * step (and says which) and the block's status becomes at least ``error_status``.
+ * Returns the outcome, or -1 if the step function failed (a Python exception cannot
+ * escape the slave's guard; were one to, it is cleared here). Takes the GIL. */
+long call_step(PyObject *step, PyObject *refuse_step, double t, double h, int inputs_finite, double *block,
+               int status_slot, const int *output_slots, int n_outputs, int error_status);
+
+/* ---- serialised FMU states --------------------------------------------------------- */
+
+/* The header before a state's payload: magic, the FMU's token (zero-padded), mode, time,
+ * payload size, CRC-32 of all but itself (header fields and payload alike). */
+#define STATE_HEADER_SIZE (4 + 64 + 4 + 8 + 8 + 4)
+
+void state_header_write(unsigned char *out, uint32_t magic, const char *token, uint32_t mode, double time,
+                        uint64_t payload);
+
+typedef enum { STATE_FITS, STATE_TOO_SHORT, STATE_NOT_OURS, STATE_OTHER_FMU, STATE_DAMAGED } StateCheck;
+
+/* Check serialised bytes against this FMU (``magic``, ``token``, modes 0..max_mode): the
+ * mode, time and payload size on success, and the token found (for a message). */
+StateCheck state_header_read(const unsigned char *in, size_t size, uint32_t magic, const char *token,
+                             uint32_t max_mode, uint32_t *mode, double *time, uint64_t *payload, char found[65]);
+
 #endif

@@ -22,6 +22,7 @@ subclasses it and implements :meth:`declare`, :meth:`initialize`, :meth:`advance
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
@@ -47,6 +48,11 @@ class GuardedSlave(VariablesModel):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        # the library's __init__ blanks these; the model's class says them
+        model = type(self)
+        self.author, self.description = model.author, model.description
+        start, stop, step = model.experiment
+        self.default_experiment = self.DEFAULT_EXPERIMENT(start_time=start, stop_time=stop, step_size=step)
         # pythonfmu puts the resources folder at the front of sys.path once per instance;
         # keep one entry, or sys.path (and every later import) grows with each instance.
         if self.resources is not None:
@@ -75,6 +81,11 @@ class GuardedSlave(VariablesModel):
         # what an FMU state saves (every variable with a setter), and its parameters
         self._saved_variables = {v.name: v for v in self.vars.values() if v.setter is not None}
         self._saved_parameters = [n for n, v in self._saved_variables.items() if v.causality.name == "parameter"]
+
+    def binary_path(self, model: str):
+        """Where the FMU's binary of this platform is (the glue's BINARY_FOLDER), or None
+        outside an FMU."""
+        return None if self.resources is None else Path(self.resources).parent / "binaries" / self.BINARY_FOLDER / f"{model}.so"
 
     def _port_layout(self) -> list[tuple[int, str, str, int]]:
         """(value reference, kind, causality, size) of every variable: port_positions' input."""

@@ -25,8 +25,9 @@ class VariablesModel:
     after it in the class's bases (so it defines nothing the glue provides) and gives
     ``vars``, ``log``, ``resources``, ``STATUS`` (the version's status enumeration),
     ``elementwise_arrays`` (an array is one scalar variable per element, FMI 2.0, or
-    one array variable, FMI 3.0), ``_register(spec) -> value reference`` and
-    ``binary_path(model)``."""
+    one array variable, FMI 3.0), ``_register(spec) -> value reference``,
+    ``DEFAULT_EXPERIMENT`` (the library's class) and ``BINARY_FOLDER`` (where its FMUs
+    keep the Linux binary)."""
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

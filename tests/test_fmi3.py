@@ -10,7 +10,6 @@ import subprocess
 import fmpy
 import numpy as np
 import pytest
-from fmpy.util import read_csv
 
 from fmi3_probe import run_probe3
 from rijke_cosim.orchestration.config.scenario import load_scenario

@@ -55,6 +55,18 @@ def _unchecked(function) -> Callable[..., int]:
     return ctypes.CFUNCTYPE(ctypes.c_int)(ctypes.cast(function, ctypes.c_void_p).value)
 
 
+def channel_runs(variables: list[Variable]) -> tuple[str, dict[str, list[Variable]]]:
+    """A channel's kind, "Real" or "Integer" (Integers and Booleans), and its variables in
+    the runs one FMI call each reads: the Reals, or the Integers then the Booleans."""
+    types = {v.type for v in variables}
+    kind = "Integer" if types and types <= {"Integer", "Boolean"} else "Real"
+    if kind == "Real" and types - {"Real"}:
+        raise ComponentError(f"a channel holds Reals, or Integers and Booleans: {[v.name for v in variables]}")
+    if kind == "Real":
+        return kind, {"Real": list(variables)}
+    return kind, {k: [v for v in variables if v.type == k] for k in ("Integer", "Boolean")}
+
+
 class Channel:
     """Preallocated value references and values for reading (or, for Reals, writing) the
     same variables of one instance every step. Made by :meth:`FMUComponent.channel` and
@@ -76,13 +88,7 @@ class Channel:
     """
 
     def __init__(self, variables: list[Variable], dll: Any, handle: ctypes.c_void_p):
-        types = {v.type for v in variables}
-        self.kind = "Integer" if types and types <= {"Integer", "Boolean"} else "Real"
-        if self.kind == "Real" and types - {"Real"}:
-            raise ComponentError(f"a channel holds Reals, or Integers and Booleans: {[v.name for v in variables]}")
-        # one run of the buffer per FMI call: Integers, then Booleans
-        runs = {"Real": list(variables)} if self.kind == "Real" else {
-            kind: [v for v in variables if v.type == kind] for kind in ("Integer", "Boolean")}
+        self.kind, runs = channel_runs(variables)  # one run of the buffer per FMI call
         self.names = [v.name for run in runs.values() for v in run]
         c_type = fmi2Real if self.kind == "Real" else fmi2Integer  # fmi2Boolean is an int too
         self.values = (c_type * len(variables))()
@@ -119,26 +125,29 @@ class FMUComponent:
         self.name = name
         self.path = Path(path)
         self.model = model or ModelVariables(name, self.path)
-        md = self.model_description = self.model.model_description
+        self.model_description = self.model.model_description
         self.variables, self.feedthrough = self.model.variables, self.model.feedthrough
         self.messages: list[tuple[int, str]] = []
-        self._callbacks = self._make_callbacks()
         try:
-            self.fmu = FMU2Slave(
-                guid=md.guid, unzipDirectory=extracted(self.path),
-                modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name,
-            )
-            self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
+            self._instantiate()
         except Exception as exc:
             raise ComponentError(f"{name}: cannot instantiate {self.path.name}: {self.last_error() or exc}") from exc
-        # the instance as a ctypes object and the raw function for the hot loop (see Channel)
-        self._handle = ctypes.c_void_p(self.fmu.component)
-        self._raw_do_step = self.fmu.dll.fmi2DoStep
         self.real_outputs = self.model.real_outputs
         self._outputs = self.channel(self.real_outputs)
         # counts the calls that may change an output; output_values() reads again after one
         self._changes = 0
         self._outputs_read_at = -1
+
+    def _instantiate(self) -> None:
+        """The FMU instance (``fmu``, fmpy's), as a ctypes object (``_handle``) and the raw
+        doStep for the hot loop (see Channel)."""
+        md = self.model_description
+        self._callbacks = self._make_callbacks()
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=extracted(self.path),
+                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=self.name)
+        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
+        self._handle = ctypes.c_void_p(self.fmu.component)
+        self._raw_do_step = self.fmu.dll.fmi2DoStep
 
     def _make_callbacks(self) -> fmi2CallbackFunctions:
         callbacks = fmi2CallbackFunctions()

@@ -11,15 +11,14 @@ from __future__ import annotations
 
 import ctypes
 import functools
-from pathlib import Path
 from typing import Callable
 
 import numpy as np
-from fmpy.fmi3 import FMU3Slave, fmi3Boolean, fmi3Float64, fmi3Int32, fmi3LogMessageCallback, fmi3ValueReference
+from fmpy.fmi3 import FMU3Slave, fmi3Boolean, fmi3Float64, fmi3Int32, fmi3ValueReference
 
-from .component import FMUComponent, _unchecked
+from .component import FMUComponent, _unchecked, channel_runs
 from .errors import ComponentError
-from .variables import ModelVariables, Variable, extracted
+from .variables import Variable, extracted
 
 _C_TYPES = {"Real": fmi3Float64, "Integer": fmi3Int32, "Boolean": fmi3Boolean}
 _FUNCTIONS = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
@@ -62,12 +61,7 @@ class Channel3:
     own buffer, and a set writes the other elements as ``mirror`` holds them."""
 
     def __init__(self, variables: list[Variable], dll, handle: ctypes.c_void_p, mirror: Callable):
-        types = {v.type for v in variables}
-        self.kind = "Integer" if types and types <= {"Integer", "Boolean"} else "Real"
-        if self.kind == "Real" and types - {"Real"}:
-            raise ComponentError(f"a channel holds Reals, or Integers and Booleans: {[v.name for v in variables]}")
-        runs = {"Real": list(variables)} if self.kind == "Real" else {
-            kind: [v for v in variables if v.type == kind] for kind in ("Integer", "Boolean")}
+        self.kind, runs = channel_runs(variables)
         self.names = [v.name for run in runs.values() for v in run]
         groups = [(kind, _WholeVariables(run, kind, dll, handle)) for kind, run in runs.items() if run]
         self.takes_pointer = self.kind == "Real" and len(groups) == 1 and groups[0][1].whole
@@ -113,30 +107,18 @@ class FMU3Component(FMUComponent):
     """An instantiated FMI 3.0 co-simulation FMU, addressed by element names (see the
     module docstring); everything else as :class:`~.component.FMUComponent`."""
 
-    def __init__(self, name: str, path: Path, model: ModelVariables | None = None):
-        self.name = name
-        self.path = Path(path)
-        self.model = model or ModelVariables(name, self.path)
-        md = self.model_description = self.model.model_description
-        self.variables, self.feedthrough = self.model.variables, self.model.feedthrough
-        self.messages: list[tuple[int, str]] = []
+    def _instantiate(self) -> None:
+        md = self.model_description
         self._mirrors: dict[int, np.ndarray] = {}
         self._start_time, self._stop_time = 0.0, None
-        try:
-            self.fmu = FMU3Slave(guid=md.guid, unzipDirectory=extracted(self.path),
-                                 modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
-            self.fmu.instantiate(loggingOn=True, logMessage=self._log_message3)
-        except Exception as exc:
-            raise ComponentError(f"{name}: cannot instantiate {self.path.name}: {self.last_error() or exc}") from exc
+        self.fmu = FMU3Slave(guid=md.guid, unzipDirectory=extracted(self.path),
+                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=self.name)
+        self.fmu.instantiate(loggingOn=True, logMessage=self._log_message3)
         self._handle = ctypes.c_void_p(self.fmu.component)
         self._step_flags = [fmi3Boolean(), fmi3Boolean(), fmi3Boolean(), fmi3Float64()]
         raw = _unchecked(self.fmu.dll.fmi3DoStep)
         flags = [ctypes.byref(f) for f in self._step_flags]
         self._raw_do_step3 = lambda t, h: raw(self._handle, fmi3Float64(t), fmi3Float64(h), fmi3Boolean(True), *flags)
-        self.real_outputs = self.model.real_outputs
-        self._outputs = self.channel(self.real_outputs)
-        self._changes = 0
-        self._outputs_read_at = -1
 
     def _log_message3(self, env, status, category, message) -> None:
         # FMI 3.0 passes the message as text, not a printf format
