@@ -23,9 +23,9 @@ import numpy as np
 from fmpy.util import write_csv
 
 from .cosim.errors import CosimError
-from .csv_rows import RowWriter, RowWriterProcess
 from .cosim.observers import Recorder
 from .cosim.result import RunResult
+from .csv_rows import RowWriter, RowWriterProcess
 from .rijke.summary import RunFigures, summarize
 
 def _umask() -> int:

@@ -89,10 +89,15 @@ def run_cosimulation(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: P
     settings = _settings(system, master)
 
     capacity = e.n_steps // e.output_every + 1
-    recorder = Recorder.of_components(master.components, system.recorded,
-                                      capacity if stream_to is None else min(capacity, STREAM_BLOCK), e.output_every)
-    if stream_to is not None:
-        ResultStream(stream_to, recorder, capacity, scenario.roles)
+    try:
+        recorder = Recorder.of_components(master.components, system.recorded,
+                                          capacity if stream_to is None else min(capacity, STREAM_BLOCK),
+                                          e.output_every)
+        if stream_to is not None:
+            ResultStream(stream_to, recorder, capacity, scenario.roles)
+    except BaseException:  # e.g. the output folder not writable: the instances go all the same
+        master.free()
+        raise
     observers: list = [recorder]
     state, label = state_columns(scenario.roles, [q for q, _, _ in system.recorded])
     if state:
