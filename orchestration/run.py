@@ -19,6 +19,7 @@ from .config.scenario import RunSpec, Scenario
 from .config.system import System, resolve
 from .cosim.component import FMUComponent
 from .cosim.opening import open_component
+from .cosim.pool import InstancePool
 from .cosim.errors import ComponentError, RunError, StructureError
 from .cosim.execution import COMPLETE, INTERRUPTED, Execution, run_to_end
 from .cosim.interrupts import deferred_interrupt
@@ -41,15 +42,16 @@ def prepare_system(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: Pat
     return resolve(scenario, fmu_paths(scenario.with_values(spec.sets), fmu_dir), spec)
 
 
-def _start(system: System) -> Master:
-    """Instantiate the components and initialise them through the master (freed again
-    if anything fails)."""
+def _start(system: System, pool: InstancePool | None = None) -> Master:
+    """Instantiate the components (or take them from ``pool``) and initialise them
+    through the master (freed again if anything fails)."""
     e = system.scenario.experiment
     components: dict[str, FMUComponent] = {}
     try:
         with deferred_interrupt() as interrupt:  # Ctrl-C must not land in the FMUs' Python code
             for name, path in system.fmus.items():
-                components[name] = open_component(name, path, system.models[name])
+                components[name] = (open_component(name, path, system.models[name]) if pool is None
+                                    else pool.take(name, path, system.models[name]))
             master = Master(components, system.structure, e.algorithm, e.initial_exchange)
             master.initialize(e.start_time, e.stop_time, system.values)
         if interrupt.requested:
@@ -76,16 +78,18 @@ def _settings(system: System, master: Master) -> dict:
 
 
 def run_cosimulation(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: Path | None = None,
-                     progress: bool = False, stream_to: Path | None = None) -> RunResult:
+                     progress: bool = False, stream_to: Path | None = None,
+                     pool: InstancePool | None = None) -> RunResult:
     """Co-simulate one run of ``scenario`` through FMI. Never raises for a failure that
     happens after the start: the result says ``failed``, ``diverged`` or
     ``interrupted`` and keeps every row up to the last completed communication point.
     With ``stream_to`` (a CSV path) the rows go there as they are recorded and the result
-    keeps those its figures need (results.ResultStream): memory does not grow with the run."""
+    keeps those its figures need (results.ResultStream): memory does not grow with the run.
+    With ``pool`` the instances come from it and go back to it (a sweep's worker)."""
     spec = spec or scenario.run_specs()[0]
     system = prepare_system(scenario, spec, fmu_dir)
     scenario, e = system.scenario, system.scenario.experiment
-    master = _start(system)
+    master = _start(system, pool)
     settings = _settings(system, master)
 
     capacity = e.n_steps // e.output_every + 1
@@ -110,7 +114,10 @@ def run_cosimulation(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: P
         status, error, wall = run_to_end(execution, lambda: recorder.last_time, (ComponentError,))
     finally:
         bar.close()
-        master.free()
+        if pool is not None and status is not None:
+            pool.give_back(master.components.values())
+        else:
+            master.free()
         rows, figures, csv = recorder.finish(status == COMPLETE)  # also when something escaped: nothing is lost
     return RunResult(spec.name, scenario.name, rows, status, error, wall, execution.steps, settings,
                      dict(scenario.roles), figures, csv)

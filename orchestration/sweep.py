@@ -29,14 +29,22 @@ RETRIES = 2
 log = logging.getLogger("rijke_cosim.sweep")
 
 
-def run_one(scenario: Scenario, run_id: str, values: dict[str, Any], fmu_dir: str | None) -> dict[str, Any]:
-    """One run of a study (a Dask task): its row, whatever happens."""
-    from .rijke.summary import summarize
-    from .run import run
+_POOL = None
+"""The instances a worker keeps between its runs (cosim/pool.py), made at its first run."""
 
+
+def run_one(scenario: Scenario, run_id: str, values: dict[str, Any], fmu_dir: str | None) -> dict[str, Any]:
+    """One run of a study (a Dask task): its row, whatever happens. A worker's runs reuse
+    its FMU instances (reset between runs; a reset costs far less than instantiating)."""
+    global _POOL
+    from .cosim.pool import InstancePool
+    from .rijke.summary import summarize
+    from .run import run_cosimulation
+
+    _POOL = _POOL or InstancePool()
     row: dict[str, Any] = {"run_id": run_id, **values}
     try:
-        [result] = run(apply(scenario, values), fmu_dir=fmu_dir)[:1]
+        result = run_cosimulation(apply(scenario, values), fmu_dir=fmu_dir, pool=_POOL)
         summary = summarize(result)
         row.update({k: summary.get(k) for k in METRICS})
     except Exception as exc:  # noqa: BLE001 - a failed run is a row, not the end of the sweep

@@ -315,6 +315,12 @@ class FMUComponent:
     def deserialize_state(self, data: bytes):
         return self._call("deSerializeFMUstate", self.fmu.deSerializeFMUstate, data)
 
+    def reset(self) -> None:
+        """Back to the state right after instantiation (fmi2Reset), so that another run
+        can use the instance (pool.py); ComponentError if the FMU refuses."""
+        self._call("reset", self.fmu.reset)
+        self.messages.clear()
+
     def free(self) -> None:
         """Terminate (if possible) and free the instance; never raises."""
         try:

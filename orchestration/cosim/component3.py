@@ -120,6 +120,11 @@ class FMU3Component(FMUComponent):
         flags = [ctypes.byref(f) for f in self._step_flags]
         self._raw_do_step3 = lambda t, h: raw(self._handle, fmi3Float64(t), fmi3Float64(h), fmi3Boolean(True), *flags)
 
+    def reset(self) -> None:
+        super().reset()
+        self._mirrors.clear()
+        self._start_time, self._stop_time = 0.0, None
+
     def _log_message3(self, env, status, category, message) -> None:
         # FMI 3.0 passes the message as text, not a printf format
         self._log_message(env, b"", status, category, message.replace(b"%", b"%%") if message else b"")
