@@ -18,14 +18,14 @@ from .build import fmu_paths
 from .config.scenario import RunSpec, Scenario
 from .config.system import System, resolve
 from .cosim.component import FMUComponent
-from .cosim.opening import open_component
-from .cosim.pool import InstancePool
 from .cosim.errors import ComponentError, RunError, StructureError
 from .cosim.execution import COMPLETE, INTERRUPTED, Execution, run_to_end
 from .cosim.interrupts import deferred_interrupt
 from .cosim.manipulators import EventSchedule
 from .cosim.master import Master
 from .cosim.observers import STREAM_BLOCK, DivergenceGuard, Progress, Recorder
+from .cosim.opening import open_component
+from .cosim.pool import InstancePool
 from .cosim.result import RunResult
 from .results import OutputBusy, ResultStream, check_run_name, output_lock, write_results
 from .rijke.roles import plant_variant, state_columns
