@@ -1,12 +1,12 @@
-"""rijke-cosim: FMI 2.0 co-simulation components for the active control of thermoacoustic
-(Rijke-tube) oscillations.
+"""rijke-cosim: FMI 2.0 (and FMI 3.0) co-simulation components for the active control of
+thermoacoustic (Rijke-tube) oscillations.
 
 One import package; its subpackages are the repository's top-level folders (mapped in
 pyproject.toml):
 
 - :mod:`rijke_cosim.plant`: the Rijke duct (physics only; ``fmu.py`` is its FMU adapter);
 - :mod:`rijke_cosim.controller`: the learning-enabled robust controller (idem);
-- :mod:`rijke_cosim.fmi_adapter`: generic pythonfmu glue and the FMUs' C binary;
+- :mod:`rijke_cosim.fmi_adapter`: generic FMU glue (pythonfmu, pythonfmu3) and the FMUs' C binaries;
 - :mod:`rijke_cosim.orchestration`: the co-simulation master, scenarios, runs, studies.
 """
 from importlib.metadata import PackageNotFoundError, version
