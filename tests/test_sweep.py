@@ -225,3 +225,35 @@ def test_ctrl_c_ends_a_sweep_with_one_line_and_the_table_intact(tmp_path, fmu_di
     rows = read_table(table)
     assert 1 <= len(rows) < 8 and all(r["status"] == "complete" for r in rows)
     assert table.read_text().endswith("\n")
+
+
+KILLED_WORKER = """
+import multiprocessing, os, sys
+from rijke_cosim.orchestration.config.scenario import load_scenario
+from rijke_cosim.orchestration.config.study import apply
+from rijke_cosim.orchestration.sweep import run_one
+
+def work(fmu_dir):
+    row = run_one(apply(load_scenario("case1"), {"stop_time": 0.5}), "grid-00000", {}, fmu_dir)
+    print(row["status"], flush=True)
+    os._exit(0)  # as a worker the sweep's end kills: no finaliser, no atexit
+
+if __name__ == "__main__":
+    child = multiprocessing.get_context("spawn").Process(target=work, args=(sys.argv[1],))
+    child.start()
+    child.join()
+    sys.exit(child.exitcode)
+"""
+
+
+def test_a_sweep_worker_killed_at_the_end_leaves_nothing_behind(tmp_path, fmu_dir):
+    # Dask's nanny kills a worker that does not stop in time (an interrupted sweep on a
+    # busy machine); whatever the worker registered with the resource tracker of the
+    # sweep's process (a semaphore: tqdm's lock) was then reported at exit on stderr
+    script = tmp_path / "killed_worker.py"
+    script.write_text(KILLED_WORKER)
+    done = subprocess.run([sys.executable, str(script), str(fmu_dir)], capture_output=True, text=True,
+                          timeout=120, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["complete"]
+    assert done.stderr == "", done.stderr

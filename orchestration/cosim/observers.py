@@ -144,11 +144,15 @@ class DivergenceGuard:
 
 
 class Progress:
-    """A progress bar (tqdm) that appears after a second, updated every ``interval`` steps."""
+    """A progress bar (tqdm) that appears after a second, updated every ``interval`` steps;
+    when not ``enabled``, no bar at all: a tqdm, even a disabled one, makes a
+    multiprocessing lock (a POSIX semaphore) that a sweep worker killed at the sweep's
+    end would leave behind, warned about at exit."""
 
     def __init__(self, n_steps: int, label: str, enabled: bool, interval: int = 100):
         self.interval = max(1, min(interval, n_steps))
-        self._bar = tqdm(total=n_steps, desc=label, unit="step", disable=not enabled, delay=1.0, leave=False)
+        self.enabled = enabled
+        self._bar = tqdm(total=n_steps, desc=label, unit="step", delay=1.0, leave=False) if enabled else None
 
     def start(self, t: float) -> None:
         pass
@@ -157,4 +161,5 @@ class Progress:
         self._bar.update(self.interval)
 
     def close(self) -> None:
-        self._bar.close()
+        if self._bar is not None:
+            self._bar.close()
