@@ -40,16 +40,16 @@ def test_the_applied_disturbance_is_drawn_for_every_mode_or_each(figures, tmp_pa
     plots.plot_run(closed_loop(t, np.exp(-t), [pulse]), tmp_path)
     d_hat = figures[-1]
     drawn = lines_by_label(d_hat)
-    assert "$d_{2}$ (applied)" in drawn and "$d_{1}$ (applied)" in drawn
-    applied = drawn["$d_{2}$ (applied)"].get_ydata()
+    assert "d₂ (applied)" in drawn and "d₁ (applied)" in drawn
+    applied = drawn["d₂ (applied)"].get_ydata()
     assert applied[(t >= 10) & (t < 11)].tolist() == [10.0] * 10 and applied[t >= 11].max() == 0.0
     figures.clear()
     plots.plot_run(closed_loop(t, np.exp(-t)), tmp_path)  # no event: d = 0 is what was applied
-    assert "$d_j$ = 0 (applied)" in lines_by_label(figures[-1])
+    assert "dⱼ = 0 (applied)" in lines_by_label(figures[-1])
     figures.clear()
     every = {"set": "plant.disturbance", "value": 3, "acts_at": 10.0, "ends_at": 11.0}
     plots.plot_run(closed_loop(t, np.exp(-t), [every]), tmp_path)
-    assert "$d_j$ (applied, every mode)" in lines_by_label(figures[-1])
+    assert "dⱼ (applied, every mode)" in lines_by_label(figures[-1])
 
 
 def test_a_growth_rate_is_fitted_to_growth_only(figures, tmp_path):
@@ -57,13 +57,13 @@ def test_a_growth_rate_is_fitted_to_growth_only(figures, tmp_path):
     growing = RunResult("g", "open", closed_loop(t, np.exp(0.2 * t) * (1.5 + np.cos(3 * t))).rows,
                         roles={"plant": "plant"}, settings={"step": 0.01})
     plots.plot_run(growing, tmp_path)
-    [fit] = [label for label in lines_by_label(figures[-1]) if "sigma" in label]
+    [fit] = [label for label in lines_by_label(figures[-1]) if "σ" in label]
     assert float(fit.rsplit("=", 1)[1]) == pytest.approx(0.2, abs=0.01)
     cycle = RunResult("c", "open", closed_loop(t, 4 * np.sin(3 * t) + np.cos(7 * t)).rows,
                       roles={"plant": "plant"}, settings={"step": 0.01})
     plots.plot_run(cycle, tmp_path)
     labels = list(lines_by_label(figures[-1]))
-    assert not any("sigma" in label for label in labels) and any(label.startswith("bounded") for label in labels)
+    assert not any("σ" in label for label in labels) and any(label.startswith("bounded") for label in labels)
 
 
 def test_a_norm_that_underflows_keeps_a_readable_log_axis(figures, tmp_path):
@@ -72,6 +72,29 @@ def test_a_norm_that_underflows_keeps_a_readable_log_axis(figures, tmp_path):
     norm_axis = figures[0].axes[1]
     low, high = norm_axis.get_ylim()
     assert low == pytest.approx(1e-16 * 1.118, rel=0.01) and high == pytest.approx(2 * 1.118, rel=0.01)
+
+
+SUPERSCRIPT = dict(zip("⁻⁰¹²³⁴⁵⁶⁷⁸⁹", "-0123456789"))
+
+
+def test_log_ticks_and_symbols_are_plain_text_that_reads_as_the_values(figures, tmp_path):
+    # no mathtext anywhere (its parser was a third of the figures' time): each labelled
+    # tick of the log axis reads back as its own value, written 10⁻ⁿ or m×10⁻ⁿ
+    t = np.arange(0, 60, 0.1)
+    plots.plot_run(closed_loop(t, np.exp(-t)), tmp_path)
+    norm_axis = figures[0].axes[1]
+    figures[0].canvas.draw()
+    labelled = [(tick.get_loc(), tick.label1.get_text()) for tick in norm_axis.yaxis.get_major_ticks()
+                if tick.label1.get_text()]
+    assert len(labelled) >= 5
+    for value, text in labelled:
+        mantissa, _, power = text.partition("10")
+        exponent = int("".join(SUPERSCRIPT[c] for c in power))
+        assert float(mantissa.rstrip("×") or 1) * 10.0 ** exponent == pytest.approx(value, rel=1e-9), text
+    texts = [text.get_text() for fig in figures for text in fig.findobj(plots.matplotlib.text.Text)]
+    assert not any("$" in text for text in texts)
+    labels = {label for fig in figures for label in lines_by_label(fig)}
+    assert {"η₁", "η₂", "‖η‖", "k₁", "k₂", "u₁", "d\u0302₁"} <= labels
 
 
 def test_the_comparison_lists_runs_first_and_marks_each_with_its_own_marker(figures, tmp_path):
@@ -95,8 +118,8 @@ def test_a_study_map_keeps_its_legend_off_the_points_and_names_its_axes(figures,
     fig = figures[-1]
     ax = fig.axes[0]
     assert ax.get_legend() is None and fig.legends  # the legend is the figure's, outside the panel
-    assert ax.get_xlabel() == "communication step $h$ [-]"
-    assert ax.get_ylabel() == "mass factor $s$ of the nominal model [-]"
+    assert ax.get_xlabel() == "communication step h [-]"
+    assert ax.get_ylabel() == "mass factor s of the nominal model [-]"
 
 
 def test_the_default_plot_names_constant_columns_instead_of_drawing_them(figures, tmp_path):

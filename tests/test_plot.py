@@ -93,7 +93,7 @@ def test_run_figures_are_captioned_and_mark_what_a_reader_needs(tmp_path, fmu_di
     modes = (tmp_path / "case2" / "case2_modes.svg").read_text()
     assert "scenario case2" in modes and "plant expanded" in modes and "gauss-seidel" in modes
     settled = reference_settling("case2")  # the monolithic reference's, not the co-simulation's own
-    assert f"settled to 1 % at $t$ = {settled:.2f}" in modes and "event on plant.disturbance" in modes
+    assert f"settled to 1 % at t = {settled:.2f}" in modes and "event on plant.disturbance" in modes
     d_hat = (tmp_path / "case2" / "case2_d_hat.svg").read_text()
     assert "(applied)" in d_hat
     growth = (tmp_path / "open_loop" / "open_loop_modes.svg").read_text()
@@ -108,7 +108,7 @@ def test_the_paper_comparison_names_each_run_its_settling_and_the_disturbance(tm
     svg = (tmp_path / "comparison.svg").read_text()
     for scenario in ("case1", "case2", "case3", "case4"):  # the monolithic reference's settling times
         for run_name, settled in reference_settling_by_run(scenario).items():
-            assert f"{run_name}: 1 % at $t$ = {settled:.3g}" in svg, run_name
+            assert f"{run_name}: 1 % at t = {settled:.3g}" in svg, run_name
     assert "case2: plant.disturbance = 10 on [10, 11)" in svg
     assert "gauss-seidel" in svg and "plant expanded" in svg  # the settings the runs share
     assert (tmp_path / "case1_modes.svg").is_file() and not list(tmp_path.glob("*.png"))

@@ -1,5 +1,9 @@
 """Figures like the paper's (matplotlib, headless): modes, actuator commands, gains and
-disturbance estimates per run, and a comparison of runs."""
+disturbance estimates per run, and a comparison of runs.
+
+Symbols are Unicode text (η₁, d̂₂, ‖η‖, 10⁻³ on log axes), not matplotlib mathtext: its
+parser took a third of a short run's figure time (0.28 s of pyparsing and 0.17 s of font
+look-ups for case1's four figures, cProfile), and the text reads the same."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -11,6 +15,7 @@ matplotlib.use("Agg")  # files only; no display needed
 matplotlib.rcParams["svg.fonttype"] = "none"  # SVG text stays text: editable, searchable
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.ticker import LogFormatterSciNotation  # noqa: E402
 
 from .roles import state_norm  # noqa: E402
 
@@ -41,12 +46,14 @@ def _save(fig, path: Path, atomic: Callable | None, fmt: str = "png", dpi: int =
     return path
 
 
-_SYMBOLS = {"eta": r"\eta", "eta_dot": r"\dot{\eta}", "d_hat": r"\hat{d}", "actuator": "u", "disturbance": "d",
-            "k1": "k_1", "k2": "k_2"}
+_SYMBOLS = {"eta": "η", "eta_dot": "η\u0307", "d_hat": "d\u0302", "actuator": "u", "disturbance": "d",
+            "k1": "k₁", "k2": "k₂"}  # U+0307, U+0302: the combining dot and hat above
+_SUBSCRIPT = str.maketrans("0123456789", "₀₁₂₃₄₅₆₇₈₉")
+_SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
 
 
 def math_label(name: str) -> str:
-    """'eta[2]' -> '$\\eta_{2}$', 'd_hat[1]' -> '$\\hat{d}_{1}$', 'k1' -> '$k_1$' (matplotlib mathtext)."""
+    """'eta[2]' -> 'η₂', 'd_hat[1]' -> 'd̂₁', 'k1' -> 'k₁'; other names as they are."""
     from ...fmi_adapter.names import element_index
 
     index = element_index(name)
@@ -54,7 +61,26 @@ def math_label(name: str) -> str:
     symbol = _SYMBOLS.get(base)
     if symbol is None:
         return name
-    return f"${symbol}_{{{index}}}$" if index else f"${symbol}$"
+    return symbol + str(index).translate(_SUBSCRIPT) if index else symbol
+
+
+class PowerOfTenFormatter(LogFormatterSciNotation):
+    """A log axis's tick labels as matplotlib chooses them, written 10⁻³ and 2×10⁻³ in
+    plain text instead of its mathtext ($\\mathdefault{10^{-3}}$)."""
+
+    def __call__(self, x, pos=None) -> str:
+        text = super().__call__(x, pos)
+        if not text.startswith("$\\mathdefault{"):
+            return text
+        inner = text[len("$\\mathdefault{"):-2].replace("\\times", "×")
+        mantissa, _, exponent = inner.partition("^")
+        return mantissa + exponent.strip("{}").translate(_SUPERSCRIPT)
+
+
+def _log_ticks(ax) -> None:
+    """Tick labels of ``ax``'s log y axis without mathtext (PowerOfTenFormatter)."""
+    ax.yaxis.set_major_formatter(PowerOfTenFormatter())
+    ax.yaxis.set_minor_formatter(PowerOfTenFormatter(labelOnlyBase=False))
 
 
 def _caption(result) -> str:
@@ -62,12 +88,12 @@ def _caption(result) -> str:
     s = result.settings
     parts = [f"scenario {result.scenario}" + (f", run {result.name}" if result.name != result.scenario else "")]
     if s.get("step") is not None:
-        parts.append(f"$h$ = {s['step']:g}")
+        parts.append(f"h = {s['step']:g}")
     if s.get("plant_variant"):
         parts.append(f"plant {s['plant_variant']}")
     if s.get("algorithm"):
         parts.append(f"{s['algorithm']}" + (" (monolithic, no FMI)" if s.get("mode") == "monolithic" else ""))
-    status = "" if result.complete else f"; {result.status} at $t$ = {result.rows['time'][-1]:g}"
+    status = "" if result.complete else f"; {result.status} at t = {result.rows['time'][-1]:g}"
     return ", ".join(parts) + status
 
 
@@ -79,7 +105,7 @@ def _legend(ax) -> None:
 def _lines(ax, t, columns: dict[str, np.ndarray], ylabel: str, title: str) -> None:
     for i, (label, values) in enumerate(columns.items()):  # the first on top: a larger later one hides nothing
         ax.plot(t, values, label=math_label(label), lw=1.0, zorder=3 - i / max(1, len(columns)), alpha=0.9)
-    ax.set_xlabel("time $t$ [-]")
+    ax.set_xlabel("time t [-]")
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
@@ -128,12 +154,13 @@ def _modes(result, plant: str, out_dir: Path, atomic, fmt: str, dpi: int) -> Pat
     fig.subplots_adjust(**{**_RUN_MARGINS, "bottom": 0.08, "top": 0.9, "hspace": 0.12})
     fig.suptitle(_caption(result), fontsize="small", color="0.3")
     _lines(ax, t, {c.split(".", 1)[1]: rows[c] for c in result.columns(f"{plant}.eta")},
-           r"modal amplitude $\eta_j$ [-]", "modes")
+           "modal amplitude ηⱼ [-]", "modes")
     ax.set_xlabel("")
     _event_windows(ax, result)
     _legend(ax)
     norm = state_norm(result)
-    axn.semilogy(t, norm, color="k", lw=1.0, label=r"$\|\eta\|$")
+    axn.semilogy(t, norm, color="k", lw=1.0, label="‖η‖")
+    _log_ticks(axn)
     _log_floor(axn, norm)
     if result.roles.get("controller") is not None:
         for fraction, text, style in ((1e-2, "1 %", "--"), (1e-3, "0.1 %", ":")):
@@ -141,11 +168,11 @@ def _modes(result, plant: str, out_dir: Path, atomic, fmt: str, dpi: int) -> Pat
             axn.axhline(fraction * norm[0], color="0.5", lw=0.6, ls=style)
             if np.isfinite(settled):
                 axn.axvline(settled, color="tab:blue", lw=0.8, ls=style,
-                            label=f"settled to {text} at $t$ = {settled:.2f}")
+                            label=f"settled to {text} at t = {settled:.2f}")
     elif len(t) > 2 and np.all(norm > 0):
         _growth_or_bound(axn, t, norm)
-    axn.set_xlabel("time $t$ [-]")
-    axn.set_ylabel(r"$\|\eta\|$ [-]")
+    axn.set_xlabel("time t [-]")
+    axn.set_ylabel("‖η‖ [-]")
     axn.grid(True, which="both", alpha=0.3)
     _legend(axn)
     return _save(fig, out_dir / f"{result.name}_modes.{fmt}", atomic, fmt, dpi)
@@ -170,11 +197,11 @@ def _growth_or_bound(ax, t: np.ndarray, norm: np.ndarray) -> None:
     explained = 1.0 - float(np.sum((log_norm - (offset + rate * t)) ** 2)) / spread if spread > 0 else 0.0
     if explained >= 0.8:
         ax.semilogy(t, np.exp(offset + rate * t), color="tab:orange", lw=0.8, ls="--",
-                    label=rf"fit $e^{{\sigma t}}$, $\sigma$ = {rate:.3f}")
+                    label=f"fit exp(σt), σ = {rate:.3f}")
         return
     late = t >= t[0] + (t[-1] - t[0]) / 2
     ax.axhline(norm[late].max(), color="tab:orange", lw=0.8, ls="--",
-               label=rf"bounded: max $\|\eta\|$ = {norm[late].max():.3g} for $t \geq$ {t[late][0]:g}")
+               label=f"bounded: max ‖η‖ = {norm[late].max():.3g} for t ≥ {t[late][0]:g}")
 
 
 def plot_run(result, out_dir: Path, atomic: Callable | None = None, fmt: str = "png", dpi: int = 120) -> list[Path]:
@@ -190,11 +217,11 @@ def plot_run(result, out_dir: Path, atomic: Callable | None = None, fmt: str = "
         return files
     panels = (
         ("actuators", {c.split(".", 1)[1]: rows[c] for c in result.columns(f"{controller}.actuator")},
-         "actuator command $u_k$ [-]", "actuator commands (held over each step)"),
+         "actuator command uₖ [-]", "actuator commands (held over each step)"),
         ("gains", {k: rows[f"{controller}.{k}"] for k in ("k1", "k2") if f"{controller}.{k}" in rows.dtype.names},
          "gain [-]", "learnt gains"),
         ("d_hat", {c.split(".", 1)[1]: rows[c] for c in result.columns(f"{controller}.d_hat")},
-         r"disturbance $d_j$ (applied), estimate $\hat{d}_j$ [-]", "disturbance estimates"),
+         "disturbance dⱼ (applied), estimate d\u0302ⱼ [-]", "disturbance estimates"),
     )
     for suffix, columns, ylabel, what in panels:
         fig, ax = _figure(result)
@@ -224,15 +251,15 @@ def _true_disturbance(ax, result, t: np.ndarray) -> None:
             if _is_number(value):  # "nan"/"inf" (as the JSON holds them) are not drawn
                 applied[j] = np.where(during, float(value), applied[j])
     if not applied.any():
-        ax.axhline(0.0, color="k", lw=1.0, ls="--", label="$d_j$ = 0 (applied)", zorder=1)
+        ax.axhline(0.0, color="k", lw=1.0, ls="--", label="dⱼ = 0 (applied)", zorder=1)
         return
     if all(np.array_equal(applied[0], row) for row in applied):  # one line, not n on top of each other
-        ax.step(t, applied[0], where="post", color="k", lw=1.0, ls="--", label="$d_j$ (applied, every mode)")
+        ax.step(t, applied[0], where="post", color="k", lw=1.0, ls="--", label="dⱼ (applied, every mode)")
         return
     colors = [line.get_color() for line in ax.get_lines()]
     for j in range(n):
         ax.step(t, applied[j], where="post", color=colors[j] if j < len(colors) else "k", lw=1.0, ls="--",
-                label=f"$d_{{{j + 1}}}$ (applied)")
+                label=f"d{str(j + 1).translate(_SUBSCRIPT)} (applied)")
 
 
 def _disturbed_modes(target: str, disturbance: str, n: int) -> list[int]:
@@ -264,7 +291,7 @@ def plot_comparison(results: Sequence, path: Path, atomic: Callable | None = Non
     for (r, norm), marker in zip(norms, _MARKERS * len(results)):
         t = r.rows["time"]
         settled = _settled(r, t, norm, 1e-2)
-        label = r.name + (f": 1 % at $t$ = {settled:.3g}" if np.isfinite(settled) else ": not settled to 1 %")
+        label = r.name + (f": 1 % at t = {settled:.3g}" if np.isfinite(settled) else ": not settled to 1 %")
         # a marker of its own (open, at the settling time on the 1 % line): two runs that
         # settle at nearly the same time stay told apart
         [line] = ax.semilogy(t, norm / norm[0], lw=1.0, marker=marker, markevery=[], mfc="none", label=label)
@@ -274,8 +301,10 @@ def plot_comparison(results: Sequence, path: Path, atomic: Callable | None = Non
         runs.append(line)
         windows += _windows(ax, r, line.get_color())
     _log_floor(ax, np.concatenate(lowest) if lowest else np.ones(1))
-    ax.set_xlabel("time $t$ [-]")
-    ax.set_ylabel(r"$\|\eta(t)\| \,/\, \|\eta(0)\|$")
+    if norms:
+        _log_ticks(ax)
+    ax.set_xlabel("time t [-]")
+    ax.set_ylabel("‖η(t)‖ / ‖η(0)‖")
     ax.set_title("Closed loop: modal amplitude of every run")
     ax.grid(True, which="both", alpha=0.3)
     # the runs in their order, then the shaded windows
@@ -303,13 +332,13 @@ def _windows(ax, result, color) -> list:
 def _shared_caption(results: Sequence) -> str:
     """The settings every run shares (step, plant variant, algorithm), or each run's."""
     parts = []
-    for key, text in (("step", "$h$ = {}"), ("plant_variant", "plant {}"), ("algorithm", "{}")):
+    for key, text in (("step", "h = {}"), ("plant_variant", "plant {}"), ("algorithm", "{}")):
         values = {r.settings.get(key) for r in results}
         if len(values) == 1 and None not in values:
             parts.append(text.format(f"{next(iter(values)):g}" if key == "step" else next(iter(values))))
         else:
             parts.append(text.format("per run") if key != "algorithm" else "algorithm per run")
-    return ", ".join(parts) + "; dashed: 1 % and 0.1 % of $\\|\\eta(0)\\|$; markers: 1 % settling times"
+    return ", ".join(parts) + "; dashed: 1 % and 0.1 % of ‖η(0)‖; markers: 1 % settling times"
 
 
 def _is_number(x) -> bool:
@@ -317,20 +346,20 @@ def _is_number(x) -> bool:
 
 
 _STUDY_LABELS = {
-    "step": "communication step $h$ [-]",
+    "step": "communication step h [-]",
     "stop_time": "stop time [-]",
     "algorithm": "algorithm",
     "plant_variant": "plant",
-    "disturbance": "disturbance amplitude $d$ [-]",
-    "controller.mass_scale": "mass factor $s$ of the nominal model [-]",
-    "plant.tau": r"time delay $\tau$ [-]",
-    "plant.x_f": "heater position $x_f$ [-]",
+    "disturbance": "disturbance amplitude d [-]",
+    "controller.mass_scale": "mass factor s of the nominal model [-]",
+    "plant.tau": "time delay τ [-]",
+    "plant.x_f": "heater position x_f [-]",
     "settling_time_1pct": "settling time to 1 % [-]",
     "settling_time_0.1pct": "settling time to 0.1 % [-]",
-    "peak_abs_actuator": "peak $|u|$ [-]",
-    "final_k1": "final $k_1$ [-]",
-    "final_k2": "final $k_2$ [-]",
-    "eta_norm_final": r"final $\|\eta\|$ [-]",
+    "peak_abs_actuator": "peak |u| [-]",
+    "final_k1": "final k₁ [-]",
+    "final_k2": "final k₂ [-]",
+    "eta_norm_final": "final ‖η‖ [-]",
     "wall_time_s": "wall time [s]",
 }
 """How a study's keys and metrics read on an axis (others as they are written)."""
