@@ -184,23 +184,26 @@ def linear_map(function, n_in: int) -> np.ndarray:
     return np.column_stack([function(unit[k]) for k in range(n_in)])
 
 
-def sample_matrix(model: NominalModel, settings: LearningSettings) -> np.ndarray:
-    """What a sample computes linearly, as one matrix built from the equations above
-    (:func:`target_error`, :func:`control_law`): from v = (z1, z2, z2', d_hat), shape
-    (4N,), its product gives, stacked, c (N), the command for k1 = k2 = 0 (K), the
-    command's change per unit of h alpha_d c, of k1 and of k2 (K each) — so that with
-    the updated k1, k2, d_hat = d_hat + h alpha_d c (:func:`learning_update`),
-    u = (1, h alpha_d, k1, k2) . those four K-blocks. Shape (N + 4K, 4N)."""
+def sample_matrix(model: NominalModel, settings: LearningSettings, h: float) -> np.ndarray:
+    """What a sample over the interval ``h`` computes linearly, as one matrix built from
+    the equations above (:func:`target_error`, :func:`estimate_update`,
+    :func:`control_law`): from v = (z1, z2, z2 of the previous sample, d_hat), shape
+    (4N,), its product gives, stacked: z1, z2, c with z2' by the backward difference
+    (N each), the updated d_hat = d_hat + h alpha_d c (N), the command for k1 = k2 = 0
+    with that d_hat, and the command's change per unit of k1 and of k2 (K each) — so
+    that with the updated gains u = (1, k1, k2) . those three K-blocks, and
+    (c^T z1, c^T z2, c^T c) is one product of the first three N-blocks with c.
+    Shape (4N + 3K, 4N)."""
     n = model.stiffness.shape[0]
 
     def command(k1: float, k2: float, z1, z2, d_hat):
         return control_law(model, LearningState(k1, k2, d_hat), z1, z2)
 
     def rows(v: np.ndarray) -> np.ndarray:
-        z1, z2, z2_dot, d_hat = v[:n], v[n:2 * n], v[2 * n:3 * n], v[3 * n:]
-        c, zero = target_error(z1, z2, z2_dot, settings), np.zeros(n)
-        return np.concatenate((c, command(0.0, 0.0, z1, z2, d_hat),
-                               command(0.0, 0.0, zero, zero, c) - command(0.0, 0.0, zero, zero, zero),
+        z1, z2, z2_before, d_hat = v[:n], v[n:2 * n], v[2 * n:3 * n], v[3 * n:]
+        c, zero = target_error(z1, z2, (z2 - z2_before) / h, settings), np.zeros(n)
+        d_hat_after = estimate_update(d_hat, c, h, settings)
+        return np.concatenate((z1, z2, c, d_hat_after, command(0.0, 0.0, z1, z2, d_hat_after),
                                command(1.0, 0.0, z1, z2, zero) - command(0.0, 0.0, z1, z2, zero),
                                command(0.0, 1.0, z1, z2, zero) - command(0.0, 0.0, z1, z2, zero)))
 
@@ -234,8 +237,9 @@ class LearningController:
         self.last_z2 = np.zeros(n)
         self.last_cost = 0.0
         self.command = np.zeros(model.input_matrix.shape[1])
-        # a sample's linear part as one product (prepared once: it depends on no state)
-        self._sample_matrix = sample_matrix(model, settings)
+        # a sample's linear part as one product, prepared for the interval between samples
+        # (a master's communication step: it changes rarely) and on no state
+        self._sample_interval, self._sample_matrix = math.nan, np.zeros((0, 4 * n))
         self._n, self._k = n, model.input_matrix.shape[1]
 
     @property
@@ -259,20 +263,20 @@ class LearningController:
 
     def _learn_and_command(self, t: float, z1: np.ndarray, z2: np.ndarray) -> np.ndarray:
         """Sample n >= 1: the learning update over h = t - t_(n-1), then u_n; every linear
-        part in one product with the prepared matrix (sample_matrix), the rest on floats."""
+        part in one product with the matrix prepared for h (sample_matrix), the rest on
+        floats."""
         h = t - self.last_time
         if not h > 0:
             raise ValueError(f"sample at t = {t!r} is not after the previous one at t = {self.last_time!r}")
-        n, k, settings, learning = self._n, self._k, self.settings, self.learning
-        z2_dot = (z2 - self.last_z2) / h  # backward difference: z2' is not measured
-        v = np.concatenate((z1, z2, z2_dot, learning.d_hat))
-        r = self._sample_matrix.dot(v)
-        c = r[:n]
-        c_z1, c_z2 = v[:2 * n].reshape(2, n).dot(c).tolist()
-        self.last_cost = cost(c)
+        if h != self._sample_interval:
+            self._sample_interval, self._sample_matrix = h, sample_matrix(self.model, self.settings, h)
+        n, settings, learning = self._n, self.settings, self.learning
+        r = self._sample_matrix.dot(np.concatenate((z1, z2, self.last_z2, learning.d_hat)))
+        c_z1, c_z2, c_c = r[:3 * n].reshape(3, n).dot(r[2 * n:3 * n]).tolist()
+        self.last_cost = 0.5 * c_c  # cost(c)
         k1, k2 = gain_update(learning.k1, learning.k2, c_z1, c_z2, h, settings)
-        self.learning = LearningState(k1, k2, estimate_update(learning.d_hat, c, h, settings))
-        u = np.array((1.0, h * settings.alpha_d, k1, k2)).dot(r[n:].reshape(4, k))
+        self.learning = LearningState(k1, k2, r[3 * n:4 * n])
+        u = np.array((1.0, k1, k2)).dot(r[4 * n:].reshape(3, self._k))
         return np.clip(u, -settings.u_max, settings.u_max) if settings.u_max > 0 else u
 
     def checkpoint(self) -> tuple:
