@@ -210,6 +210,9 @@ def sample_matrix(model: NominalModel, settings: LearningSettings, h: float) -> 
     return linear_map(rows, 4 * n)
 
 
+_SAMPLE_MATRICES_KEPT = 16
+
+
 class LearningController:
     """The sampled controller: call :meth:`sample` once per communication point.
 
@@ -237,9 +240,9 @@ class LearningController:
         self.last_z2 = np.zeros(n)
         self.last_cost = 0.0
         self.command = np.zeros(model.input_matrix.shape[1])
-        # a sample's linear part as one product, prepared for the interval between samples
-        # (a master's communication step: it changes rarely) and on no state
-        self._sample_interval, self._sample_matrix = math.nan, np.zeros((0, 4 * n))
+        # a sample's linear part as one product with a matrix prepared (0.3 ms) for each
+        # interval between samples (a master's communication step: one or a few); no state
+        self._sample_matrices: dict[float, np.ndarray] = {}
         self._n, self._k = n, model.input_matrix.shape[1]
 
     @property
@@ -268,10 +271,13 @@ class LearningController:
         h = t - self.last_time
         if not h > 0:
             raise ValueError(f"sample at t = {t!r} is not after the previous one at t = {self.last_time!r}")
-        if h != self._sample_interval:
-            self._sample_interval, self._sample_matrix = h, sample_matrix(self.model, self.settings, h)
+        matrix = self._sample_matrices.get(h)
+        if matrix is None:
+            if len(self._sample_matrices) >= _SAMPLE_MATRICES_KEPT:  # a host whose step always changes
+                self._sample_matrices.clear()
+            matrix = self._sample_matrices[h] = sample_matrix(self.model, self.settings, h)
         n, settings, learning = self._n, self.settings, self.learning
-        r = self._sample_matrix.dot(np.concatenate((z1, z2, self.last_z2, learning.d_hat)))
+        r = matrix.dot(np.concatenate((z1, z2, self.last_z2, learning.d_hat)))
         c_z1, c_z2, c_c = r[:3 * n].reshape(3, n).dot(r[2 * n:3 * n]).tolist()
         self.last_cost = 0.5 * c_c  # cost(c)
         k1, k2 = gain_update(learning.k1, learning.k2, c_z1, c_z2, h, settings)
