@@ -210,7 +210,11 @@ def sample_matrix(model: NominalModel, settings: LearningSettings, h: float) -> 
     return linear_map(rows, 4 * n)
 
 
-_SAMPLE_MATRICES_KEPT = 16
+_SAMPLE_MATRICES_KEPT = 64
+"""Sample matrices a controller keeps, one per interval between samples: a master's
+t_n = t_0 + n h gives intervals that differ from h by round-off (14 distinct ones in
+case1's 5000 steps, 25 in 10^7 steps of 0.01); a host that varies its step pays 0.3 ms
+for each new interval."""
 
 
 class LearningController:
@@ -240,8 +244,8 @@ class LearningController:
         self.last_z2 = np.zeros(n)
         self.last_cost = 0.0
         self.command = np.zeros(model.input_matrix.shape[1])
-        # a sample's linear part as one product with a matrix prepared (0.3 ms) for each
-        # interval between samples (a master's communication step: one or a few); no state
+        # a sample's linear part as one product with a matrix prepared for each interval
+        # between samples (_SAMPLE_MATRICES_KEPT); they hold no state
         self._sample_matrices: dict[float, np.ndarray] = {}
         self._n, self._k = n, model.input_matrix.shape[1]
 
@@ -273,13 +277,13 @@ class LearningController:
             raise ValueError(f"sample at t = {t!r} is not after the previous one at t = {self.last_time!r}")
         matrix = self._sample_matrices.get(h)
         if matrix is None:
-            if len(self._sample_matrices) >= _SAMPLE_MATRICES_KEPT:  # a host whose step always changes
-                self._sample_matrices.clear()
+            if len(self._sample_matrices) >= _SAMPLE_MATRICES_KEPT:  # the oldest goes first
+                del self._sample_matrices[next(iter(self._sample_matrices))]
             matrix = self._sample_matrices[h] = sample_matrix(self.model, self.settings, h)
         n, settings, learning = self._n, self.settings, self.learning
         r = matrix.dot(np.concatenate((z1, z2, self.last_z2, learning.d_hat)))
         c_z1, c_z2, c_c = r[:3 * n].reshape(3, n).dot(r[2 * n:3 * n]).tolist()
-        self.last_cost = 0.5 * c_c  # cost(c)
+        self.last_cost = 0.5 * c_c  # C = c^T c / 2 (cost)
         k1, k2 = gain_update(learning.k1, learning.k2, c_z1, c_z2, h, settings)
         self.learning = LearningState(k1, k2, r[3 * n:4 * n])
         u = np.array((1.0, k1, k2)).dot(r[4 * n:].reshape(3, self._k))
