@@ -194,6 +194,12 @@ def sample_matrix(model: NominalModel, settings: LearningSettings, h: float) -> 
     that with the updated gains u = (1, k1, k2) . those three K-blocks, and
     (c^T z1, c^T z2, c^T c) is one product of the first three N-blocks with c.
     Shape (4N + 3K, 4N)."""
+    return linear_map(_sample_rows(model, settings, 1.0 / h, h), 4 * model.stiffness.shape[0])
+
+
+def _sample_rows(model: NominalModel, settings: LearningSettings, inverse_h: float, h: float):
+    """The function v -> a sample's stacked rows (:func:`sample_matrix`), with the
+    backward difference's 1/h and the Euler step's h as two numbers."""
     n = model.stiffness.shape[0]
 
     def command(k1: float, k2: float, z1, z2, d_hat):
@@ -201,20 +207,33 @@ def sample_matrix(model: NominalModel, settings: LearningSettings, h: float) -> 
 
     def rows(v: np.ndarray) -> np.ndarray:
         z1, z2, z2_before, d_hat = v[:n], v[n:2 * n], v[2 * n:3 * n], v[3 * n:]
-        c, zero = target_error(z1, z2, (z2 - z2_before) / h, settings), np.zeros(n)
+        c, zero = target_error(z1, z2, (z2 - z2_before) * inverse_h, settings), np.zeros(n)
         d_hat_after = estimate_update(d_hat, c, h, settings)
         return np.concatenate((z1, z2, c, d_hat_after, command(0.0, 0.0, z1, z2, d_hat_after),
                                command(1.0, 0.0, z1, z2, zero) - command(0.0, 0.0, z1, z2, zero),
                                command(0.0, 1.0, z1, z2, zero) - command(0.0, 0.0, z1, z2, zero)))
 
-    return linear_map(rows, 4 * n)
+    return rows
+
+
+def sample_matrix_parts(model: NominalModel, settings: LearningSettings) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(A, B, C) such that sample_matrix(model, settings, h) = A + B / h + C h for every
+    h > 0, so that the matrix of a new interval costs three array operations instead of
+    4N evaluations of the law (0.3 ms for N = 2, 3 ms for N = 20). A sample's rows are
+    bilinear in the backward difference's p = 1/h and the Euler step's q = h:
+    F(p, q) = F00 + p Fp + q Fq + p q Fpq, with p q = 1; the four matrices from F at
+    p, q in {0, 1}, where nothing is scaled and so nothing rounds more than F itself."""
+    n = model.stiffness.shape[0]
+    f = {(p, q): linear_map(_sample_rows(model, settings, p, q), 4 * n) for p in (0.0, 1.0) for q in (0.0, 1.0)}
+    f_p, f_q = f[1.0, 0.0] - f[0.0, 0.0], f[0.0, 1.0] - f[0.0, 0.0]
+    f_pq = f[1.0, 1.0] - f[1.0, 0.0] - f[0.0, 1.0] + f[0.0, 0.0]
+    return f[0.0, 0.0] + f_pq, f_p, f_q
 
 
 _SAMPLE_MATRICES_KEPT = 64
 """Sample matrices a controller keeps, one per interval between samples: a master's
 t_n = t_0 + n h gives intervals that differ from h by round-off (14 distinct ones in
-case1's 5000 steps, 25 in 10^7 steps of 0.01); a host that varies its step pays 0.3 ms
-for each new interval."""
+case1's 5000 steps, 25 in 10^7 steps of 0.01)."""
 
 
 class LearningController:
@@ -244,8 +263,9 @@ class LearningController:
         self.last_z2 = np.zeros(n)
         self.last_cost = 0.0
         self.command = np.zeros(model.input_matrix.shape[1])
-        # a sample's linear part as one product with a matrix prepared for each interval
-        # between samples (_SAMPLE_MATRICES_KEPT); they hold no state
+        # a sample's linear part as one product with a matrix for its interval, made from
+        # these parts (sample_matrix_parts) and kept (_SAMPLE_MATRICES_KEPT); no state
+        self._sample_parts = sample_matrix_parts(model, settings)
         self._sample_matrices: dict[float, np.ndarray] = {}
         self._n, self._k = n, model.input_matrix.shape[1]
 
@@ -279,7 +299,8 @@ class LearningController:
         if matrix is None:
             if len(self._sample_matrices) >= _SAMPLE_MATRICES_KEPT:  # the oldest goes first
                 del self._sample_matrices[next(iter(self._sample_matrices))]
-            matrix = self._sample_matrices[h] = sample_matrix(self.model, self.settings, h)
+            a, b, c = self._sample_parts
+            matrix = self._sample_matrices[h] = a + b * (1.0 / h) + c * h
         n, settings, learning = self._n, self.settings, self.learning
         r = matrix.dot(np.concatenate((z1, z2, self.last_z2, learning.d_hat)))
         c_z1, c_z2, c_c = r[:3 * n].reshape(3, n).dot(r[2 * n:3 * n]).tolist()

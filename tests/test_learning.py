@@ -15,6 +15,7 @@ from rijke_cosim.controller import (
     stability_condition,
     target_error,
 )
+from rijke_cosim.controller.learning import learning_controller_from_values, sample_matrix, sample_matrix_parts
 from rijke_cosim.controller.performance import settling_time
 from rijke_cosim.controller.closed_loop import closed_loop
 from rijke_cosim.plant import DuctSimulation, default_initial_eta, duct_parameters, modal_acceleration, plant_model
@@ -234,8 +235,6 @@ def test_rollback_undoes_samples():
 
 
 def test_controller_values_by_the_fmus_names_and_unknown_ones_refused():
-    from rijke_cosim.controller.learning import learning_controller_from_values
-
     controller = learning_controller_from_values(2, 2, 4, {"mass_scale": 1.25, "alpha1": 0.5, "k2_start": 2.0})
     assert (controller.model.mass_scale, controller.settings.alpha1, controller.learning.k2) == (1.25, 0.5, 2.0)
     given = learning_controller_from_values(2, 2, 4, {"k1_start": 3.0, "d_hat_start": [0.5, -0.5]})
@@ -254,3 +253,16 @@ def test_a_fresh_controllers_state_is_numbers_only():
     state = LearningController(nominal_model(duct_parameters(2))).get_state()
     assert all(np.asarray(v).dtype.kind in "biuf" for v in state.values()), state
     assert np.isnan(state["last_time"]) and state["samples"] == 0
+
+
+@pytest.mark.parametrize("n", [1, 2, 5])
+def test_a_sample_matrix_from_its_parts_is_the_one_built_for_its_interval(n):
+    # sample() builds the matrix of a new interval h as A + B / h + C h (three array
+    # operations); built directly from the equations for that h it is the same matrix,
+    # each row to a few units of its last place
+    controller = learning_controller_from_values(n, n, n + 2, {})
+    a, b, c = sample_matrix_parts(controller.model, controller.settings)
+    for h in (1e-4, 0.003, 0.01, 0.009999999999999995, 0.25, 1.0, 7.0):
+        direct = sample_matrix(controller.model, controller.settings, h)
+        row_scale = np.max(np.abs(direct), axis=1, keepdims=True)
+        assert np.max(np.abs(a + b * (1.0 / h) + c * h - direct) / row_scale) <= 1e-15, h
