@@ -290,8 +290,8 @@ class LearningController:
 
     def _learn_and_command(self, t: float, z1: np.ndarray, z2: np.ndarray) -> np.ndarray:
         """Sample n >= 1: the learning update over h = t - t_(n-1), then u_n; every linear
-        part in one product with the matrix prepared for h (sample_matrix), the rest on
-        floats."""
+        part in one product with the matrix for h (sample_matrix, made from its parts),
+        the rest on floats."""
         h = t - self.last_time
         if not h > 0:
             raise ValueError(f"sample at t = {t!r} is not after the previous one at t = {self.last_time!r}")
@@ -299,8 +299,8 @@ class LearningController:
         if matrix is None:
             if len(self._sample_matrices) >= _SAMPLE_MATRICES_KEPT:  # the oldest goes first
                 del self._sample_matrices[next(iter(self._sample_matrices))]
-            a, b, c = self._sample_parts
-            matrix = self._sample_matrices[h] = a + b * (1.0 / h) + c * h
+            constant, per_inverse_h, per_h = self._sample_parts
+            matrix = self._sample_matrices[h] = constant + per_inverse_h * (1.0 / h) + per_h * h
         n, settings, learning = self._n, self.settings, self.learning
         r = matrix.dot(np.concatenate((z1, z2, self.last_z2, learning.d_hat)))
         c_z1, c_z2, c_c = r[:3 * n].reshape(3, n).dot(r[2 * n:3 * n]).tolist()

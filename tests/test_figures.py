@@ -120,6 +120,9 @@ def test_a_study_map_keeps_its_legend_off_the_points_and_names_its_axes(figures,
     assert ax.get_legend() is None and fig.legends  # the legend is the figure's, outside the panel
     assert ax.get_xlabel() == "communication step h [-]"
     assert ax.get_ylabel() == "mass factor s of the nominal model [-]"
+    fig.canvas.draw()  # steps over decades: a log axis, labelled 10⁻² and 10⁻¹ in plain text
+    labels = [tick.label1.get_text() for tick in ax.xaxis.get_major_ticks() if tick.label1.get_text()]
+    assert ax.get_xscale() == "log" and {"10⁻²", "10⁻¹"} <= set(labels), labels
 
 
 def test_the_default_plot_names_constant_columns_instead_of_drawing_them(figures, tmp_path):

@@ -77,10 +77,11 @@ class PowerOfTenFormatter(LogFormatterSciNotation):
         return mantissa + exponent.strip("{}").translate(_SUPERSCRIPT)
 
 
-def _log_ticks(ax) -> None:
-    """Tick labels of ``ax``'s log y axis without mathtext (PowerOfTenFormatter)."""
-    ax.yaxis.set_major_formatter(PowerOfTenFormatter())
-    ax.yaxis.set_minor_formatter(PowerOfTenFormatter(labelOnlyBase=False))
+def _log_ticks(axis) -> None:
+    """Tick labels of a log ``axis`` (``ax.xaxis``, ``ax.yaxis``) without mathtext
+    (PowerOfTenFormatter)."""
+    axis.set_major_formatter(PowerOfTenFormatter())
+    axis.set_minor_formatter(PowerOfTenFormatter(labelOnlyBase=False))
 
 
 def _caption(result) -> str:
@@ -160,7 +161,7 @@ def _modes(result, plant: str, out_dir: Path, atomic, fmt: str, dpi: int) -> Pat
     _legend(ax)
     norm = state_norm(result)
     axn.semilogy(t, norm, color="k", lw=1.0, label="‖η‖")
-    _log_ticks(axn)
+    _log_ticks(axn.yaxis)
     _log_floor(axn, norm)
     if result.roles.get("controller") is not None:
         for fraction, text, style in ((1e-2, "1 %", "--"), (1e-3, "0.1 %", ":")):
@@ -302,7 +303,7 @@ def plot_comparison(results: Sequence, path: Path, atomic: Callable | None = Non
         windows += _windows(ax, r, line.get_color())
     _log_floor(ax, np.concatenate(lowest) if lowest else np.ones(1))
     if norms:
-        _log_ticks(ax)
+        _log_ticks(ax.yaxis)
     ax.set_xlabel("time t [-]")
     ax.set_ylabel("‖η(t)‖ / ‖η(0)‖")
     ax.set_title("Closed loop: modal amplitude of every run")
@@ -394,6 +395,7 @@ def plot_study_map(rows: list[dict], x: str, y: str, value: str, path: Path, fac
         xs = [r[x] for r in mine if isinstance(r.get(x), float)]
         if xs and len(xs) == len(mine) and min(xs) > 0 and max(xs) / min(xs) > 10:
             ax.set_xscale("log")  # e.g. communication steps over decades
+            _log_ticks(ax.xaxis)
         ax.set_title(f"{study_label(facet)}: {group}" if facet else study_label(value))
         ax.grid(True, alpha=0.3)
     if scatter is not None:
