@@ -216,9 +216,12 @@ def test_the_controller_refuses_what_it_cannot_use_by_name():
 
 
 def test_saturation_below_one_clips_too():
+    # the first sample (the law alone) and the learning samples after it: every command
+    # within 0.5, and the large ones exactly at it
     controller = LearningController(nominal_model(duct_parameters(2)), LearningSettings(u_max=0.5))
-    u = controller.sample(0.0, np.array([1.0, 0.8]), np.zeros(2))
-    assert np.abs(u).max() == 0.5
+    for n in range(4):
+        u = controller.sample(0.01 * n, np.array([1.0, 0.8]) * (1 - 0.01 * n), np.full(2, -0.1 * n))
+        assert np.abs(u).max() == 0.5, n
 
 
 def test_rollback_undoes_samples():
