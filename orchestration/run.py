@@ -107,7 +107,7 @@ def run_cosimulation(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: P
     if state:
         observers.append(DivergenceGuard(recorder, state, e.max_state_norm, label))
     bar = Progress(e.n_steps, spec.name, progress)
-    execution = Execution(master, e.start_time, e.step, e.n_steps, observers + [bar] * bar.enabled,
+    execution = Execution(master, e.start_time, e.step, e.n_steps, observers + [bar],
                           [EventSchedule(system.actions, master.components)])
     status = None
     try:

@@ -151,14 +151,14 @@ class Progress:
 
     def __init__(self, n_steps: int, label: str, enabled: bool, interval: int = 100):
         self.interval = max(1, min(interval, n_steps))
-        self.enabled = enabled
         self._bar = tqdm(total=n_steps, desc=label, unit="step", delay=1.0, leave=False) if enabled else None
 
     def start(self, t: float) -> None:
         pass
 
     def observe(self, steps: int, t: float) -> None:
-        self._bar.update(self.interval)
+        if self._bar is not None:
+            self._bar.update(self.interval)
 
     def close(self) -> None:
         if self._bar is not None:

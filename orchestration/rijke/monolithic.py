@@ -119,8 +119,7 @@ def run_monolithic(scenario: Scenario, spec: RunSpec | None = None, progress: bo
     bar = Progress(e.n_steps, spec.name, progress)
     events = EventSchedule(_disturbance_actions(scenario), {scenario.roles["plant"]: _PlantInputs(loop)})
     execution = Execution(loop, e.start_time, e.step, e.n_steps,
-                          [recorder, DivergenceGuard(recorder, state, e.max_state_norm, label)] + [bar] * bar.enabled,
-                          [events])
+                          [recorder, DivergenceGuard(recorder, state, e.max_state_norm, label), bar], [events])
     status = None
     try:
         with np.errstate(all="ignore"):  # a diverging loop is reported by the guard
