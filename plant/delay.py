@@ -4,9 +4,10 @@ Stores (t, v_f, dv_f/dt) at every accepted integrator step and interpolates betw
 them with cubic Hermite polynomials, which are fourth-order accurate like the integrator. For
 times before the start the history is constant (spec §2: eta(s) = eta(0) for s < 0).
 
-The samples are Python floats in lists: the plant queries the history several times per
-step, one value at a time, and an element of a list costs a fraction of a numpy item
-access (the arithmetic is the same, so the values are too).
+Each interval's cubic is written in powers of x = (s - t_i) / h_i once, when the sample
+that ends it arrives (:func:`hermite_cubic`): a query is then a Horner evaluation, and the
+plant queries three points of every step. The samples are Python floats in lists: an
+element of a list costs a fraction of a numpy item access.
 """
 from __future__ import annotations
 
@@ -15,6 +16,13 @@ from bisect import bisect_right
 import numpy as np
 
 _COMPACT_AFTER = 256  # discarded samples kept before the lists are rebuilt without them
+
+
+def hermite_cubic(t0: float, v0: float, dv0: float, t1: float, v1: float, dv1: float) -> tuple:
+    """The cubic Hermite interpolant of (v0, dv0) at t0 and (v1, dv1) at t1 as
+    (t0, h, v0, c1, c2, c3): v(s) = v0 + x (c1 + x (c2 + x c3)) with x = (s - t0) / h."""
+    h = t1 - t0
+    return t0, h, v0, h * dv0, 3.0 * (v1 - v0) - h * (2.0 * dv0 + dv1), 2.0 * (v0 - v1) + h * (dv0 + dv1)
 
 
 class DelayHistory:
@@ -29,6 +37,7 @@ class DelayHistory:
         self._t: list[float] = []
         self._v: list[float] = []
         self._dv: list[float] = []
+        self._cubics: list[tuple] = []  # [i]: the cubic from sample i to sample i + 1
         self._first = 0  # the live samples are [_first, _end) of the lists
         self._end = 0
         self.append(start_time, value, derivative)
@@ -39,23 +48,31 @@ class DelayHistory:
     def append(self, t: float, value: float, derivative: float) -> None:
         """Add a sample at t, which must be later than the last one."""
         end = self._end
-        if end and t <= self._t[end - 1]:
-            raise ValueError(f"history time {t!r} is not after the last sample {self._t[end - 1]!r}")
+        t, value, derivative = float(t), float(value), float(derivative)
+        if end:
+            last = end - 1
+            if t <= self._t[last]:
+                raise ValueError(f"history time {t!r} is not after the last sample {self._t[last]!r}")
+            cubic = hermite_cubic(self._t[last], self._v[last], self._dv[last], t, value, derivative)
         if end == len(self._t):
             if self._first >= _COMPACT_AFTER and self._first >= end - self._first:
                 self._compact()
                 end = self._end
-            self._t.append(float(t))
-            self._v.append(float(value))
-            self._dv.append(float(derivative))
+            self._t.append(t)
+            self._v.append(value)
+            self._dv.append(derivative)
+            if end:
+                self._cubics.append(cubic)
         else:  # past the end after a rollback: overwrite what the rollback undid
-            self._t[end], self._v[end], self._dv[end] = float(t), float(value), float(derivative)
+            self._t[end], self._v[end], self._dv[end] = t, value, derivative
+            self._cubics[end - 1] = cubic
         self._end = end + 1
 
     def _compact(self) -> None:
         # new lists, never the old ones changed: a checkpoint keeps referring to its own
         live = slice(self._first, self._end)
         self._t, self._v, self._dv = self._t[live], self._v[live], self._dv[live]
+        self._cubics = self._cubics[self._first:self._end - 1]
         self._first, self._end = 0, len(self._t)
 
     def discard_before(self, t: float) -> None:
@@ -67,32 +84,44 @@ class DelayHistory:
 
     def value(self, s: float) -> float:
         """The interpolated signal at time s (constant before the start time)."""
-        t = self._t
+        return self.values((s,))[0]
+
+    def values(self, times) -> list[float]:
+        """:meth:`value` at each of ``times``, which must not decrease: one search for
+        the first, then forward from there (the delayed plant asks for three points in
+        one step's window, every step)."""
+        t, v, cubics = self._t, self._v, self._cubics
         first, end = self._first, self._end
         oldest, newest = t[first], t[end - 1]
-        if s <= oldest:
-            if s < oldest and oldest != self.start_time:
-                raise ValueError(f"history no longer holds time {s!r} (oldest {oldest!r})")
-            return self._v[first]
-        if s >= newest:
-            if s > newest:
-                raise ValueError(f"history does not reach time {s!r} yet (newest {newest!r})")
-            return self._v[end - 1]
-        i = bisect_right(t, s, first, end) - 1
-        v, dv = self._v, self._dv
-        t0, v0, dv0, v1, dv1 = t[i], v[i], dv[i], v[i + 1], dv[i + 1]
-        h = t[i + 1] - t0
-        x = (s - t0) / h
-        x2, x3 = x * x, x * x * x
-        return (2 * x3 - 3 * x2 + 1) * v0 + (x3 - 2 * x2 + x) * h * dv0 + (-2 * x3 + 3 * x2) * v1 + (x3 - x2) * h * dv1
+        out, i = [], None
+        for s in times:
+            if s <= oldest:
+                if s < oldest and oldest != self.start_time:
+                    raise ValueError(f"history no longer holds time {s!r} (oldest {oldest!r})")
+                out.append(v[first])
+                continue
+            if s >= newest:
+                if s > newest:
+                    raise ValueError(f"history does not reach time {s!r} yet (newest {newest!r})")
+                out.append(v[end - 1])
+                continue
+            if i is None:
+                i = bisect_right(t, s, first, end) - 1
+            else:  # the last sample at or before s, as bisect_right would find it
+                while t[i + 1] <= s:
+                    i += 1
+            t0, h, v0, c1, c2, c3 = cubics[i]
+            x = (s - t0) / h
+            out.append(v0 + x * (c1 + x * (c2 + x * c3)))
+        return out
 
     def checkpoint(self) -> tuple:
         """A cheap marker to undo the appends and discards that follow (no copies: the
         lists are only written past the end, and replaced, not changed, when compacted)."""
-        return (self._t, self._v, self._dv, self._first, self._end)
+        return (self._t, self._v, self._dv, self._cubics, self._first, self._end)
 
     def rollback(self, mark: tuple) -> None:
-        self._t, self._v, self._dv, self._first, self._end = mark
+        self._t, self._v, self._dv, self._cubics, self._first, self._end = mark
 
     def to_arrays(self) -> dict[str, np.ndarray]:
         """A copy of the live samples (for FMU state), with the start time."""
@@ -114,5 +143,7 @@ class DelayHistory:
             raise ValueError("delay history: t must increase and every value be finite")
         history = cls(float(arrays["start_time"]), 0.0, 0.0)
         history._t, history._v, history._dv = t.tolist(), v.tolist(), dv.tolist()
+        t, v, dv = history._t, history._v, history._dv
+        history._cubics = [hermite_cubic(t[i], v[i], dv[i], t[i + 1], v[i + 1], dv[i + 1]) for i in range(len(t) - 1)]
         history._first, history._end = 0, len(t)
         return history

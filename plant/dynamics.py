@@ -179,6 +179,15 @@ def augmented_matrix(model: PlantModel, n: int) -> tuple[np.ndarray, tuple[np.nd
     return m, (np.arange(z_dim + n, z_dim + n + 3), np.arange(z_dim + n + 1, z_dim + n + 4))
 
 
+def delayed_step_input(n: int, k: int) -> tuple[np.ndarray, tuple[slice, slice, slice, slice]]:
+    """A buffer for the input (z, u, d, q) of a delayed step's product, shape (3N + K + 4,),
+    and the slices of its four parts: writing them in place costs less than concatenating
+    four pieces (one of them a list) every step."""
+    z_dim = 2 * n
+    parts = (slice(0, z_dim), slice(z_dim, z_dim + k), slice(z_dim + k, z_dim + k + n), slice(z_dim + k + n, None))
+    return np.empty(z_dim + k + n + 4), parts
+
+
 def rk4_step(model: PlantModel, z: np.ndarray, dt: float, held: np.ndarray) -> np.ndarray:
     """One classical RK4 step of the full right-hand side without delay (King's law at
     tau = 0): z (shape (2N,)) after dt with the input ``held`` (shape (N,))."""
@@ -244,6 +253,7 @@ class DuctSimulation:
         if self._forcing:
             self.history = DelayHistory(self.time, *self._heater_velocity())
             self._delayed_q = delayed_heat_release(params.heat_release, self.model.kings_constant)
+            self._delayed_input, self._delayed_input_parts = delayed_step_input(n, params.n_actuators)
         # after the last breakpoint (t0 + 2 tau) no step needs to look for one
         self._last_breakpoint = self.time + 2 * params.tau if self._forcing else -math.inf
         self._pending: float | None = None  # delayed v_f at the next step's start
@@ -357,11 +367,10 @@ class DuctSimulation:
     def _exponential_step(self, t_next: float, u: np.ndarray, d: np.ndarray, depth: int = 0) -> None:
         tau, dt = self._tau, t_next - self.time
         # v_f at the four delayed nodes, as Python floats (for four values numpy only adds
-        # overhead); the last is exactly where the next step starts
+        # overhead); the first is where the last step ended, the last where the next starts
         s0 = self.time - tau
-        value = self.history.value
-        v = [value(s0) if self._pending is None else self._pending,
-             value(s0 + dt / 3.0), value(s0 + 2.0 * dt / 3.0), value(t_next - tau)]
+        v = self.history.values((s0 + dt / 3.0, s0 + 2.0 * dt / 3.0, t_next - tau))
+        v.insert(0, self.history.value(s0) if self._pending is None else self._pending)
         if self._kinks and depth < _MAX_KINK_HALVINGS:
             if min(v) + 1.0 / 3.0 < 0.0 < max(v) + 1.0 / 3.0:  # the wire's velocity reverses: Q has a kink here
                 middle = self.time + 0.5 * dt
@@ -369,8 +378,10 @@ class DuctSimulation:
                 self.time = middle
                 self._exponential_step(t_next, u, d, depth + 1)
                 return
-        q = [self._delayed_q(vk) for vk in v]
-        after = self._delayed_step(dt).dot(np.concatenate((self.z, u, d, q)))
+        x, (z_part, u_part, d_part, q_part) = self._delayed_input, self._delayed_input_parts
+        x[z_part], x[u_part], x[d_part], x[q_part] = self.z, u, d, self._delayed_q(v)
+        stacked = self._delayed_steps.get(dt)  # the cache looked up here: this runs every step
+        after = (self._delayed_step(dt) if stacked is None else stacked).dot(x)
         z_dim = 2 * self._n_modes
         self.z = after[:z_dim]
         self._pending = v[3]  # where the next step starts

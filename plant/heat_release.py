@@ -4,10 +4,10 @@ v_f is the acoustic velocity at the heater, v_f = psi_f^T eta. All values nondim
 """
 from __future__ import annotations
 
-import math
-from typing import Callable
+from math import sqrt
+from typing import Callable, Sequence
 
-SQRT_THIRD = math.sqrt(1.0 / 3.0)
+SQRT_THIRD = sqrt(1.0 / 3.0)
 ONE_THIRD = SQRT_THIRD**2  # as King's law is written (it rounds to 1/3 exactly)
 
 
@@ -32,24 +32,26 @@ def heat_release(
     """
     if variant == "expanded":
         return _slope(kings_constant) * (v_f - tau * v_f_dot)
-    return delayed_heat_release(variant, kings_constant)(v_f_delayed)
+    return delayed_heat_release(variant, kings_constant)((v_f_delayed,))[0]
 
 
-def delayed_heat_release(variant: str, kings_constant: float) -> Callable[[float], float]:
-    """Q as a function of v_f(t - tau) alone for the true-delay variants ("linear_delay",
-    "kings_law"; spec §2), the variant resolved once: the delayed plant evaluates Q four
-    times per internal step."""
+def delayed_heat_release(variant: str, kings_constant: float) -> Callable[[Sequence[float]], list[float]]:
+    """Q at each of a few values of v_f(t - tau), for the true-delay variants
+    ("linear_delay", "kings_law"; spec §2), the variant resolved once: the delayed plant
+    evaluates Q at the four nodes of every internal step, in one call."""
     if variant == "kings_law":
-        return lambda v_f_delayed: kings_constant * (math.sqrt(abs(ONE_THIRD + v_f_delayed)) - SQRT_THIRD)
+        def kings_law(v_f_delayed: Sequence[float]) -> list[float]:
+            return [kings_constant * (sqrt(abs(ONE_THIRD + v)) - SQRT_THIRD) for v in v_f_delayed]
+        return kings_law
     if variant == "linear_delay":
         slope = _slope(kings_constant)
-        return lambda v_f_delayed: slope * v_f_delayed
+        return lambda v_f_delayed: [slope * v for v in v_f_delayed]
     raise ValueError(f"heat_release must be expanded, linear_delay or kings_law; got {variant!r}")
 
 
 def _slope(kings_constant: float) -> float:
     """dQ/dv_f at v_f = 0: the linearised law's gain."""
-    return math.sqrt(3.0) * kings_constant / 2.0
+    return sqrt(3.0) * kings_constant / 2.0
 
 
 def uses_true_delay(variant: str) -> bool:
