@@ -16,14 +16,21 @@ class ModalEstimator:
     Attributes:
         velocity_pinv: V^+, shape (N, S)
         pressure_pinv: P^+, shape (N, S)
+        readings_map: [[0, V^+], [P^+, 0]], shape (2N, 2S): (eta, eta_dot) = this @ (p, v)
+            in one product (a controller FMU's readings lie in its inputs in that order)
     """
 
     velocity_pinv: np.ndarray
     pressure_pinv: np.ndarray
+    readings_map: np.ndarray
 
     def estimate(self, pressure: np.ndarray, velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(eta, eta_dot), each shape (N,), from readings of shape (S,)."""
         return self.velocity_pinv.dot(velocity), self.pressure_pinv.dot(pressure)
+
+    def estimate_stacked(self, readings: np.ndarray) -> np.ndarray:
+        """(eta, eta_dot) stacked, shape (2N,), from (p, v) stacked, shape (2S,)."""
+        return self.readings_map.dot(readings)
 
 
 def modal_estimator(x_sensor, n_modes: int) -> ModalEstimator:
@@ -36,4 +43,6 @@ def modal_estimator(x_sensor, n_modes: int) -> ModalEstimator:
                 f"x_sensor = {tuple(round(float(x), 6) for x in x_sensor)} cannot reconstruct N = {n_modes} modes "
                 f"from {label} readings (rank-deficient sensor matrix; need S >= N off the nodes)"
             )
-    return ModalEstimator(np.linalg.pinv(velocity), np.linalg.pinv(pressure))
+    velocity_pinv, pressure_pinv = np.linalg.pinv(velocity), np.linalg.pinv(pressure)
+    zeros = np.zeros_like(velocity_pinv)
+    return ModalEstimator(velocity_pinv, pressure_pinv, np.block([[zeros, velocity_pinv], [pressure_pinv, zeros]]))

@@ -127,6 +127,7 @@ class LearningController(GuardedSlave):
         values = {name: getattr(self, name) for name in CONTROLLER_VALUE_NAMES}
         self.controller = learning_controller_from_values(self.n_modes, self.n_actuators, self.n_sensors, values)
         self.estimator = modal_estimator(self.x_sensor, self.n_modes)
+        self._sensor_inputs, self._modal_inputs = self.port_view("pressure", "velocity"), self.port_view("eta", "eta_dot")
         self.stability_condition_met = self.controller.stability_condition_met
         if not self.in_initialization_mode:  # not for every preview a master asks for
             if self.stability_condition_met:
@@ -139,9 +140,12 @@ class LearningController(GuardedSlave):
         self._update_outputs()
 
     def _feedback(self) -> tuple[np.ndarray, np.ndarray]:
+        n = self.n_modes
         if self.feedback == "modal":
-            return self.eta.copy(), self.eta_dot.copy()
-        return self.estimator.estimate(self.pressure, self.velocity)
+            z = self._modal_inputs.copy()
+        else:  # one product over the readings, which lie in the inputs as (p, v)
+            z = self.estimator.estimate_stacked(self._sensor_inputs)
+        return z[:n], z[n:]
 
     def _used_inputs(self) -> tuple[tuple[str, np.ndarray], tuple[str, np.ndarray]]:
         if self.feedback == "modal":

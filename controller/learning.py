@@ -268,6 +268,7 @@ class LearningController:
         self._sample_parts = sample_matrix_parts(model, settings)
         self._sample_matrices: dict[float, np.ndarray] = {}
         self._n, self._k = n, model.input_matrix.shape[1]
+        self._gains = np.ones(3)
 
     @property
     def stability_condition_met(self) -> bool:
@@ -282,9 +283,10 @@ class LearningController:
         the learning state (n >= 1), then return and hold u_n, shape (K,)."""
         if self.samples == 0:
             self.command = control_law(self.model, self.learning, z1, z2, self.settings.u_max)
+            self.last_z2 = np.array(z2, dtype=float)
         else:
-            self.command = self._learn_and_command(t, z1, z2)
-        self.last_time, self.last_z2 = float(t), np.array(z2, dtype=float)
+            self.command = self._learn_and_command(t, z1, z2)  # sets last_z2
+        self.last_time = float(t)
         self.samples += 1
         return self.command
 
@@ -307,7 +309,10 @@ class LearningController:
         self.last_cost = 0.5 * c_c  # C = c^T c / 2 (cost)
         k1, k2 = gain_update(learning.k1, learning.k2, c_z1, c_z2, h, settings)
         self.learning = LearningState(k1, k2, r[3 * n:4 * n])
-        u = np.array((1.0, k1, k2)).dot(r[4 * n:].reshape(3, self._k))
+        self.last_z2 = r[n:2 * n]  # z2 itself: its rows of the matrix are unit rows
+        gains = self._gains  # (1, k1, k2), written here only (cheaper than a new array)
+        gains[1], gains[2] = k1, k2
+        u = gains.dot(r[4 * n:].reshape(3, self._k))
         return np.clip(u, -settings.u_max, settings.u_max) if settings.u_max > 0 else u
 
     def checkpoint(self) -> tuple:
