@@ -87,3 +87,23 @@ def test_a_saved_history_is_checked_before_it_is_used():
         with pytest.raises(ValueError) as refused:
             DelayHistory.from_arrays({**good, **change})
         assert str(refused.value) == message
+
+
+def test_a_cubic_signal_is_interpolated_exactly_and_several_points_at_once_as_one_by_one():
+    """Hermite interpolation reproduces a cubic (independent truth: the polynomial itself),
+    on unequal intervals; values() walks forward through several intervals as value()
+    finds each point alone, and a rollback takes the intervals' cubics back too."""
+    signal, slope = (lambda t: t**3 - 2 * t**2 + 0.5 * t - 1), (lambda t: 3 * t**2 - 4 * t + 0.5)
+    times = [0.0, 0.3, 0.45, 1.0, 1.7, 1.75, 2.5]
+    h = DelayHistory(times[0], signal(times[0]), slope(times[0]))
+    for t in times[1:]:
+        h.append(t, signal(t), slope(t))
+    queries = [0.1, 0.2, 0.3, 0.31, 0.9, 1.72, 1.74, 2.4, 2.5]
+    assert h.values(queries) == pytest.approx([signal(s) for s in queries], abs=1e-13)
+    assert h.values(queries) == [h.value(s) for s in queries]
+    mark = h.checkpoint()
+    h.append(3.0, 100.0, -50.0)  # not the cubic: the last interval's polynomial changes
+    assert h.value(2.75) != pytest.approx(signal(2.75))
+    h.rollback(mark)
+    h.append(3.0, signal(3.0), slope(3.0))  # written over what the rollback undid
+    assert h.value(2.75) == pytest.approx(signal(2.75), abs=1e-13)

@@ -19,6 +19,9 @@ def test_noise_free_readings_give_the_modes_back_exactly():
     got_eta, got_eta_dot = estimator.estimate(pressure, velocity)
     np.testing.assert_allclose(got_eta, eta, rtol=1e-12)
     np.testing.assert_allclose(got_eta_dot, eta_dot, rtol=1e-12)
+    # the one product a controller FMU takes over its (p, v) inputs: the same modes
+    np.testing.assert_allclose(estimator.estimate_stacked(np.concatenate((pressure, velocity))),
+                               np.concatenate((eta, eta_dot)), rtol=1e-12)
     with pytest.raises(dataclasses.FrozenInstanceError):  # shared between samples: it never changes
         estimator.velocity_pinv = None
 
