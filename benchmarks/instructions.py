@@ -4,7 +4,7 @@ move with the machine's load, for comparing two versions of the code.
     python benchmarks/instructions.py [--baseline CHECKOUT] [--runs floor co:expanded ...]
 
 Wall-clock ratios on these shared machines scatter by 2x between runs; the number of
-instructions a step executes does not (two counts of one run agree to about 1 %). It is
+instructions a step executes does not (counts of one tree repeat to 0.5 %). It is
 not a time: the same count runs at different speeds (cache misses, branch prediction),
 and the minimal floor's FMI calls run at about twice the instructions per second of this
 project's numpy calls. Use it to see what a change of the code does, beside the wall-clock
@@ -20,7 +20,7 @@ which made two counts of one run differ by 6 %). With ``--baseline`` the same ru
 counted for another checkout (e.g. ``git worktree add /tmp/start <commit>``), imported
 through PYTHONPATH as the package ``rijke_cosim`` (this checkout the same way), with the
 addresses fixed (setarch -R): numpy's and BLAS's loops take other paths for other
-alignments, and the counts of one tree then agree to 0.3 %. Needs valgrind and a C compiler.
+alignments, and the counts of one tree then repeat to 0.5 %. Needs valgrind and a C compiler.
 """
 from __future__ import annotations
 

@@ -46,10 +46,7 @@ class ClosedLoop:
         """(eta, eta_dot) as the controller sees them: reconstructed from the sensors, or modal."""
         if self.estimator is None:
             return self.plant.eta.copy(), self.plant.eta_dot.copy()
-        readings = np.empty(2 * self.plant.params.n_sensors)  # (p, v), as a controller FMU's inputs hold them
-        self.plant.measure_into(readings)
-        z = self.estimator.estimate_stacked(readings)
-        return z[:self.plant.params.n_modes], z[self.plant.params.n_modes:]
+        return self.estimator.estimate(*self.plant.measure())
 
     def sample(self, t: float) -> None:
         """The controller's sample at t (learning update, then the command)."""

@@ -2,7 +2,7 @@
 matrices of the plant's sensors (the same functions the plant measures with)."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -16,17 +16,25 @@ class ModalEstimator:
     Attributes:
         velocity_pinv: V^+, shape (N, S)
         pressure_pinv: P^+, shape (N, S)
-        readings_map: [[0, V^+], [P^+, 0]], shape (2N, 2S): (eta, eta_dot) = this @ (p, v)
-            in one product (a controller FMU's readings lie in its inputs in that order)
+        readings_map: [[0, V^+], [P^+, 0]], shape (2N, 2S), made from the two: (eta,
+            eta_dot) = this @ (p, v) in one product (a controller FMU's readings lie in
+            its inputs in that order); every estimate is this product
     """
 
     velocity_pinv: np.ndarray
     pressure_pinv: np.ndarray
-    readings_map: np.ndarray
+    readings_map: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self):
+        zeros = np.zeros_like(self.velocity_pinv)
+        readings_map = np.block([[zeros, self.velocity_pinv], [self.pressure_pinv, zeros]])
+        object.__setattr__(self, "readings_map", readings_map)  # frozen: set once, here
 
     def estimate(self, pressure: np.ndarray, velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(eta, eta_dot), each shape (N,), from readings of shape (S,)."""
-        return self.velocity_pinv.dot(velocity), self.pressure_pinv.dot(pressure)
+        z = self.estimate_stacked(np.concatenate((pressure, velocity)))
+        n = self.velocity_pinv.shape[0]
+        return z[:n], z[n:]
 
     def estimate_stacked(self, readings: np.ndarray) -> np.ndarray:
         """(eta, eta_dot) stacked, shape (2N,), from (p, v) stacked, shape (2S,)."""
@@ -43,6 +51,4 @@ def modal_estimator(x_sensor, n_modes: int) -> ModalEstimator:
                 f"x_sensor = {tuple(round(float(x), 6) for x in x_sensor)} cannot reconstruct N = {n_modes} modes "
                 f"from {label} readings (rank-deficient sensor matrix; need S >= N off the nodes)"
             )
-    velocity_pinv, pressure_pinv = np.linalg.pinv(velocity), np.linalg.pinv(pressure)
-    zeros = np.zeros_like(velocity_pinv)
-    return ModalEstimator(velocity_pinv, pressure_pinv, np.block([[zeros, velocity_pinv], [pressure_pinv, zeros]]))
+    return ModalEstimator(np.linalg.pinv(velocity), np.linalg.pinv(pressure))
