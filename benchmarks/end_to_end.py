@@ -28,7 +28,9 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent.parent
 
-CLI = "import sys; from rijke_cosim.orchestration.cli import main; sys.exit(main(sys.argv[1:]))"
+CLI = ("import sys; from rijke_cosim.orchestration import cli; "
+       "cli.program() if hasattr(cli, 'program') else sys.exit(cli.main(sys.argv[1:]))")
+# as the console script runs it (program(); a checkout from before it had main() only)
 API = ("import sys; from rijke_cosim.orchestration.config.scenario import load_scenario; "
        "from rijke_cosim.orchestration.run import run_cosimulation; "
        "r = run_cosimulation(load_scenario('case1').with_overrides(stop_time=float(sys.argv[1]))); "

@@ -1,4 +1,5 @@
 """The command line: every error is one line and a non-zero exit; runs write their files."""
+import gc
 import json
 import subprocess
 import sys
@@ -144,6 +145,21 @@ def test_console_script_error_has_no_traceback(tmp_path):
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert proc.stderr.strip() == "rijke-cosim: error: unknown scenario 'nope'; shipped: case1, case2, case3, case4, " \
                                   "open_loop (or give the path of a .toml file)"
+
+
+def test_only_the_program_freezes_what_its_imports_made(capsys):
+    """main() is for callers that go on (tests, scripts): it leaves the garbage collector
+    alone. The console script's program() freezes the imports' objects (the process ends
+    with it) and exits with main's status."""
+    frozen = gc.get_freeze_count()
+    assert cli(capsys, "list")[0] == 0
+    assert gc.get_freeze_count() == frozen
+    probe = ("import atexit, gc, sys; from rijke_cosim.orchestration import cli; "
+             "atexit.register(lambda: print('frozen', gc.get_freeze_count() > 0, file=sys.stderr)); cli.program()")
+    listing = subprocess.run([sys.executable, "-c", probe, "list"], capture_output=True, text=True)
+    assert listing.returncode == 0 and "case1" in listing.stdout and listing.stderr.strip() == "frozen True"
+    refused = subprocess.run([sys.executable, "-c", probe, "run", "nope"], capture_output=True, text=True)
+    assert refused.returncode == 2 and refused.stderr.splitlines()[-1] == "frozen True"
 
 
 def test_ctrl_c_during_a_run_keeps_its_partial_results_every_time(tmp_path):
