@@ -90,7 +90,13 @@ def third_party_tool(tmp_path_factory, variable: str, script: str, name: str) ->
         pytest.skip(f"{name} is not built and {build_script} (shipped beside the repository for CI) is absent; "
                     f"set {variable} to a {name} executable to run this test")
     exe = tmp_path_factory.mktemp(name) / name
-    subprocess.run(["bash", str(build_script), str(exe)], check=True, capture_output=True, timeout=1200)
+    # built as CI builds them, before the virtual environment exists: its bin/ holds the
+    # cmake of fmpy's cmake package (CMake 4), which no longer configures the tools'
+    # CMake files; the machine's cmake (or the one the script installs) does
+    venv_bin = Path(sys.executable).parent
+    path = os.pathsep.join(p for p in os.environ.get("PATH", "").split(os.pathsep) if p and Path(p) != venv_bin)
+    env = {**os.environ, "PATH": path}
+    subprocess.run(["bash", str(build_script), str(exe)], check=True, capture_output=True, timeout=1200, env=env)
     return exe
 
 
