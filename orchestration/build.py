@@ -21,8 +21,10 @@ import functools
 import hashlib
 import importlib
 import importlib.metadata
+import importlib.util
 import json
 import os
+import py_compile
 import shutil
 import sys
 import tempfile
@@ -303,6 +305,7 @@ def build_fmu(model: str, options: BuildOptions = BuildOptions(), dest: Path | N
             install_binary(tmp_fmu, recipe.model_identifier, options.fmi_version)
         except BinaryBuildError as exc:
             raise BuildError(str(exc)) from exc
+        add_bytecode(tmp_fmu)
         beside = dest.with_name(f".{dest.name}.{os.getpid()}.tmp")
         try:
             shutil.copyfile(tmp_fmu, beside)
@@ -310,6 +313,25 @@ def build_fmu(model: str, options: BuildOptions = BuildOptions(), dest: Path | N
         finally:
             beside.unlink(missing_ok=True)
     return dest
+
+
+def add_bytecode(fmu: Path) -> None:
+    """Add the compiled form of every Python file in the FMU's resources beside it, as
+    the interpreter caches it (``__pycache__/<name>.<tag>.pyc``), checked by the
+    source's hash, not its time: an FMU is unzipped afresh for every run, so without
+    them each instantiation compiled its 40 modules again (60 ms of the 140 ms that
+    instantiating case1's two FMUs took here). An interpreter of another version
+    ignores them and compiles, as does one that finds a source edited since."""
+    with zipfile.ZipFile(fmu) as z:
+        sources = {name: z.read(name) for name in z.namelist()
+                   if name.startswith("resources/") and name.endswith(".py")}
+    with tempfile.TemporaryDirectory(prefix="rijke_bytecode_") as tmp, zipfile.ZipFile(fmu, "a", zipfile.ZIP_DEFLATED) as z:
+        source, compiled = Path(tmp) / "source.py", Path(tmp) / "compiled.pyc"
+        for name, text in sources.items():
+            source.write_bytes(text)
+            py_compile.compile(str(source), str(compiled), dfile=name, doraise=True,
+                               invalidation_mode=py_compile.PycInvalidationMode.CHECKED_HASH)
+            z.write(compiled, importlib.util.cache_from_source(name))
 
 
 def _package(script: Path, tmp: Path, project_files: list[Path], model: str, fmi_version: str) -> Path:

@@ -48,6 +48,44 @@ def test_fmu_records_its_build_and_is_current(plant_fmu):
     assert f"resources/rijke_plant_{source_hash()}.py" in names
 
 
+COMPILES_ON_INSTANTIATE = """
+import os, sys
+from fmpy import read_model_description
+from fmpy.fmi2 import FMU2Slave
+compiled = []
+sys.addaudithook(lambda event, args: event == "compile" and "resources" in str(args[1]) and compiled.append(args[1]))
+folder = os.path.abspath(sys.argv[1])
+md = read_model_description(folder)
+fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimulation.modelIdentifier,
+                instanceName="probe")
+fmu.instantiate()
+fmu.freeInstance()
+print(len(compiled))
+"""
+
+
+def modules_compiled_on_instantiating(folder: Path) -> int:
+    """How many of the unzipped FMU's Python files the interpreter compiles when an
+    fmpy instance of it is made (audit events 'compile' on its resources)."""
+    probe = subprocess.run([sys.executable, "-c", COMPILES_ON_INSTANTIATE, str(folder)], capture_output=True,
+                           text=True, check=True)
+    return int(probe.stdout.split()[-1])
+
+
+def test_an_fmu_brings_its_modules_compiled(plant_fmu, tmp_path):
+    """Unzipped afresh for every run, an FMU would otherwise compile all its modules at
+    each instantiation: its compiled files are used (checked against the sources)."""
+    with zipfile.ZipFile(plant_fmu) as z:
+        z.extractall(tmp_path / "as_built")
+        z.extractall(tmp_path / "without")
+    removed = [p for p in (tmp_path / "without").rglob("*.pyc")]
+    for pyc in removed:
+        pyc.unlink()
+    assert len(removed) >= 40  # the project's modules and the library's
+    assert modules_compiled_on_instantiating(tmp_path / "as_built") == 0
+    assert modules_compiled_on_instantiating(tmp_path / "without") >= 30  # what the slave imports
+
+
 def build_from_modified_copy(tmp_path: Path) -> Path:
     """Build RijkePlant from a copy of the sources whose damping law differs (0.08 j^2)."""
     src = tmp_path / "src"
