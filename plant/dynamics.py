@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from operator import mul
 from typing import Any, Mapping
 
 import numpy as np
@@ -59,6 +60,13 @@ def _vector(values, size: int, name: str, symbol: str) -> np.ndarray:
     if array.shape != (size,):
         raise ValueError(f"{name} must have {symbol} = {size} entries, got {array.size}")
     return array
+
+
+def weighted_sum_of_squares(weights: list[float], values: np.ndarray) -> float:
+    """sum_i w_i x_i^2 on Python floats: for the few values of a modal state, a third of
+    the cost of numpy's multiply and dot (a plant FMU outputs its energy every step)."""
+    x = values.tolist()
+    return sum(map(mul, weights, map(mul, x, x)))
 
 
 def _remember(cache: dict, key: float, value):
@@ -233,7 +241,8 @@ class DuctSimulation:
         self.noise_std, self.noise_seed = float(noise_std), int(noise_seed)
         self.steps = 0
         self.model = plant_model(params)
-        self._tau = params.tau  # every delayed step needs it
+        # what every step needs: the delay, and the energy's weights as Python floats
+        self._tau, self._energy_weights = params.tau, self.model.energy_weights.tolist()
         self._kinks = params.heat_release == "kings_law"  # a delayed window may hold Q's kink
         n = params.n_modes
         self._n_modes, self._n_actuators, self._n_sensors = n, params.n_actuators, params.n_sensors
@@ -418,7 +427,7 @@ class DuctSimulation:
 
     def acoustic_energy(self) -> float:
         """E = 1/4 sum_j (eta_j^2 + eta_dot_j^2 / (j pi)^2) (see plant.modes.acoustic_energy)."""
-        return float(self.z.dot(self.model.energy_weights * self.z))
+        return weighted_sum_of_squares(self._energy_weights, self.z)
 
     # --- state (for FMI get/set state and refused steps) ---------------------------------
 
