@@ -125,9 +125,14 @@ class LearningController(GuardedSlave):
             if getattr(self, name) not in allowed:
                 raise SlaveError(f"{name} must be one of {', '.join(allowed)}; got {getattr(self, name)!r}")
         values = {name: getattr(self, name) for name in CONTROLLER_VALUE_NAMES}
-        self.controller = learning_controller_from_values(self.n_modes, self.n_actuators, self.n_sensors, values)
         self.estimator = modal_estimator(self.x_sensor, self.n_modes)
         self._sensor_inputs, self._modal_inputs = self.port_view("pressure", "velocity"), self.port_view("eta", "eta_dot")
+        # what a sample takes, straight from the inputs: the readings (p, v), through the
+        # estimator's map folded into the sample's product, or (eta, eta_dot) as they are
+        sensors = self.feedback == "sensors"
+        self._feedback_inputs = self._sensor_inputs if sensors else self._modal_inputs
+        self.controller = learning_controller_from_values(self.n_modes, self.n_actuators, self.n_sensors, values,
+                                                          self.estimator.readings_map if sensors else None)
         self.stability_condition_met = self.controller.stability_condition_met
         if not self.in_initialization_mode:  # not for every preview a master asks for
             if self.stability_condition_met:
@@ -167,10 +172,9 @@ class LearningController(GuardedSlave):
                                  "is not finite; step refused")
 
     def advance(self, current_time: float, step_size: float) -> None:
-        z1, z2 = self._feedback()
         # with on_bad_input = "error", check_inputs has already refused non-finite feedback
-        if self.on_bad_input == "error" or (np.isfinite(z1).all() and np.isfinite(z2).all()):
-            self.actuator = self.controller.sample(current_time, z1, z2)  # a new array each sample
+        if self.on_bad_input == "error" or np.isfinite(np.concatenate(self._feedback())).all():
+            self.actuator = self.controller.sample_feedback(current_time, self._feedback_inputs)  # a new array
         else:  # on_bad_input == "hold"; check_inputs refused the step otherwise
             self.held_commands += 1
             self.warn(f"non-finite feedback at t = {current_time:g}: command held "

@@ -230,6 +230,15 @@ def sample_matrix_parts(model: NominalModel, settings: LearningSettings) -> tupl
     return f[0.0, 0.0] + f_pq, f_p, f_q
 
 
+def fold_feedback(parts: tuple[np.ndarray, ...], feedback_map: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The parts of :func:`sample_matrix_parts` for a sample that takes, instead of the
+    modal state z = (z1, z2), a feedback y with z = F y (``feedback_map``, shape (2N, R)):
+    each part's first 2N columns (those of z1, z2) times F, so that the estimate and the
+    sample are one product. Each part's shape (4N + 3K, 4N) becomes (4N + 3K, R + 2N)."""
+    z_dim = feedback_map.shape[0]
+    return tuple(np.hstack([part[:, :z_dim] @ feedback_map, part[:, z_dim:]]) for part in parts)
+
+
 _SAMPLE_MATRICES_KEPT = 64
 """Sample matrices a controller keeps, one per interval between samples: a master's
 t_n = t_0 + n h gives intervals that differ from h by round-off (14 distinct ones in
@@ -237,16 +246,20 @@ case1's 5000 steps, 25 in 10^7 steps of 0.01)."""
 
 
 class LearningController:
-    """The sampled controller: call :meth:`sample` once per communication point.
+    """The sampled controller: call :meth:`sample` (or :meth:`sample_feedback`) once per
+    communication point.
 
     Args:
         model: the nominal model.
         settings: target gains and learning rates (validated).
         k1_start, k2_start: initial gains; d_hat_start: initial d_hat, shape (N,) (default 0).
+        feedback_map: F, shape (2N, R): what :meth:`sample_feedback` takes is a feedback y
+            of R values with (z1, z2) = F y (a ModalEstimator's readings_map over the
+            readings (p, v), say); default the identity, y = (z1, z2).
     """
 
     def __init__(self, model: NominalModel, settings: LearningSettings = LearningSettings(),
-                 k1_start: float = 1.0, k2_start: float = 1.0, d_hat_start=None):
+                 k1_start: float = 1.0, k2_start: float = 1.0, d_hat_start=None, feedback_map=None):
         settings.validate()
         n = model.stiffness.shape[0]
         for name, value in (("k1_start", k1_start), ("k2_start", k2_start)):
@@ -263,10 +276,17 @@ class LearningController:
         self.last_z2 = np.zeros(n)
         self.last_cost = 0.0
         self.command = np.zeros(model.input_matrix.shape[1])
+        self.feedback_map = np.eye(2 * n) if feedback_map is None else np.array(feedback_map, dtype=float)
+        shape = self.feedback_map.shape
+        if len(shape) != 2 or shape[0] != 2 * n or not np.all(np.isfinite(self.feedback_map)):
+            raise ValueError(f"feedback_map must be a finite matrix of 2N = {2 * n} rows, "
+                             f"got shape {shape}")
         # a sample's linear part as one product with a matrix for its interval, made from
-        # these parts (sample_matrix_parts) and kept (_SAMPLE_MATRICES_KEPT); no state
-        self._sample_parts = sample_matrix_parts(model, settings)
-        self._sample_matrices: dict[float, np.ndarray] = {}
+        # these parts (sample_matrix_parts; folded with F for a feedback) and kept
+        # (_SAMPLE_MATRICES_KEPT); no state. Keyed by what the sample takes.
+        parts = sample_matrix_parts(model, settings)
+        self._sample_parts = {"modal": parts, "feedback": fold_feedback(parts, self.feedback_map)}
+        self._sample_matrices: dict[str, dict[float, np.ndarray]] = {"modal": {}, "feedback": {}}
         self._n, self._k = n, model.input_matrix.shape[1]
         self._gains = np.ones(3)
 
@@ -281,35 +301,47 @@ class LearningController:
     def sample(self, t: float, z1: np.ndarray, z2: np.ndarray) -> np.ndarray:
         """Take sample n at time t from the modal state (z1, z2) = (eta, eta_dot): update
         the learning state (n >= 1), then return and hold u_n, shape (K,)."""
+        return self._take(t, (z1, z2), "modal")
+
+    def sample_feedback(self, t: float, feedback: np.ndarray) -> np.ndarray:
+        """:meth:`sample` from the feedback y, shape (R,), with (z1, z2) = F y
+        (``feedback_map``): the estimate and the sample in one product (an FMU's sensor
+        readings, every step)."""
+        return self._take(t, (feedback,), "feedback")
+
+    def _take(self, t: float, inputs: tuple[np.ndarray, ...], basis: str) -> np.ndarray:
         if self.samples == 0:
-            self.command = control_law(self.model, self.learning, z1, z2, self.settings.u_max)
-            self.last_z2 = np.array(z2, dtype=float)
+            z = np.concatenate(inputs) if basis == "modal" else self.feedback_map.dot(inputs[0])
+            n = self._n
+            self.command = control_law(self.model, self.learning, z[:n], z[n:], self.settings.u_max)
+            self.last_z2 = z[n:]
         else:
-            self.command = self._learn_and_command(t, z1, z2)  # sets last_z2
+            self.command = self._learn_and_command(t, inputs, basis)  # sets last_z2
         self.last_time = float(t)
         self.samples += 1
         return self.command
 
-    def _learn_and_command(self, t: float, z1: np.ndarray, z2: np.ndarray) -> np.ndarray:
+    def _learn_and_command(self, t: float, inputs: tuple[np.ndarray, ...], basis: str) -> np.ndarray:
         """Sample n >= 1: the learning update over h = t - t_(n-1), then u_n; every linear
-        part in one product with the matrix for h (sample_matrix, made from its parts),
-        the rest on floats."""
+        part in one product with the matrix for h (sample_matrix, made from its parts,
+        for the ``basis`` the ``inputs`` are in), the rest on floats."""
         h = t - self.last_time
         if not h > 0:
             raise ValueError(f"sample at t = {t!r} is not after the previous one at t = {self.last_time!r}")
-        matrix = self._sample_matrices.get(h)
+        matrices = self._sample_matrices[basis]
+        matrix = matrices.get(h)
         if matrix is None:
-            if len(self._sample_matrices) >= _SAMPLE_MATRICES_KEPT:  # the oldest goes first
-                del self._sample_matrices[next(iter(self._sample_matrices))]
-            constant, per_inverse_h, per_h = self._sample_parts
-            matrix = self._sample_matrices[h] = constant + per_inverse_h * (1.0 / h) + per_h * h
+            if len(matrices) >= _SAMPLE_MATRICES_KEPT:  # the oldest goes first
+                del matrices[next(iter(matrices))]
+            constant, per_inverse_h, per_h = self._sample_parts[basis]
+            matrix = matrices[h] = constant + per_inverse_h * (1.0 / h) + per_h * h
         n, settings, learning = self._n, self.settings, self.learning
-        r = matrix.dot(np.concatenate((z1, z2, self.last_z2, learning.d_hat)))
+        r = matrix.dot(np.concatenate((*inputs, self.last_z2, learning.d_hat)))
         c_z1, c_z2, c_c = r[:3 * n].reshape(3, n).dot(r[2 * n:3 * n]).tolist()
         self.last_cost = 0.5 * c_c  # C = c^T c / 2 (cost)
         k1, k2 = gain_update(learning.k1, learning.k2, c_z1, c_z2, h, settings)
         self.learning = LearningState(k1, k2, r[3 * n:4 * n])
-        self.last_z2 = r[n:2 * n]  # z2 itself: its rows of the matrix are unit rows
+        self.last_z2 = r[n:2 * n]  # z2 itself: its rows of the matrix are z2's (unit rows, or F's)
         gains = self._gains  # (1, k1, k2), written here only (cheaper than a new array)
         gains[1], gains[2] = k1, k2
         u = gains.dot(r[4 * n:].reshape(3, self._k))
@@ -354,10 +386,11 @@ CONTROLLER_VALUE_NAMES = (
 
 
 def learning_controller_from_values(
-    n_modes: int, n_actuators: int, n_sensors: int, values: Mapping[str, Any]
+    n_modes: int, n_actuators: int, n_sensors: int, values: Mapping[str, Any], feedback_map=None
 ) -> LearningController:
     """A LearningController from values named as the controller FMU's parameters; missing
-    names keep the spec defaults. The nominal model is the expanded one (spec §5)."""
+    names keep the spec defaults. The nominal model is the expanded one (spec §5).
+    ``feedback_map``: see LearningController."""
     unknown = sorted(set(values) - set(CONTROLLER_VALUE_NAMES))
     if unknown:
         raise ValueError(f"unknown controller parameter(s) {', '.join(unknown)}")
@@ -369,4 +402,5 @@ def learning_controller_from_values(
     return LearningController(
         nominal_model(duct, float(values.get("mass_scale", 1.0))), settings,
         float(values.get("k1_start", 1.0)), float(values.get("k2_start", 1.0)), values.get("d_hat_start"),
+        feedback_map,
     )

@@ -62,11 +62,11 @@ def test_fmu_gives_the_library_commands(controller_fmu, mass_scale):
     readings = random_readings(200)
     got = fmu_commands(controller_fmu, readings, parameters={"mass_scale": mass_scale})
     params = duct_parameters(2, heat_release="expanded")
-    ctl = LearningController(nominal_model(params, mass_scale))
-    est = modal_estimator(params.x_sensor, 2)
+    est = modal_estimator(params.x_sensor, 2)  # its map folded into the samples, as the FMU does
+    ctl = LearningController(nominal_model(params, mass_scale), feedback_map=est.readings_map)
     rows = []
     for n, (p, v) in enumerate(readings):
-        u = ctl.sample(n * 0.01, *est.estimate(p, v))
+        u = ctl.sample_feedback(n * 0.01, np.concatenate((p, v)))
         rows.append([*u, ctl.learning.k1, ctl.learning.k2, *ctl.learning.d_hat, ctl.last_cost])
     np.testing.assert_array_equal(got, np.array(rows))
 

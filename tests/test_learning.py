@@ -269,3 +269,30 @@ def test_a_sample_matrix_from_its_parts_is_the_one_built_for_its_interval(n):
         direct = sample_matrix(controller.model, controller.settings, h)
         row_scale = np.max(np.abs(direct), axis=1, keepdims=True)
         assert np.max(np.abs(a + b * (1.0 / h) + c * h - direct) / row_scale) <= 1e-15, h
+
+
+@pytest.mark.parametrize("n, s", [(2, 4), (5, 7)])
+def test_a_sample_from_the_readings_is_the_sample_from_their_estimate(n, s):
+    """The estimator's map folded into the sample's product (what the controller FMU does
+    with its sensor inputs) gives the commands, gains and estimates of estimating first
+    and sampling the modal state, to round-off; without a map, sample_feedback of the
+    stacked modal state is sample itself, bit for bit."""
+    params = duct_parameters(n, n, s)
+    estimator = modal_estimator(params.x_sensor, n)
+    folded = learning_controller_from_values(n, n, s, {}, estimator.readings_map)
+    modal, unmapped = learning_controller_from_values(n, n, s, {}), learning_controller_from_values(n, n, s, {})
+    rng = np.random.default_rng(3)
+    for k in range(300):
+        t, readings = k * 0.01, rng.normal(size=2 * s) * np.exp(-0.01 * k)
+        z1, z2 = estimator.estimate(readings[:s], readings[s:])
+        expected = modal.sample(t, z1, z2)
+        got = folded.sample_feedback(t, readings)
+        assert np.abs(got - expected).max() <= 1e-12 * max(1.0, np.abs(expected).max()), k
+        learnt, reference = folded.learning, modal.learning
+        assert (learnt.k1, learnt.k2) == pytest.approx((reference.k1, reference.k2), rel=1e-12), k
+        np.testing.assert_allclose(learnt.d_hat, reference.d_hat, rtol=1e-12, atol=1e-12)
+        assert unmapped.sample_feedback(t, np.concatenate((z1, z2))).tolist() == expected.tolist()
+    with pytest.raises(ValueError) as refused:
+        learning_controller_from_values(n, n, s, {}, estimator.readings_map[1:])
+    assert str(refused.value) == f"feedback_map must be a finite matrix of 2N = {2 * n} rows, got shape " \
+                                 f"({2 * n - 1}, {2 * s})"
