@@ -211,6 +211,70 @@ def rk4_step(model: PlantModel, z: np.ndarray, dt: float, held: np.ndarray) -> n
     return z + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
+class StepMatrices:
+    """A plant's step of each size dt as one product, from the exact discretisation,
+    made when first asked for and kept (at most _MAX_CACHED_STEPS of each kind).
+
+    The products give, stacked, the noise-free readings (p, v) at the sensors, the state
+    z, and for the delayed variants v_f and v_f' at the heater (the delay history's next
+    sample): so a step's outputs come from its own product, not from a second one.
+
+    Args:
+        model: the plant's arrays; n_sensors: S."""
+
+    def __init__(self, model: PlantModel, n_sensors: int):
+        self.model, self.n_sensors = model, n_sensors
+        self.augmented, self.chain = augmented_matrix(model, model.params.n_modes)
+        self._discretisations: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self.linear_steps: dict[float, np.ndarray] = {}
+        self.delayed_steps: dict[float, np.ndarray] = {}
+
+    def discretisation(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(Phi, Gamma, W) for a step dt: z(t + dt) = Phi z + Gamma c + W q, with c the held
+        input and q the heat release at s = t + dt (0, 1/3, 2/3, 1).
+
+        One matrix exponential of the augmented system [z; c; Q-chain] (Van Loan). The
+        chain's states are x^j / j! in the step's own time x = s/dt (which keeps every
+        entry of order one, however small dt), so its columns are the integrals of the
+        exponential against x^j / j!; they are then mapped to the four values."""
+        cached = self._discretisations.get(dt)
+        if cached is None:
+            n = self.model.params.n_modes
+            z_dim = 2 * n
+            m = self.augmented * dt
+            m[self.chain] = 1.0  # d(x^j/j!)/d(s/dt) = x^(j-1)/(j-1)!
+            e = expm(m)
+            phi, gamma = e[:z_dim, :z_dim], e[:z_dim, z_dim:z_dim + n]
+            powers = e[:z_dim, z_dim + n:] * np.array([1.0, 1.0, 2.0, 6.0])  # j! (x^j/j!) = x^j
+            cached = _remember(self._discretisations, dt, (phi, gamma, powers @ _VALUES_TO_POWERS))
+        return cached
+
+    def linear(self, dt: float) -> np.ndarray:
+        """A linear plant's step dt: (p, v, z(t + dt)) = this @ (z, u, d), with
+        z(t + dt) = [Phi, Gamma g, Gamma] (z, u, d); shape (2S + 2N, 2N + K + N)."""
+        stacked = self.linear_steps.get(dt)
+        if stacked is None:
+            phi, gamma, _ = self.discretisation(dt)
+            state = np.hstack([phi, gamma @ self.model.input_matrix, gamma])
+            stacked = _remember(self.linear_steps, dt, np.vstack([self.model.output_matrix @ state, state]))
+        return stacked
+
+    def delayed(self, dt: float) -> np.ndarray:
+        """A delayed plant's step dt: (p, v, z(t + dt), v_f(t + dt), v_f'(t + dt)) = this @
+        (z, u, d, q), with q the heat release at the step's four nodes; shape
+        (2S + 2N + 2, 2N + K + N + 4). The last two rows are psi_f applied to the state's."""
+        stacked = self.delayed_steps.get(dt)
+        if stacked is None:
+            phi, gamma, w = self.discretisation(dt)
+            state = np.hstack([phi, gamma @ self.model.input_matrix, gamma, w])
+            n = self.model.params.n_modes
+            heater = np.zeros((2, 2 * n))
+            heater[0, :n] = heater[1, n:] = self.model.psi_f
+            stacked = _remember(self.delayed_steps, dt, np.vstack([self.model.output_matrix @ state, state,
+                                                                   heater @ state]))
+        return stacked
+
+
 class DuctSimulation:
     """The duct's state and its integration in time.
 
@@ -254,7 +318,11 @@ class DuctSimulation:
             self.max_step = min(self.max_step, params.tau)
         self.time = float(start_time)
         self.start_time = self.time
-        self.z = np.concatenate([initial_values("eta_start", eta_start, n), initial_values("eta_dot_start", eta_dot_start, n)])
+        self._z_start = 2 * params.n_sensors  # the state's place in a step's outputs (p, v, z)
+        self._matrices = StepMatrices(self.model, params.n_sensors)
+        self._delayed_steps = self._matrices.delayed_steps  # looked up in the step itself
+        self._set_state_vector(np.concatenate([initial_values("eta_start", eta_start, n),
+                                               initial_values("eta_dot_start", eta_dot_start, n)]))
         # the delayed heat release, when it is a forcing over the step (not in the matrix)
         self._forcing = delayed and params.tau > 0
         self._rk4_only = params.heat_release == "kings_law" and params.tau == 0.0
@@ -266,15 +334,16 @@ class DuctSimulation:
         # after the last breakpoint (t0 + 2 tau) no step needs to look for one
         self._last_breakpoint = self.time + 2 * params.tau if self._forcing else -math.inf
         self._pending: float | None = None  # delayed v_f at the next step's start
-        self._discretisations: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-        self._linear_steps: dict[float, np.ndarray] = {}
-        self._delayed_steps: dict[float, np.ndarray] = {}
-        # the augmented matrix of the exact discretisation (see _discretisation)
-        self._augmented, self._chain = augmented_matrix(self.model, n)
 
     @property
     def params(self) -> DuctParameters:
         return self.model.params
+
+    def _set_state_vector(self, z: np.ndarray) -> None:
+        """z, shape (2N,), with its noise-free readings C z before it (as a step's product
+        gives both: StepMatrices): the outputs (p, v, z) in one array, z a view of it."""
+        self._outputs = np.concatenate((self.model.output_matrix.dot(z), z))
+        self.z = self._outputs[self._z_start:]
 
     @property
     def eta(self) -> np.ndarray:
@@ -295,49 +364,6 @@ class DuctSimulation:
         tau = self.params.tau
         return [b for b in (self.start_time + tau, self.start_time + 2 * tau) if self.time < b < t_end]
 
-    def _discretisation(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(Phi, Gamma, W) for a step dt: z(t + dt) = Phi z + Gamma c + W q, with c the held
-        input and q the heat release at s = t + dt (0, 1/3, 2/3, 1).
-
-        One matrix exponential of the augmented system [z; c; Q-chain] (Van Loan). The
-        chain's states are x^j / j! in the step's own time x = s/dt (which keeps every
-        entry of order one, however small dt), so its columns are the integrals of the
-        exponential against x^j / j!; they are then mapped to the four values."""
-        cached = self._discretisations.get(dt)
-        if cached is None:
-            z_dim, n = self.z.size, self.params.n_modes
-            m = self._augmented * dt
-            m[self._chain] = 1.0  # d(x^j/j!)/d(s/dt) = x^(j-1)/(j-1)!
-            e = expm(m)
-            phi, gamma = e[:z_dim, :z_dim], e[:z_dim, z_dim:z_dim + n]
-            powers = e[:z_dim, z_dim + n:] * np.array([1.0, 1.0, 2.0, 6.0])  # j! (x^j/j!) = x^j
-            cached = _remember(self._discretisations, dt, (phi, gamma, powers @ _VALUES_TO_POWERS))
-        return cached
-
-    def _linear_step(self, dt: float) -> np.ndarray:
-        """[Phi, Gamma g, Gamma] for a step dt of a linear plant: z(t + dt) = this @ (z, u, d),
-        shape (2N, 2N + K + N); one product per step."""
-        stacked = self._linear_steps.get(dt)
-        if stacked is None:
-            phi, gamma, _ = self._discretisation(dt)
-            stacked = _remember(self._linear_steps, dt, np.hstack([phi, gamma @ self.model.input_matrix, gamma]))
-        return stacked
-
-    def _delayed_step(self, dt: float) -> np.ndarray:
-        """A delayed plant's step dt as one product: (z(t + dt), v_f(t + dt), v_f'(t + dt))
-        = this @ (z, u, d, q), with q the heat release at the step's four nodes; shape
-        (2N + 2, 2N + K + N + 4). The last two rows are psi_f applied to the state's rows:
-        the delay history needs v_f and v_f' after every step."""
-        stacked = self._delayed_steps.get(dt)
-        if stacked is None:
-            phi, gamma, w = self._discretisation(dt)
-            state = np.hstack([phi, gamma @ self.model.input_matrix, gamma, w])
-            n = self._n_modes
-            heater = np.zeros((2, 2 * n))
-            heater[0, :n] = heater[1, n:] = self.model.psi_f
-            stacked = _remember(self._delayed_steps, dt, np.vstack([state, heater @ state]))
-        return stacked
-
     def step(self, h: float, actuator, disturbance=None) -> None:
         """Advance by h with actuator signals u (shape (K,)) and modal disturbance
         accelerations d (shape (N,)) held constant."""
@@ -347,7 +373,8 @@ class DuctSimulation:
         d = self._no_disturbance if disturbance is None else _vector(disturbance, self._n_modes, "disturbance", "N")
         t_end = self.time + h
         if not (self._forcing or self._rk4_only):  # linear: exact in one step
-            self.z = self._linear_step(h).dot(np.concatenate((self.z, u, d)))
+            self._outputs = outputs = self._matrices.linear(h).dot(np.concatenate((self.z, u, d)))
+            self.z = outputs[self._z_start:]
             self.time = t_end
             self.steps += 1
             return
@@ -390,26 +417,26 @@ class DuctSimulation:
         x, (z_part, u_part, d_part, q_part) = self._delayed_input, self._delayed_input_parts
         x[z_part], x[u_part], x[d_part], x[q_part] = self.z, u, d, self._delayed_q(v)
         stacked = self._delayed_steps.get(dt)  # the cache looked up here: this runs every step
-        after = (self._delayed_step(dt) if stacked is None else stacked).dot(x)
-        z_dim = 2 * self._n_modes
-        self.z = after[:z_dim]
+        after = (self._matrices.delayed(dt) if stacked is None else stacked).dot(x)
+        end = self._z_start + 2 * self._n_modes
+        self._outputs, self.z = after[:end], after[self._z_start:end]
         self._pending = v[3]  # where the next step starts
-        self.history.append(t_next, *after[z_dim:].tolist())  # v_f, v_f' at t_next
+        self.history.append(t_next, *after[end:].tolist())  # v_f, v_f' at t_next
         self.history.discard_before(t_next - tau)
 
     def _rk4(self, dt: float, held: np.ndarray) -> None:
         """Classical RK4 on the full right-hand side (King's law without delay)."""
-        self.z = rk4_step(self.model, self.z, dt, held)
+        self._set_state_vector(rk4_step(self.model, self.z, dt, held))
 
     # --- outputs -----------------------------------------------------------------------
 
     def velocities(self) -> np.ndarray:
-        """v at the sensors, noise-free, shape (S,)."""
-        return self.model.output_matrix.dot(self.z)[self.params.n_sensors:]
+        """v at the sensors, noise-free, shape (S,) (a copy)."""
+        return self._outputs[self._n_sensors:self._z_start].copy()
 
     def pressures(self) -> np.ndarray:
-        """p at the sensors, noise-free, shape (S,)."""
-        return self.model.output_matrix.dot(self.z)[: self.params.n_sensors]
+        """p at the sensors, noise-free, shape (S,) (a copy)."""
+        return self._outputs[:self._n_sensors].copy()
 
     def measure(self) -> tuple[np.ndarray, np.ndarray]:
         """(pressure, velocity) at the sensors with the configured noise, each shape (S,)."""
@@ -418,12 +445,22 @@ class DuctSimulation:
         return readings[:self._n_sensors], readings[self._n_sensors:]
 
     def measure_into(self, out: np.ndarray) -> None:
-        """:meth:`measure` written into ``out``, shape (2S,): pressure, then velocity (e.g.
-        an FMU's output ports, every step)."""
-        self.model.output_matrix.dot(self.z, out=out)
+        """:meth:`measure` written into ``out``, shape (2S,): pressure, then velocity."""
+        out[:] = self._outputs[:self._z_start]  # C z, made with z by the step's product
         if self.noise_std != 0.0:
-            noise_p, noise_v = sensor_noise(self.noise_seed, self.steps, self._n_sensors, self.noise_std)
-            out += np.concatenate([noise_p, noise_v])
+            self._add_noise(out)
+
+    def outputs_into(self, out: np.ndarray) -> None:
+        """The array outputs of PLANT_OUTPUTS written into ``out``, shape (2S + 2N,):
+        :meth:`measure`'s pressure and velocity, then eta and eta_dot (a plant FMU's
+        output ports, every step: one copy)."""
+        out[:] = self._outputs
+        if self.noise_std != 0.0:
+            self._add_noise(out[:self._z_start])
+
+    def _add_noise(self, readings: np.ndarray) -> None:
+        noise_p, noise_v = sensor_noise(self.noise_seed, self.steps, self._n_sensors, self.noise_std)
+        readings += np.concatenate([noise_p, noise_v])
 
     def acoustic_energy(self) -> float:
         """E = 1/4 sum_j (eta_j^2 + eta_dot_j^2 / (j pi)^2) (see plant.modes.acoustic_energy)."""
@@ -433,18 +470,21 @@ class DuctSimulation:
 
     def checkpoint(self) -> tuple:
         """A cheap marker of the current state for :meth:`rollback` (no copies)."""
-        return (self.time, self.steps, self.z, self._pending,
+        return (self.time, self.steps, self._outputs, self._pending,
                 None if self.history is None else self.history.checkpoint())
 
     def rollback(self, mark: tuple) -> None:
         """Return to the state of :meth:`checkpoint` (after steps that must not count)."""
-        self.time, self.steps, self.z, self._pending, history = mark
+        self.time, self.steps, outputs, self._pending, history = mark
+        self._outputs, self.z = outputs, outputs[self._z_start:]
         if history is not None:
             self.history.rollback(history)
 
     def get_state(self) -> dict[str, np.ndarray]:
-        """Everything that determines the future: a dict of numpy arrays (copies)."""
+        """Everything that determines the future, and the readings as the last step made
+        them (C z to round-off): a dict of numpy arrays (copies)."""
         state = {"time": np.array(self.time), "steps": np.array(self.steps), "z": self.z.copy(),
+                 "readings": self._outputs[:self._z_start].copy(),
                  "pending": np.array([] if self._pending is None else [self._pending], dtype=float)}
         if self.history is not None:
             state.update({f"history_{k}": v for k, v in self.history.to_arrays().items()})
@@ -454,7 +494,8 @@ class DuctSimulation:
         """Restore a state from :meth:`get_state`, bit for bit."""
         self.time = float(state["time"])
         self.steps = int(state["steps"])
-        self.z = np.array(state["z"], dtype=float)
+        self._outputs = np.concatenate((np.array(state["readings"], dtype=float), np.array(state["z"], dtype=float)))
+        self.z = self._outputs[self._z_start:]
         pending = np.asarray(state["pending"], dtype=float)
         self._pending = float(pending[0]) if pending.size else None
         if self.history is not None:

@@ -112,8 +112,7 @@ class RijkePlant(GuardedSlave):
             self.n_modes, self.n_actuators, self.n_sensors, values, self.start_time
         )
         self.kings_constant = self.simulation.params.kings_constant
-        self._sensor_outputs = self.port_view("pressure", "velocity")
-        self._state_outputs = self.port_view("eta", "eta_dot")
+        self._array_outputs = self.port_view("pressure", "velocity", "eta", "eta_dot")
         self._update_outputs()
 
     def advance(self, current_time: float, step_size: float) -> None:
@@ -122,10 +121,10 @@ class RijkePlant(GuardedSlave):
         self._update_outputs()
 
     def _update_outputs(self) -> None:
-        # the array outputs are written where the FMU's binary serves them (in_place)
+        # the array outputs are written where the FMU's binary serves them (in_place), in
+        # one copy: the simulation's outputs are (p, v, eta, eta_dot) as they lie there
         sim = self.simulation
-        sim.measure_into(self._sensor_outputs)
-        self._state_outputs[:] = sim.z  # z = (eta, eta_dot)
+        sim.outputs_into(self._array_outputs)
         self.acoustic_energy = sim.acoustic_energy()
 
     def checkpoint(self):
