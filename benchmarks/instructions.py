@@ -3,6 +3,10 @@ move with the machine's load, for comparing two versions of the code.
 
     python benchmarks/instructions.py [--baseline CHECKOUT] [--runs floor co:expanded ...]
 
+A run is the floor, or MODE:VARIANT with MODE co (co-simulated) or mono (monolithic)
+and VARIANT the plant's, optionally :N for N modes, N actuators and N + 2 sensors (as
+cosim_speed.py sizes them; default case1's N = 2), e.g. co:expanded:20.
+
 Wall-clock ratios on these shared machines scatter by 2x between runs; the number of
 instructions a step executes does not (counts of one tree repeat to 0.5 %). It is
 not a time: the same count runs at different speeds (cache misses, branch prediction),
@@ -33,7 +37,7 @@ import tempfile
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-RUNS = ("floor", "co:expanded", "co:kings_law", "mono:expanded", "mono:kings_law")
+RUNS = ("floor", "co:expanded", "co:kings_law", "mono:expanded", "mono:kings_law", "co:expanded:20")
 STOP_TIMES = (1.0, 3.0)
 # addresses fixed (setarch -R): numpy's and BLAS's loops take other paths for other alignments
 NO_ASLR = ["setarch", os.uname().machine, "-R"] if shutil.which("setarch") else []
@@ -57,7 +61,7 @@ def child(run: str, regions_lib: str, fmu_dir: str) -> None:
     from rijke_cosim.orchestration.run import run_cosimulation
 
     regions = ctypes.CDLL(regions_lib)
-    kind, _, variant = run.partition(":")
+    kind, *spec = run.split(":")  # floor, or mode, variant[, N]
     if kind == "floor":
         sys.path.insert(0, str(HERE))
         import cosim_speed
@@ -65,7 +69,9 @@ def child(run: str, regions_lib: str, fmu_dir: str) -> None:
         fmus = cosim_speed.floor_fmus(Path(fmu_dir))
         go = lambda stop: cosim_speed.minimal_floor_us(*fmus, stop)  # noqa: E731
     else:
-        scenario = load_scenario("case1").with_overrides(plant_variant=variant)
+        variant, sizes = spec[0], [int(n) for n in spec[1:]]  # case1's own sizes, or N = K, S = N + 2
+        sets = {f"shared.{k}": n + extra for n in sizes for k, extra in (("modes", 0), ("actuators", 0), ("sensors", 2))}
+        scenario = load_scenario("case1").with_overrides(plant_variant=variant, sets=sets)
         if kind == "co":
             go = lambda stop: run_cosimulation(scenario.with_overrides(stop_time=stop), fmu_dir=fmu_dir)  # noqa: E731
         else:
@@ -82,7 +88,7 @@ def child(run: str, regions_lib: str, fmu_dir: str) -> None:
 def count(run: str, tree: int, python_path: str, tmp: Path, regions_lib: Path) -> int:
     """Instructions per macro step of ``run`` for the code on ``python_path`` (tree number
     ``tree``: paths of one length for every tree, since the addresses depend on them)."""
-    out = tmp / f"callgrind.{tree}.{RUNS.index(run)}.out"
+    out = tmp / f"callgrind.{tree}.{run.replace(':', '-')}.out"
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "PYTHONHASHSEED": "0", "PYTHONPATH": python_path}
     fmu_dir = tmp / f"fmus-{tree}"
     fmu_dir.mkdir(exist_ok=True)
@@ -113,13 +119,24 @@ def tree_path(checkout: Path, tree: int, tmp: Path) -> str:
     return str(link_dir)
 
 
+def run_name(text: str) -> str:
+    """A --runs item, checked: floor, or co|mono:expanded|linear_delay|kings_law[:N]."""
+    parts = text.split(":")
+    if text == "floor" or (len(parts) in (2, 3) and parts[0] in ("co", "mono")
+                           and parts[1] in ("expanded", "linear_delay", "kings_law")
+                           and (len(parts) == 2 or (parts[2].isdigit() and int(parts[2]) >= 1))):
+        return text
+    raise argparse.ArgumentTypeError(f"{text!r}: floor, or co|mono:expanded|linear_delay|kings_law[:N]")
+
+
 def main() -> None:
     if len(sys.argv) > 1 and sys.argv[1] == "--child":
         child(*sys.argv[2:5])
         return
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--baseline", type=Path, help="another checkout of the project, counted beside this one")
-    parser.add_argument("--runs", nargs="+", default=list(RUNS), choices=RUNS)
+    parser.add_argument("--runs", nargs="+", default=list(RUNS), type=run_name,
+                        help=f"what to count (default: {' '.join(RUNS)})")
     args = parser.parse_args()
     for tool in ("valgrind", "cc"):
         if shutil.which(tool) is None:
