@@ -179,9 +179,10 @@ def control_law(model: NominalModel, state: LearningState, z1: np.ndarray, z2: n
 
 def linear_map(function, n_in: int) -> np.ndarray:
     """The matrix of a linear ``function`` of a vector of ``n_in`` values: its columns are
-    the function's values at the unit vectors."""
-    unit = np.eye(n_in)
-    return np.column_stack([function(unit[k]) for k in range(n_in)])
+    the function's values at the unit vectors, all taken in one call on the identity
+    (``function`` acts on a matrix column by column, as numpy's products and sums do;
+    a controller makes four such matrices each time it is initialised)."""
+    return function(np.eye(n_in))
 
 
 def sample_matrix(model: NominalModel, settings: LearningSettings, h: float) -> np.ndarray:
@@ -207,7 +208,7 @@ def _sample_rows(model: NominalModel, settings: LearningSettings, inverse_h: flo
 
     def rows(v: np.ndarray) -> np.ndarray:
         z1, z2, z2_before, d_hat = v[:n], v[n:2 * n], v[2 * n:3 * n], v[3 * n:]
-        c, zero = target_error(z1, z2, (z2 - z2_before) * inverse_h, settings), np.zeros(n)
+        c, zero = target_error(z1, z2, (z2 - z2_before) * inverse_h, settings), np.zeros_like(z1)
         d_hat_after = estimate_update(d_hat, c, h, settings)
         return np.concatenate((z1, z2, c, d_hat_after, command(0.0, 0.0, z1, z2, d_hat_after),
                                command(1.0, 0.0, z1, z2, zero) - command(0.0, 0.0, z1, z2, zero),

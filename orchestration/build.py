@@ -106,14 +106,18 @@ class BuildError(CosimError, RuntimeError):
     label = "build failed"
 
 
-def _source_files() -> list[tuple[str, Path]]:
+def _source_files() -> list[tuple[str, str, str]]:
+    """(package, path within it with '/', full path) of every shipped source file, in a
+    fixed order. With os.walk and strings: a sweep asks at every run (through
+    source_hash), and the same walk with Path objects cost three times as much."""
     files = []
     for package in SHIPPED_PACKAGES:
-        root = package_dir(package)
-        files += sorted(
-            (package, p.relative_to(root)) for p in root.rglob("*")
-            if p.suffix in (".py", ".c", ".h") and "__pycache__" not in p.parts
-        )
+        root = str(package_dir(package))
+        found = []
+        for folder, folders, names in os.walk(root):
+            folders[:] = [f for f in folders if f != "__pycache__"]
+            found += [os.path.join(folder, n) for n in names if n.endswith((".py", ".c", ".h"))]
+        files += sorted((package, path[len(root) + 1:].replace(os.sep, "/"), path) for path in found)
     return files
 
 
@@ -129,10 +133,11 @@ def source_hash() -> str:
     """A hash of every shipped source file and the versions of pythonfmu and pythonfmu3
     (12 hex digits). Computed again only when a file's size or modification time changed
     (a sweep asks for it at every run)."""
-    roots = {package: package_dir(package) for package in SHIPPED_PACKAGES}
-    files = tuple((package, relative.as_posix(), (roots[package] / relative).stat().st_mtime_ns,
-                   (roots[package] / relative).stat().st_size) for package, relative in _source_files())
-    return _hash_of(files, tuple(str(roots[p]) for p in SHIPPED_PACKAGES))
+    files = []
+    for package, relative, path in _source_files():
+        status = os.stat(path)
+        files.append((package, relative, status.st_mtime_ns, status.st_size))
+    return _hash_of(tuple(files), tuple(str(package_dir(p)) for p in SHIPPED_PACKAGES))
 
 
 @functools.lru_cache(maxsize=4)
@@ -219,8 +224,8 @@ def _stage(staging: Path, recipe: ModelRecipe, options: BuildOptions, digest: st
     package_root = staging / prefix
     package_root.mkdir()
     (package_root / "__init__.py").write_text(f'"""rijke-cosim sources {digest}, shipped inside an FMU."""\n')
-    for package, relative in _source_files():
-        src = package_dir(package) / relative
+    for package, relative, path in _source_files():
+        src = Path(path)
         if src.suffix != ".py":  # the binary's C source is compiled, not shipped
             continue
         dst = package_root / package / relative
