@@ -312,7 +312,7 @@ class LearningController:
 
     def _take(self, t: float, inputs: tuple[np.ndarray, ...], basis: str) -> np.ndarray:
         if self.samples == 0:
-            z = np.concatenate(inputs) if basis == "modal" else self.feedback_map.dot(inputs[0])
+            z = np.concatenate(inputs, dtype=float) if basis == "modal" else self.feedback_map.dot(inputs[0])
             n = self._n
             self.command = control_law(self.model, self.learning, z[:n], z[n:], self.settings.u_max)
             self.last_z2 = z[n:]

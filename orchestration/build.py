@@ -324,9 +324,9 @@ def add_bytecode(fmu: Path) -> None:
     """Add the compiled form of every Python file in the FMU's resources beside it, as
     the interpreter caches it (``__pycache__/<name>.<tag>.pyc``), checked by the
     source's hash, not its time: an FMU is unzipped afresh for every run, so without
-    them each instantiation compiled its 40 modules again (60 ms of the 140 ms that
-    instantiating case1's two FMUs took here). An interpreter of another version
-    ignores them and compiles, as does one that finds a source edited since."""
+    them each instantiation compiled its 40 modules again (instantiating case1's two
+    FMUs took 124 ms here, 61 ms with them). An interpreter of another version ignores
+    them and compiles, as does one that finds a source edited since."""
     with zipfile.ZipFile(fmu) as z:
         sources = {name: z.read(name) for name in z.namelist()
                    if name.startswith("resources/") and name.endswith(".py")}

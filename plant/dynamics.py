@@ -63,8 +63,9 @@ def _vector(values, size: int, name: str, symbol: str) -> np.ndarray:
 
 
 def weighted_sum_of_squares(weights: list[float], values: np.ndarray) -> float:
-    """sum_i w_i x_i^2 on Python floats: for the few values of a modal state, a third of
-    the cost of numpy's multiply and dot (a plant FMU outputs its energy every step)."""
+    """sum_i w_i x_i^2 on Python floats: for the few values of a modal state, less than
+    numpy's multiply and dot cost (0.68x the time at N = 2; a plant FMU outputs its
+    energy every step)."""
     x = values.tolist()
     return sum(map(mul, weights, map(mul, x, x)))
 
@@ -178,7 +179,7 @@ def initial_values(name: str, value, n: int) -> np.ndarray:
 def augmented_matrix(model: PlantModel, n: int) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
     """The matrix whose exponential is the exact discretisation of a step (state z, the
     held input c = g u + d, and Q as a cubic in x = s/dt), shape (3N + 4, 3N + 4), and
-    the index chain of the cubic's coefficients (see DuctSimulation._discretisation)."""
+    the index chain of the cubic's coefficients (see StepMatrices.discretisation)."""
     z_dim = 2 * n
     m = np.zeros((z_dim + n + 4, z_dim + n + 4))
     m[:z_dim, :z_dim] = model.linear_matrix
@@ -220,10 +221,10 @@ class StepMatrices:
     sample): so a step's outputs come from its own product, not from a second one.
 
     Args:
-        model: the plant's arrays; n_sensors: S."""
+        model: the plant's arrays (its output matrix gives the readings' rows)."""
 
-    def __init__(self, model: PlantModel, n_sensors: int):
-        self.model, self.n_sensors = model, n_sensors
+    def __init__(self, model: PlantModel):
+        self.model = model
         self.augmented, self.chain = augmented_matrix(model, model.params.n_modes)
         self._discretisations: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self.linear_steps: dict[float, np.ndarray] = {}
@@ -319,7 +320,7 @@ class DuctSimulation:
         self.time = float(start_time)
         self.start_time = self.time
         self._z_start = 2 * params.n_sensors  # the state's place in a step's outputs (p, v, z)
-        self._matrices = StepMatrices(self.model, params.n_sensors)
+        self._matrices = StepMatrices(self.model)
         self._delayed_steps = self._matrices.delayed_steps  # looked up in the step itself
         self._set_state_vector(np.concatenate([initial_values("eta_start", eta_start, n),
                                                initial_values("eta_dot_start", eta_dot_start, n)]))

@@ -93,9 +93,10 @@ def third_party_tool(tmp_path_factory, variable: str, script: str, name: str) ->
     # built as CI builds them, before the virtual environment exists: its bin/ holds the
     # cmake of fmpy's cmake package (CMake 4), which no longer configures the tools'
     # CMake files; the machine's cmake (or the one the script installs) does
-    venv_bin = Path(sys.executable).parent
-    path = os.pathsep.join(p for p in os.environ.get("PATH", "").split(os.pathsep) if p and Path(p) != venv_bin)
-    env = {**os.environ, "PATH": path}
+    env = dict(os.environ)
+    if sys.prefix != sys.base_prefix:  # in a virtual environment: its bin/ off PATH
+        venv_bin = Path(sys.executable).parent
+        env["PATH"] = os.pathsep.join(p for p in env.get("PATH", "").split(os.pathsep) if p and Path(p) != venv_bin)
     subprocess.run(["bash", str(build_script), str(exe)], check=True, capture_output=True, timeout=1200, env=env)
     return exe
 

@@ -107,7 +107,7 @@ def main(argv: list[str] | None = None, *, ends_process: bool = False) -> int:
 
 
 def program() -> NoReturn:
-    """The ``rijke-cosim`` program (its console script, ``python -m``): :func:`main` in a
+    """The ``rijke-cosim`` program (its console script): :func:`main` in a
     process that ends with it.
 
     The objects that numpy, scipy, matplotlib, pydantic and fmpy make when imported
