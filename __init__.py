@@ -9,9 +9,19 @@ pyproject.toml):
 - :mod:`rijke_cosim.fmi_adapter`: generic FMU glue (pythonfmu, pythonfmu3) and the FMUs' C binaries;
 - :mod:`rijke_cosim.orchestration`: the co-simulation master, scenarios, runs, studies.
 """
-from importlib.metadata import PackageNotFoundError, version
 
-try:
-    __version__ = version("rijke-cosim")
-except PackageNotFoundError:  # run from sources that were never installed
-    __version__ = "0+unknown"
+
+def __getattr__(name: str):
+    """``__version__``, looked up when first asked for: importlib.metadata takes some
+    50 ms to import, and the command line imports this package before it can defer
+    Ctrl-C (see orchestration/cli)."""
+    if name != "__version__":
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        found = version("rijke-cosim")
+    except PackageNotFoundError:  # run from sources that were never installed
+        found = "0+unknown"
+    globals()["__version__"] = found  # asked once
+    return found

@@ -19,16 +19,17 @@ import logging
 import sys
 from typing import NoReturn
 
-from ... import __version__
 from ..cosim.errors import EXIT_FAILED, EXIT_USAGE, CosimError
 from ..cosim.interrupts import deferred_interrupt
-from . import build, export_fmu, export_ssp, listing, max_step, paper, plot, run, sweep
 
-COMMANDS = (build, run, max_step, export_ssp, export_fmu, sweep, plot, listing, paper)
-"""The commands' modules, in the order ``--help`` lists them."""
+COMMANDS = ("build", "run", "max_step", "export_ssp", "export_fmu", "sweep", "plot", "listing", "paper")
+"""The commands' modules, in the order ``--help`` lists them; imported when the parser is
+made (so with Ctrl-C deferred, as the modules a command requires)."""
 
 
 def make_parser() -> argparse.ArgumentParser:
+    from ... import __version__
+
     parser = argparse.ArgumentParser(
         prog="rijke-cosim",
         description="FMI co-simulation of a Rijke-tube thermoacoustic plant and a learning-enabled controller.",
@@ -36,7 +37,7 @@ def make_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
     for command in COMMANDS:
-        command.register(commands)
+        importlib.import_module(f".{command}", __package__).register(commands)
     return parser
 
 
