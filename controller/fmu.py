@@ -140,17 +140,14 @@ class LearningController(GuardedSlave):
             else:
                 self.warn("stability condition (30) does NOT hold for the initial gains; the run continues")
         self.held_commands = 0
-        z1, z2 = self._feedback()
-        self.actuator = self.controller.preview(z1, z2) if np.all(np.isfinite(np.r_[z1, z2])) else np.zeros(self.n_actuators)
+        z, n = self._modal_state(), self.n_modes
+        self.actuator = self.controller.preview(z[:n], z[n:]) if np.isfinite(z).all() else np.zeros(self.n_actuators)
         self._update_outputs()
 
-    def _feedback(self) -> tuple[np.ndarray, np.ndarray]:
-        n = self.n_modes
-        if self.feedback == "modal":
-            z = self._modal_inputs.copy()
-        else:  # one product over the readings, which lie in the inputs as (p, v)
-            z = self.estimator.estimate_stacked(self._sensor_inputs)
-        return z[:n], z[n:]
+    def _modal_state(self) -> np.ndarray:
+        """(eta, eta_dot) as the controller sees them, shape (2N,): its feedback map (the
+        estimator's, or the identity) over the inputs in use."""
+        return self.controller.feedback_map.dot(self._feedback_inputs)
 
     def _used_inputs(self) -> tuple[tuple[str, np.ndarray], tuple[str, np.ndarray]]:
         if self.feedback == "modal":
@@ -173,7 +170,7 @@ class LearningController(GuardedSlave):
 
     def advance(self, current_time: float, step_size: float) -> None:
         # with on_bad_input = "error", check_inputs has already refused non-finite feedback
-        if self.on_bad_input == "error" or np.isfinite(np.concatenate(self._feedback())).all():
+        if self.on_bad_input == "error" or np.isfinite(self._modal_state()).all():
             self.actuator = self.controller.sample_feedback(current_time, self._feedback_inputs)  # a new array
         else:  # on_bad_input == "hold"; check_inputs refused the step otherwise
             self.held_commands += 1

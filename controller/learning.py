@@ -284,10 +284,13 @@ class LearningController:
                              f"got shape {shape}")
         # a sample's linear part as one product with a matrix for its interval, made from
         # these parts (sample_matrix_parts; folded with F for a feedback) and kept
-        # (_SAMPLE_MATRICES_KEPT); no state. Keyed by what the sample takes.
+        # (_SAMPLE_MATRICES_KEPT); no state. Keyed by what the sample takes: without a
+        # map, a feedback is the modal state, and both share the parts and the matrices.
         parts = sample_matrix_parts(model, settings)
-        self._sample_parts = {"modal": parts, "feedback": fold_feedback(parts, self.feedback_map)}
-        self._sample_matrices: dict[str, dict[float, np.ndarray]] = {"modal": {}, "feedback": {}}
+        modal: dict[float, np.ndarray] = {}
+        self._sample_parts = {"modal": parts, "feedback": parts if feedback_map is None
+                              else fold_feedback(parts, self.feedback_map)}
+        self._sample_matrices = {"modal": modal, "feedback": modal if feedback_map is None else {}}
         self._n, self._k = n, model.input_matrix.shape[1]
         self._gains = np.ones(3)
 
