@@ -316,6 +316,20 @@ static int from_block(const Instance *inst, const fmi2ValueReference vr[], size_
     return 1;
 }
 
+/* The common case of the two above, checked in one pass: every value reference a port of
+ * this type in the block, after initialisation, and an input if setting. Then every check
+ * of check_access passes and from_block holds (a master's get and set of every step). */
+static int block_ports(const Instance *inst, int type, int setting, const fmi2ValueReference vr[], size_t n,
+                       const void *values) {
+    if (!inst->attached || inst->mode != MODE_STEP_COMPLETE || (n > 0 && (!vr || !values))) return 0;
+    for (size_t i = 0; i < n; i++) {
+        if (vr[i] >= N_VARIABLES) return 0;
+        const VariableInfo *v = &VARIABLES[vr[i]];
+        if (v->type != type || v->position < 0 || (setting && v->causality != CAUSALITY_INPUT)) return 0;
+    }
+    return 1;
+}
+
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t n, const fmi2String categories[]) {
     INSTANCE(c);
     return FORWARD(inst, real.fmi2SetDebugLogging(inst->inner, loggingOn, n, categories));
@@ -418,8 +432,9 @@ fmi2Status fmi2Reset(fmi2Component c) {
 #define GETTER(Kind, TYPE, C_TYPE, FROM_DOUBLE) \
     fmi2Status fmi2Get##Kind(fmi2Component c, const fmi2ValueReference vr[], size_t n, C_TYPE value[]) { \
         INSTANCE(c); \
-        if (!check_access(inst, "fmi2Get" #Kind, TYPE, 0, vr, n, value)) return fmi2Error; \
-        if (from_block(inst, vr, n, 0)) { \
+        int served = block_ports(inst, TYPE, 0, vr, n, value); \
+        if (!served && !check_access(inst, "fmi2Get" #Kind, TYPE, 0, vr, n, value)) return fmi2Error; \
+        if (served || from_block(inst, vr, n, 0)) { \
             for (size_t i = 0; i < n; i++) value[i] = FROM_DOUBLE(inst->block[VARIABLES[vr[i]].position]); \
             return fmi2OK; \
         } \
@@ -440,8 +455,9 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real value[]) {
     INSTANCE(c);
-    if (!check_access(inst, "fmi2SetReal", TYPE_REAL, 1, vr, n, value)) return fmi2Error;
-    if (from_block(inst, vr, n, 1)) { /* only inputs have positions among settable variables */
+    int served = block_ports(inst, TYPE_REAL, 1, vr, n, value);
+    if (!served && !check_access(inst, "fmi2SetReal", TYPE_REAL, 1, vr, n, value)) return fmi2Error;
+    if (served || from_block(inst, vr, n, 1)) { /* only inputs have positions among settable variables */
         for (size_t i = 0; i < n; i++) inst->block[VARIABLES[vr[i]].position] = value[i];
         return fmi2OK;
     }
