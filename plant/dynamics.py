@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from operator import mul
 from typing import Any, Mapping
 
 import numpy as np
@@ -62,12 +61,11 @@ def _vector(values, size: int, name: str, symbol: str) -> np.ndarray:
     return array
 
 
-def weighted_sum_of_squares(weights: list[float], values: np.ndarray) -> float:
-    """sum_i w_i x_i^2 on Python floats: for the few values of a modal state, less than
-    numpy's multiply and dot cost (0.68x the time at N = 2; a plant FMU outputs its
-    energy every step)."""
-    x = values.tolist()
-    return sum(map(mul, weights, map(mul, x, x)))
+def weighted_sum_of_squares(weights: np.ndarray, values: np.ndarray) -> float:
+    """sum_i w_i x_i^2 for arrays of one shape (a plant FMU outputs its energy every
+    step: two numpy calls, whatever the size; on Python floats it cost 1,500 instructions
+    less at N = 2 and 22,000 more at N = 20)."""
+    return float(values.dot(weights * values))
 
 
 def _remember(cache: dict, key: float, value):
@@ -306,8 +304,7 @@ class DuctSimulation:
         self.noise_std, self.noise_seed = float(noise_std), int(noise_seed)
         self.steps = 0
         self.model = plant_model(params)
-        # what every step needs: the delay, and the energy's weights as Python floats
-        self._tau, self._energy_weights = params.tau, self.model.energy_weights.tolist()
+        self._tau = params.tau  # every step needs it
         self._kinks = params.heat_release == "kings_law"  # a delayed window may hold Q's kink
         n = params.n_modes
         self._n_modes, self._n_actuators, self._n_sensors = n, params.n_actuators, params.n_sensors
@@ -465,7 +462,7 @@ class DuctSimulation:
 
     def acoustic_energy(self) -> float:
         """E = 1/4 sum_j (eta_j^2 + eta_dot_j^2 / (j pi)^2) (see plant.modes.acoustic_energy)."""
-        return weighted_sum_of_squares(self._energy_weights, self.z)
+        return weighted_sum_of_squares(self.model.energy_weights, self.z)
 
     # --- state (for FMI get/set state and refused steps) ---------------------------------
 
