@@ -1,13 +1,15 @@
 """Co-simulation algorithms: how the components step and when they exchange values.
 
 An algorithm is made from the system structure and the instantiated components; it owns
-the links it transfers and steps every component from t to t + h in ``step(t, h)``. A
+the links it transfers and steps every component from t to t + h in ``step(t, h)``: the
+same calls in C where every component allows it (call_lists.py), else through Python. A
 new algorithm is a new class in :data:`ALGORITHMS`, not a branch in the master.
 """
 from __future__ import annotations
 
 from typing import Mapping, Protocol
 
+from .call_lists import gauss_seidel_step, jacobi_step
 from .component import FMUComponent
 from .links import Links
 from .structure import SystemStructure
@@ -33,8 +35,12 @@ class GaussSeidel:
         self.links = Links(structure, components)
         # each component in stepping order with the links into it
         self.plan = [(components[name], self.links.into[name]) for name in structure.order]
+        self.compiled = gauss_seidel_step(self.plan)
+        if self.compiled is not None:  # the same calls in C (call_lists.py)
+            self.step = self.compiled.step
 
     def step(self, t: float, h: float) -> None:
+        """The step through Python (where no CompiledStep can be made)."""
         for component, links_into in self.plan:
             for link in links_into:
                 link.transfer()
@@ -51,8 +57,12 @@ class Jacobi:
     def __init__(self, structure: SystemStructure, components: Mapping[str, FMUComponent]):
         self.links = Links(structure, components)
         self.stepping = [components[name] for name in structure.order]
+        self.compiled = jacobi_step(self.stepping, self.links.all)
+        if self.compiled is not None:  # the same calls in C (call_lists.py)
+            self.step = self.compiled.step
 
     def step(self, t: float, h: float) -> None:
+        """The step through Python (where no CompiledStep can be made)."""
         for component in self.stepping:
             component.do_step(t, h)
         self.links.transfer_all()

@@ -29,6 +29,7 @@ from fmpy.fmi2 import (
     fmi2ValueReference,
 )
 
+from . import call_lists
 from .errors import ComponentError
 from .variables import ModelVariables, Variable, extracted
 
@@ -52,7 +53,7 @@ def contiguous_run(indices: Sequence[int]) -> slice | None:
 def _unchecked(function) -> Callable[..., int]:
     """The same C function without fmpy's argument types: it takes ctypes objects as they
     are, with no per-call conversion (0.3 us a call instead of 0.7 us)."""
-    return ctypes.CFUNCTYPE(ctypes.c_int)(ctypes.cast(function, ctypes.c_void_p).value)
+    return ctypes.CFUNCTYPE(ctypes.c_int)(function_address(function))
 
 
 def channel_runs(variables: list[Variable]) -> tuple[str, dict[str, list[Variable]]]:
@@ -94,22 +95,60 @@ class Channel:
         self.values = (c_type * len(variables))()
         self.array = np.frombuffer(self.values, dtype=np.float64 if self.kind == "Real" else np.intc)
         self.gets: list[tuple[str, Callable[[], int]]] = []
+        self._get_runs: list[tuple[Any, tuple, int]] = []  # (function, arguments, address) per get
         start = 0
         for kind, run in runs.items():
             if run:
-                where = ctypes.byref(self.values, start * ctypes.sizeof(c_type))
-                get = _unchecked(getattr(dll, f"fmi2Get{kind}"))
-                self.gets.append((kind, functools.partial(get, *_arguments(handle, run), where)))
+                offset = start * ctypes.sizeof(c_type)
+                get, arguments = getattr(dll, f"fmi2Get{kind}"), _arguments(handle, run)
+                self.gets.append((kind, functools.partial(_unchecked(get), *arguments,
+                                                          ctypes.byref(self.values, offset))))
+                self._get_runs.append((get, arguments, ctypes.addressof(self.values) + offset))
                 start += len(run)
-        self.set = (functools.partial(_unchecked(dll.fmi2SetReal), *_arguments(handle, variables))
-                    if self.kind == "Real" else None)
+        self._set_arguments = _arguments(handle, variables)
+        self._raw_set = dll.fmi2SetReal
+        self.set = functools.partial(_unchecked(self._raw_set), *self._set_arguments) if self.kind == "Real" else None
         self.takes_pointer = True  # set may take a pointer into another component's buffer
+
+    def get_calls(self) -> list[tuple[tuple, str]]:
+        """The gets that fill ``values``, as a call list's entries (call_lists.py), each
+        with its name (getReal, getInteger, getBoolean)."""
+        return [(_values_call(get, arguments, address), f"get{kind}")
+                for (kind, _), (get, arguments, address) in zip(self.gets, self._get_runs)]
+
+    def set_call(self, address: int) -> tuple:
+        """The set of these Reals from the doubles at ``address``, as a call list's entry."""
+        return _values_call(self._raw_set, self._set_arguments, address)
 
 
 def _arguments(handle: ctypes.c_void_p, variables: list[Variable]) -> tuple:
     """(instance, value references, count) of an FMI get or set of ``variables``."""
     references = (fmi2ValueReference * len(variables))(*(v.value_reference for v in variables))
     return handle, references, ctypes.c_size_t(len(variables))
+
+
+def _values_call(function, arguments: tuple, address: int) -> tuple:
+    """An FMI 2.0 get or set of (instance, references, count) at ``address`` as a call
+    list's entry (call_lists.py)."""
+    handle, references, count = arguments
+    return (call_lists.VALUES2, function_address(function), handle.value, ctypes.addressof(references),
+            count.value, address)
+
+
+def logging_callbacks(log_message: Callable) -> fmi2CallbackFunctions:
+    """FMI 2.0 callbacks whose logger is ``log_message`` (an instance's own: not fmpy's
+    addLoggerProxy, which keeps one logger per process, so every FMU's messages would
+    reach the last component created)."""
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(log_message)
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    return callbacks
+
+
+def function_address(function) -> int:
+    """The address of a C function of a loaded library (a ctypes function)."""
+    return ctypes.cast(function, ctypes.c_void_p).value
 
 
 class FMUComponent:
@@ -134,38 +173,30 @@ class FMUComponent:
             raise ComponentError(f"{name}: cannot instantiate {self.path.name}: {self.last_error() or exc}") from exc
         self.real_outputs = self.model.real_outputs
         self._outputs = self.channel(self.real_outputs)
+        # the Integer and Boolean outputs, read as the Real ones are (discrete_values())
+        discrete = [n for n in self.names("output") if self.variables[n].type in ("Integer", "Boolean")]
+        self._discrete = self.channel(discrete) if discrete else None
+        self._discrete_gets = frozenset(f"get{kind}" for kind, _ in self._discrete.gets) if discrete else None
         # counts the calls that may change an output; output_values() reads again after one
         self._changes = 0
-        self._outputs_read_at = -1
+        self._outputs_read_at = self._discrete_read_at = -1
 
     def _instantiate(self) -> None:
         """The FMU instance (``fmu``, fmpy's), as a ctypes object (``_handle``) and the raw
         doStep for the hot loop (see Channel)."""
         md = self.model_description
-        self._callbacks = self._make_callbacks()
+        self._callbacks = logging_callbacks(self._log_message)
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=extracted(self.path),
                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName=self.name)
         self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
         self._handle = ctypes.c_void_p(self.fmu.component)
         self._raw_do_step = self.fmu.dll.fmi2DoStep
 
-    def _make_callbacks(self) -> fmi2CallbackFunctions:
-        callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(self._log_message)
-        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        # Not fmpy's addLoggerProxy: it keeps one logger per process, so every FMU's
-        # messages would reach the last component created.
-        return callbacks
-
     def _log_message(self, env, instance_name, status, category, message) -> None:
         text = message.decode("utf-8", errors="replace") if isinstance(message, bytes) else str(message)
-        # FMI passes a printf format; FMUs that log plain text escape '%' as '%%' (this
-        # project's do) and pass no arguments, so printing it means undoing that.
-        text = text.replace("%%", "%")
+        text = text.replace("%%", "%")  # a printf format without arguments (FMUs escape '%' in plain text)
         self.messages.append((int(status), text))
-        # An error's text travels in the ComponentError that follows the failed call,
-        # so it is logged at debug level only; warnings reach the user as they come.
+        # an error's text travels in the ComponentError of the failed call: debug level only
         level = logging.DEBUG if status >= 3 else logging.WARNING if status >= 1 else logging.INFO
         log.log(level, "[%s] %s", self.name, text)
 
@@ -174,7 +205,8 @@ class FMUComponent:
         errors = [m for s, m in self.messages if s >= 3]
         return errors[-1] if errors else None
 
-    def _raise(self, what: str, status: int):
+    def raise_status(self, what: str, status: int):
+        """Raise ComponentError for the failed call ``what`` (its status), with the FMU's reason."""
         label = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)
         reason = self.last_error()  # the FMU's own message says where and why
         raise ComponentError(f"{self.name}: {reason}" if reason else f"{self.name}: {what} failed with status {label}")
@@ -203,7 +235,7 @@ class FMUComponent:
         for kind, get in channel.gets:
             status = get()
             if status > 1:
-                self._raise(f"get{kind}", status)
+                self.raise_status(f"get{kind}", status)
         return channel.array
 
     def write(self, channel: Channel, values) -> None:
@@ -212,7 +244,7 @@ class FMUComponent:
         self._changes += 1
         status = channel.set(values)
         if status > 1:
-            self._raise("setReal", status)
+            self.raise_status("setReal", status)
 
     def output_values(self) -> np.ndarray:
         """Every Real output, in the order of ``real_outputs``, shape (len(real_outputs),).
@@ -224,6 +256,13 @@ class FMUComponent:
             self.read(self._outputs)
             self._outputs_read_at = self._changes
         return self._outputs.array
+
+    def discrete_values(self) -> np.ndarray:
+        """The Integer, then the Boolean outputs, read as :meth:`output_values` reads the Reals."""
+        if self._discrete_read_at != self._changes:
+            self.read(self._discrete)
+            self._discrete_read_at = self._changes
+        return self._discrete.array
 
     def output_indices(self, names: list[str]) -> np.ndarray:
         """Positions of these Real outputs in :meth:`output_values`."""
@@ -238,6 +277,10 @@ class FMUComponent:
             return None
         return ctypes.byref(self._outputs.values, run.start * ctypes.sizeof(fmi2Real))
 
+    def outputs_address(self) -> int:
+        """The address of output_values()' buffer (doubles, as ``real_outputs``)."""
+        return ctypes.addressof(self._outputs.values)
+
     def reader(self, names: list[str]) -> Callable[[], np.ndarray]:
         """A function that returns the current values of these outputs (all Real, or all
         Integer and Boolean, Integers first), shape (len(names),). Real outputs come from
@@ -247,13 +290,40 @@ class FMUComponent:
         if set(names) <= set(self.real_outputs):
             indices = self.output_indices(names)
             return lambda: self.output_values()[indices]
+        if self._discrete is not None and set(names) <= set(self._discrete.names):
+            if names == self._discrete.names:
+                return self.discrete_values
+            indices = np.array([self._discrete.names.index(n) for n in names], dtype=int)
+            return lambda: self.discrete_values()[indices]
         return functools.partial(self.read, self.channel(names))
 
     def do_step(self, t: float, h: float) -> None:
         self._changes += 1
         status = self._raw_do_step(self._handle, t, h, fmi2True)
         if status > 1:
-            self._raise(f"doStep at t = {t:g}", status)
+            self.raise_status(f"doStep at t = {t:g}", status)
+
+    # --- the hot loop as a call list (call_lists.py) -------------------------------------
+
+    def step_call(self) -> tuple:
+        """doStep(t, h) as a call list's entry."""
+        return call_lists.DO_STEP2, function_address(self._raw_do_step), self._handle.value
+
+    def output_calls(self) -> list[tuple[tuple, str]] | None:
+        """The gets that fill output_values()' and discrete_values()' buffers as a call
+        list's entries, each with its name (None if the Real ones cannot be entries)."""
+        real = self._outputs.get_calls() if self.real_outputs else []
+        discrete = (self._discrete.get_calls() if self._discrete is not None else None) or []
+        return None if real is None else real + discrete
+
+    def after_calls(self, current: frozenset[str]) -> None:
+        """A call list stepped this component; the gets named in ``current`` were made
+        after its last doStep and set, so their buffers are current."""
+        self._changes += 1
+        if "getReal" in current:
+            self._outputs_read_at = self._changes
+        if self._discrete_gets is not None and self._discrete_gets <= current:
+            self._discrete_read_at = self._changes
 
     # --- variables ---------------------------------------------------------------------
 

@@ -16,7 +16,8 @@ from typing import Callable
 import numpy as np
 from fmpy.fmi3 import FMU3Slave, fmi3Boolean, fmi3Float64, fmi3Int32, fmi3ValueReference
 
-from .component import FMUComponent, _unchecked, channel_runs
+from . import call_lists
+from .component import FMUComponent, _unchecked, channel_runs, function_address
 from .errors import ComponentError
 from .variables import Variable, extracted
 
@@ -44,11 +45,16 @@ class _WholeVariables:
         references = (fmi3ValueReference * len(self.vrs))(*self.vrs)
         arguments = (handle, references, ctypes.c_size_t(len(self.vrs)))
         n_values = ctypes.c_size_t(self.size)
-        raw_get = _unchecked(getattr(dll, f"fmi3Get{_FUNCTIONS[kind]}"))
-        self.get = functools.partial(raw_get, *arguments, self.buffer, n_values)
+        get = getattr(dll, f"fmi3Get{_FUNCTIONS[kind]}")
+        self.get = functools.partial(_unchecked(get), *arguments, self.buffer, n_values)
+        # the same calls as a call list's entries (call_lists.py), from any address
+        entry = (handle.value, ctypes.addressof(references), len(self.vrs))
+        self.get_call = (call_lists.VALUES3, function_address(get), *entry, ctypes.addressof(self.buffer), self.size)
         if kind == "Real":
             raw_set = _unchecked(dll.fmi3SetFloat64)
             self.set_from = lambda values: raw_set(*arguments, values, n_values)  # noqa: E731
+            self.set_call = lambda address: (call_lists.VALUES3, function_address(dll.fmi3SetFloat64), *entry,
+                                             address, self.size)
 
 
 class Channel3:
@@ -65,6 +71,7 @@ class Channel3:
         self.names = [v.name for run in runs.values() for v in run]
         groups = [(kind, _WholeVariables(run, kind, dll, handle)) for kind, run in runs.items() if run]
         self.takes_pointer = self.kind == "Real" and len(groups) == 1 and groups[0][1].whole
+        self._whole = groups[0][1] if self.takes_pointer else None
         if self.takes_pointer:
             group = groups[0][1]
             self.values, self.array = group.buffer, group.view
@@ -79,6 +86,17 @@ class Channel3:
             self.gets.append((kind, functools.partial(self._gather, group, slice(start, start + len(group.positions)))))
             start += len(group.positions)
         self.set = functools.partial(self._scatter, groups[0][1], mirror, variables) if self.kind == "Real" else None
+
+    def get_calls(self) -> list[tuple] | None:
+        """The get that fills ``values`` as a call list's entry (call_lists.py); None
+        unless the channel's elements are whole variables, in order (else the values are
+        gathered in Python)."""
+        return None if self._whole is None else [(self._whole.get_call, "getReal")]
+
+    def set_call(self, address: int) -> tuple | None:
+        """The set from the doubles at ``address`` as a call list's entry (None: see
+        :meth:`get_calls`)."""
+        return None if self._whole is None else self._whole.set_call(address)
 
     def _gather(self, group: _WholeVariables, where: slice) -> int:
         status = group.get()
@@ -120,6 +138,10 @@ class FMU3Component(FMUComponent):
         flags = [ctypes.byref(f) for f in self._step_flags]
         self._raw_do_step3 = lambda t, h: raw(self._handle, fmi3Float64(t), fmi3Float64(h), fmi3Boolean(True), *flags)
 
+    def step_call(self) -> tuple:
+        return (call_lists.DO_STEP3, function_address(self.fmu.dll.fmi3DoStep), self._handle.value,
+                *(ctypes.addressof(f) for f in self._step_flags))
+
     def reset(self) -> None:
         super().reset()
         self._mirrors.clear()
@@ -139,7 +161,7 @@ class FMU3Component(FMUComponent):
         self._changes += 1
         status = self._raw_do_step3(t, h)
         if status > 1:
-            self._raise(f"doStep at t = {t:g}", status)
+            self.raise_status(f"doStep at t = {t:g}", status)
 
     # --- values by element ---------------------------------------------------------------
 

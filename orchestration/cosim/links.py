@@ -7,8 +7,12 @@ they lie there in order (the usual case), else gathered into the link's own chan
 """
 from __future__ import annotations
 
+import ctypes
 from typing import Mapping
 
+import numpy as np
+
+from . import call_lists
 from .component import FMUComponent
 from .structure import SystemStructure
 
@@ -25,6 +29,22 @@ class Link:
         self._gathers = pointer is None
         # what the target's setReal takes: the source's buffer, or this link's channel
         self.values = self.channel.values if self._gathers else pointer
+
+    def calls(self) -> list[tuple] | None:
+        """:meth:`transfer` as a call list's entries (call_lists.py), the source's outputs
+        being current: a gather into the channel if they are not contiguous, then the
+        target's set. None if either component cannot take part in a call list."""
+        if not (hasattr(self.source, "outputs_address") and hasattr(self.channel, "set_call")):
+            return None
+        doubles = np.dtype(np.float64).itemsize
+        if self._gathers:
+            indices = self._gather_indices = np.ascontiguousarray(self.indices, dtype=np.intp)
+            gather = (call_lists.GATHER, 0, indices.ctypes.data, self.source.outputs_address(), len(indices),
+                      ctypes.addressof(self.channel.values))
+            set_call = self.channel.set_call(ctypes.addressof(self.channel.values))
+            return None if set_call is None else [(gather, None, ""), (set_call, self.target, "setReal")]
+        set_call = self.channel.set_call(self.source.outputs_address() + int(self.indices[0]) * doubles)
+        return None if set_call is None else [(set_call, self.target, "setReal")]
 
     def gather(self) -> None:
         """Bring the source's outputs up to date (and into the channel, if not contiguous)."""
