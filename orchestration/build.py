@@ -267,10 +267,11 @@ def _build_info(fmu: str, mtime_ns: int, size: int) -> dict | None:
         return None
 
 
-def is_current(fmu: Path, model: str, options: BuildOptions) -> bool:
-    """True if ``fmu`` exists and was built from these sources with these options."""
+def is_current(fmu: Path, model: str, options: BuildOptions, digest: str | None = None) -> bool:
+    """True if ``fmu`` exists and was built from these sources (whose source_hash() is
+    ``digest``, if known) with these options."""
     info = fmu_build_info(fmu)
-    expected = _config(options, source_hash(), model)
+    expected = _config(options, digest or source_hash(), model)
     return info is not None and all(info.get(k) == v for k, v in expected.items())
 
 
@@ -373,13 +374,18 @@ def build_lock(folder: Path) -> Iterator[None]:
             fcntl.flock(lock, fcntl.LOCK_UN)
 
 
-def ensure_fmu(model: str, options: BuildOptions = BuildOptions(), dest: Path | None = None) -> Path:
-    """Build ``model`` unless an up-to-date FMU is already at ``dest`` (under the
-    folder's build lock: of runs started together, one builds and the others wait)."""
+def ensure_fmu(model: str, options: BuildOptions = BuildOptions(), dest: Path | None = None,
+               digest: str | None = None) -> Path:
+    """Build ``model`` unless an up-to-date FMU is already at ``dest`` (of runs started
+    together, one builds under the folder's build lock and the others wait for it; an
+    FMU found current needs no lock, since a build renames a whole file into place).
+    ``digest``: source_hash(), if known."""
     dest = Path(dest) if dest is not None else default_fmu_dir() / f"{model}.fmu"
-    with build_lock(dest.parent):
-        if not is_current(dest, model, options):
-            build_fmu(model, options, dest)
+    digest = digest or source_hash()
+    if not is_current(dest, model, options, digest):
+        with build_lock(dest.parent):
+            if not is_current(dest, model, options, digest):
+                build_fmu(model, options, dest)
     return dest
 
 
@@ -395,11 +401,12 @@ def fmu_file_name(model: str, options: BuildOptions) -> str:
 def fmu_paths(scenario: Scenario, fmu_dir: Path | None = None) -> dict[str, Path]:
     """Component -> FMU file; built-in models are built on demand when missing or stale."""
     fmu_dir = Path(fmu_dir) if fmu_dir is not None else default_fmu_dir()
-    paths = {}
+    paths, digest = {}, None
     for name, spec in scenario.components.items():
         if spec.fmu is not None:
             paths[name] = Path(spec.fmu)
         else:
             options = BuildOptions(**scenario.build_options, fmi_version=spec.fmi_version or "2.0")
-            paths[name] = ensure_fmu(spec.model, options, fmu_dir / fmu_file_name(spec.model, options))
+            digest = digest or source_hash()  # one walk of the sources for every component
+            paths[name] = ensure_fmu(spec.model, options, fmu_dir / fmu_file_name(spec.model, options), digest)
     return paths
