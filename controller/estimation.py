@@ -2,6 +2,7 @@
 matrices of the plant's sensors (the same functions the plant measures with)."""
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -43,7 +44,14 @@ class ModalEstimator:
 
 def modal_estimator(x_sensor, n_modes: int) -> ModalEstimator:
     """Least-squares reconstruction for sensors at ``x_sensor``; exact for noise-free
-    readings when S >= N and the sensor matrices have full column rank."""
+    readings when S >= N and the sensor matrices have full column rank. Made once per
+    sensor layout (a controller FMU makes one at each initialisation) with read-only
+    arrays."""
+    return _modal_estimator(tuple(float(x) for x in np.ravel(x_sensor)), int(n_modes))
+
+
+@functools.lru_cache(maxsize=16)
+def _modal_estimator(x_sensor: tuple[float, ...], n_modes: int) -> ModalEstimator:
     velocity, pressure = sensor_matrices(x_sensor, n_modes)
     for label, matrix in (("velocity", velocity), ("pressure", pressure)):
         if np.linalg.matrix_rank(matrix, tol=1e-8) < n_modes:
@@ -51,4 +59,7 @@ def modal_estimator(x_sensor, n_modes: int) -> ModalEstimator:
                 f"x_sensor = {tuple(round(float(x), 6) for x in x_sensor)} cannot reconstruct N = {n_modes} modes "
                 f"from {label} readings (rank-deficient sensor matrix; need S >= N off the nodes)"
             )
-    return ModalEstimator(np.linalg.pinv(velocity), np.linalg.pinv(pressure))
+    estimator = ModalEstimator(np.linalg.pinv(velocity), np.linalg.pinv(pressure))
+    for array in (estimator.velocity_pinv, estimator.pressure_pinv, estimator.readings_map):
+        array.flags.writeable = False  # shared by every caller
+    return estimator

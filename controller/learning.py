@@ -20,6 +20,7 @@ costs half as much, and a co-simulation calls them every communication step.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, Mapping
@@ -61,7 +62,26 @@ def nominal_model(params: DuctParameters, mass_scale: float = 1.0) -> NominalMod
 
     Raises ValueError for K < N (the law cannot place N accelerations with fewer
     actuators) and for a g_hat that is singular or numerically so (condition > 1e12).
+    Made once per (params, s) (a controller FMU makes one at each initialisation), with
+    read-only arrays.
     """
+    try:
+        hash(params)
+    except TypeError:  # fields of lists instead of tuples: made, not remembered
+        return _nominal_model(params, float(mass_scale))
+    return _remembered_nominal_model(params, float(mass_scale))
+
+
+@functools.lru_cache(maxsize=16)
+def _remembered_nominal_model(params: DuctParameters, mass_scale: float) -> NominalModel:
+    model = _nominal_model(params, mass_scale)
+    for f in fields(model):
+        if isinstance(getattr(model, f.name), np.ndarray):
+            getattr(model, f.name).flags.writeable = False  # shared by every caller
+    return model
+
+
+def _nominal_model(params: DuctParameters, mass_scale: float) -> NominalModel:
     n, k = params.n_modes, params.n_actuators
     if k < n:
         raise ValueError(f"the controller needs K >= N actuators (K = {k}, N = {n}): g_hat has no right inverse")
@@ -240,6 +260,24 @@ def fold_feedback(parts: tuple[np.ndarray, ...], feedback_map: np.ndarray) -> tu
     return tuple(np.hstack([part[:, :z_dim] @ feedback_map, part[:, z_dim:]]) for part in parts)
 
 
+_PARTS_KEPT: dict[int, tuple] = {}  # id(model) -> (model, settings, parts), at most 16
+
+
+def _remembered_parts(model: NominalModel, settings: LearningSettings) -> tuple[np.ndarray, ...]:
+    """sample_matrix_parts(model, settings), made once per model object and settings (the
+    nominal model is made once per parameters: nominal_model), read-only."""
+    kept = _PARTS_KEPT.get(id(model))
+    if kept is not None and kept[0] is model and kept[1] == settings:
+        return kept[2]
+    parts = sample_matrix_parts(model, settings)
+    for part in parts:
+        part.flags.writeable = False
+    if len(_PARTS_KEPT) >= 16:
+        del _PARTS_KEPT[next(iter(_PARTS_KEPT))]
+    _PARTS_KEPT[id(model)] = (model, settings, parts)  # the model kept alive: its id is not reused
+    return parts
+
+
 _SAMPLE_MATRICES_KEPT = 64
 """Sample matrices a controller keeps, one per interval between samples: a master's
 t_n = t_0 + n h gives intervals that differ from h by round-off (14 distinct ones in
@@ -286,7 +324,7 @@ class LearningController:
         # these parts (sample_matrix_parts; folded with F for a feedback) and kept
         # (_SAMPLE_MATRICES_KEPT); no state. Keyed by what the sample takes: without a
         # map, a feedback is the modal state, and both share the parts and the matrices.
-        parts = sample_matrix_parts(model, settings)
+        parts = _remembered_parts(model, settings)
         modal: dict[float, np.ndarray] = {}
         self._sample_parts = {"modal": parts, "feedback": parts if feedback_map is None
                               else fold_feedback(parts, self.feedback_map)}

@@ -42,6 +42,20 @@ def _model_description(path: str, mtime_ns: int, size: int):
     return read_model_description(path)
 
 
+@functools.lru_cache(maxsize=64)
+def _variables_of(md) -> tuple[dict[str, Variable], dict[str, set | None], list[str]]:
+    """(variables by name, feedthrough, Real outputs) of a model description, made once
+    per description (_model_description keeps one per file version)."""
+    variables = {v.name: v for variable in md.modelVariables for v in _known_as(variable)}
+    elements = {v.name: [e.name for e in _known_as(v)] for v in md.modelVariables}
+    feedthrough = {
+        out: None if unknown.dependencies is None
+        else {e for d in unknown.dependencies if d.causality == "input" for e in elements[d.name]}
+        for unknown in md.outputs for out in elements[unknown.variable.name]
+    }
+    return variables, feedthrough, [v.name for v in variables.values() if v.causality == "output" and v.type == "Real"]
+
+
 def extracted(path: Path) -> str:
     """The folder the FMU at ``path`` is extracted to (once per process and file version)."""
     path = Path(path).resolve()
@@ -94,14 +108,8 @@ class ModelVariables:
             raise ComponentError(f"{name}: {self.path} is not an FMI 2.0 or 3.0 co-simulation FMU")
         self.model_description = md
         self.fmi_version = md.fmiVersion
-        self.variables = {v.name: v for variable in md.modelVariables for v in _known_as(variable)}
-        elements = {v.name: [e.name for e in _known_as(v)] for v in md.modelVariables}
-        self.feedthrough = {
-            out: None if unknown.dependencies is None
-            else {e for d in unknown.dependencies if d.causality == "input" for e in elements[d.name]}
-            for unknown in md.outputs for out in elements[unknown.variable.name]
-        }
-        self.real_outputs = [v.name for v in self.variables.values() if v.causality == "output" and v.type == "Real"]
+        variables, self.feedthrough, real_outputs = _variables_of(md)
+        self.variables, self.real_outputs = dict(variables), list(real_outputs)
 
     def names(self, causality: str) -> list[str]:
         return [v.name for v in self.variables.values() if v.causality == causality]
