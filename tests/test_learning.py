@@ -296,3 +296,20 @@ def test_a_sample_from_the_readings_is_the_sample_from_their_estimate(n, s):
         learning_controller_from_values(n, n, s, {}, estimator.readings_map[1:])
     assert str(refused.value) == f"feedback_map must be a finite matrix of 2N = {2 * n} rows, got shape " \
                                  f"({2 * n - 1}, {2 * s})"
+
+
+def test_models_made_from_equal_parameters_are_shared_and_read_only():
+    # nominal_model and modal_estimator are made once per parameters (a controller FMU
+    # makes them at every initialisation); what they share cannot be changed by a caller
+    params = duct_parameters(2)
+    model = nominal_model(params, 1.1)
+    assert nominal_model(duct_parameters(2), 1.1) is model
+    assert nominal_model(params, 1.2) is not model
+    with pytest.raises(ValueError, match="read-only"):
+        model.stiffness[0, 0] = 0.0
+    estimator = modal_estimator(params.x_sensor, 2)
+    assert modal_estimator(list(params.x_sensor), 2) is estimator
+    with pytest.raises(ValueError, match="read-only"):
+        estimator.readings_map[0, 0] = 1.0
+    a, b = LearningController(model), LearningController(model)
+    assert a._sample_parts["modal"][0] is b._sample_parts["modal"][0]  # made once, shared

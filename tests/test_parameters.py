@@ -86,3 +86,21 @@ def test_an_unknown_heat_release_law_is_refused_by_name():
     with pytest.raises(ValueError) as refused:
         delayed_heat_release("quadratic", 5.2995)
     assert str(refused.value) == "heat_release must be expanded, linear_delay or kings_law; got 'quadratic'"
+
+
+def test_parameters_are_refused_every_time_though_valid_ones_are_checked_once():
+    # validate() remembers parameters it found valid (a sweep asks again and again);
+    # an invalid set is refused at every call, and equal parameters built anew pass
+    from dataclasses import replace
+
+    from rijke_cosim.plant.parameters import validate
+
+    good = duct_parameters(2)
+    bad = replace(good, x_f=1.5)
+    for _ in range(2):
+        validate(good)
+        validate(duct_parameters(2))
+        with pytest.raises(ValueError, match="x_f"):
+            validate(bad)
+    with pytest.raises(ValueError, match=r"zeta\[2\]"):  # fields of lists: checked, not remembered
+        validate(replace(good, zeta=[0.1, -1.0]))
