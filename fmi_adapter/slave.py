@@ -21,6 +21,7 @@ subclasses it and implements :meth:`declare`, :meth:`initialize`, :meth:`advance
 """
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 from typing import Any, Callable
@@ -165,6 +166,10 @@ class GuardedSlave(VariablesModel):
 
     @guarded("doStep", lambda self, *args: False)
     def do_step(self, current_time: float, step_size: float) -> bool:
+        # the FMU's binary checks the step size before it calls _step_for_binary; a model's
+        # advance() may count on it
+        if not (math.isfinite(step_size) and step_size > 0):
+            raise SlaveError(f"step size {step_size!r} at t = {current_time!r} must be finite and > 0")
         return self._step(current_time, step_size)
 
     def _step_for_binary(self, current_time: float, step_size: float, inputs_finite: int) -> int:

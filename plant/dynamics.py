@@ -369,6 +369,12 @@ class DuctSimulation:
             raise ValueError(f"step size must be finite and > 0, got {h!r}")
         u = _vector(actuator, self._n_actuators, "actuator", "K")
         d = self._no_disturbance if disturbance is None else _vector(disturbance, self._n_modes, "disturbance", "N")
+        self.advance(h, u, d)
+
+    def advance(self, h: float, u: np.ndarray, d: np.ndarray) -> None:
+        """:meth:`step` without its checks, for a caller that guarantees them: h finite
+        and > 0, u and d float arrays of shapes (K,) and (N,) (a plant FMU: its binary
+        checks h, its inputs are such arrays; the checks cost a tenth of a step)."""
         t_end = self.time + h
         if not (self._forcing or self._rk4_only):  # linear: exact in one step
             self._outputs = outputs = self._matrices.linear(h).dot(np.concatenate((self.z, u, d)))

@@ -116,8 +116,9 @@ class RijkePlant(GuardedSlave):
         self._update_outputs()
 
     def advance(self, current_time: float, step_size: float) -> None:
-        # the FMU's binary has checked that current_time is where the last step ended
-        self.simulation.step(step_size, self.actuator, self.disturbance)
+        # the FMU's binary has checked that current_time is where the last step ended and
+        # that step_size is finite and > 0; the inputs are float arrays of sizes K and N
+        self.simulation.advance(step_size, self.actuator, self.disturbance)
         self._update_outputs()
 
     def _update_outputs(self) -> None:

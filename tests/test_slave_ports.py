@@ -65,6 +65,18 @@ def test_a_refused_step_puts_the_outputs_written_in_place_back(plant):
     assert outputs(plant, *SENSED, "acoustic_energy") == before
 
 
+@pytest.mark.parametrize("step_size", [0.0, -0.01, float("nan"), float("inf")])
+def test_a_step_size_the_binary_would_refuse_is_refused_in_python_too(plant, step_size):
+    # the binary checks it before the slave's step; a slave called without the binary
+    # (pythonfmu's Python side, as here) must not integrate it either
+    plant.exit_initialization_mode()
+    before = outputs(plant, *SENSED)
+    assert not plant.do_step(0.0, step_size)
+    assert "must be finite and > 0" in plant.log_queue[-1].msg
+    assert outputs(plant, *SENSED) == before
+    assert plant.do_step(0.0, 0.01)
+
+
 @pytest.mark.parametrize("names, message", [
     (("velocity", "pressure"), "pressure does not follow velocity"),
     (("pressure", "eta"), "eta does not follow pressure"),
