@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 from pythonfmu.builder import FmuBuilder
 
+from recording import recorded_steps
 from rijke_cosim.orchestration.config.scenario import Event, load_scenario
 from rijke_cosim.orchestration.cosim import call_lists
 from rijke_cosim.orchestration.cosim.component import FMUComponent
 from rijke_cosim.orchestration.cosim.master import Master
-from rijke_cosim.orchestration.cosim.observers import Recorder
 from rijke_cosim.orchestration.cosim.structure import SystemStructure, connect
 from rijke_cosim.orchestration.run import run_cosimulation
 
@@ -98,14 +98,7 @@ def third_party_rows(third_party, algorithm: str) -> tuple[np.ndarray, bool]:
     conns = connect("src.y", "gain.u", comps) + connect("gain.y", "integ.u", comps)
     master = Master(comps, SystemStructure(comps, conns), algorithm)
     recorded = [("y", "gain", "y"), ("x", "integ", "x"), ("odd", "counter", "odd"), ("count", "counter", "count")]
-    recorder = Recorder.of_components(comps, recorded, capacity=21)
-    master.initialize(0.0, 2.0, {})
-    recorder.start(0.0)
-    for n in range(20):
-        master.step(n * 0.1, 0.1)
-        recorder.observe(n + 1, (n + 1) * 0.1)
-    master.free()
-    return recorder.rows(), master.algorithm.compiled is not None
+    return recorded_steps(master, recorded, 0.1, 20), master.algorithm.compiled is not None
 
 
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])

@@ -9,7 +9,7 @@ from rijke_cosim.orchestration.cosim.component import ComponentError, FMUCompone
 from rijke_cosim.orchestration.cosim.errors import StructureError
 from rijke_cosim.orchestration.cosim.master import Master
 from rijke_cosim.orchestration.cosim.structure import SystemStructure, connect, connect_by_name
-from rijke_cosim.orchestration.cosim.observers import Recorder
+from recording import recorded_steps
 
 HERE = Path(__file__).parent / "third_party"
 
@@ -71,16 +71,8 @@ def test_output_values_are_read_again_after_every_change(third_party):
 def test_integer_and_boolean_outputs_are_recorded_in_their_own_columns(third_party):
     # read together into one buffer, Integers first: the columns keep the order asked for
     comps = make(third_party, counter="Counter")
-    master = master_of(comps, [])
     recorded = [("odd", "counter", "odd"), ("count", "counter", "count"), ("count again", "counter", "count")]
-    recorder = Recorder.of_components(comps, recorded, capacity=6)
-    master.initialize(0.0, 0.5, {})
-    recorder.start(0.0)
-    for n in range(5):
-        master.step(n * 0.1, 0.1)
-        recorder.observe(n + 1, (n + 1) * 0.1)
-    master.free()
-    rows = recorder.rows()
+    rows = recorded_steps(master_of(comps, []), recorded, 0.1, 5)
     assert rows.dtype.names == ("time", "odd", "count", "count again")
     assert rows["count"].tolist() == rows["count again"].tolist() == [0, 1, 2, 3, 4, 5]
     assert rows["odd"].tolist() == [False, True, False, True, False, True]
