@@ -7,7 +7,9 @@ timer around every getReal/getInteger/getBoolean (channel reads), setReal (chann
 writes) and doStep, and prints µs per macro step for each kind and component; "rest" is
 the master's own loop, the recorder and the timers. The timers add overhead, so the
 totals are above those of cosim_speed.py: use this for the split, cosim_speed.py for the
-figures.
+figures. The steps go through Python here, where each call can be timed: a run's master
+otherwise makes a step's calls in C as one list (orchestration/cosim/call_lists.py), the
+same calls in the same order, which is what cosim_speed.py measures.
 """
 from __future__ import annotations
 
@@ -17,6 +19,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import rijke_cosim.orchestration.cosim.call_lists as call_lists
 import rijke_cosim.orchestration.cosim.component as components
 from rijke_cosim.orchestration.run import run_cosimulation
 from rijke_cosim.orchestration.config.scenario import load_scenario
@@ -38,6 +41,7 @@ def timed(label, method, component_of):
     return wrapper
 
 
+call_lists.CallList = None  # every step through Python, past the timers below
 components.FMUComponent.read = timed("get", components.FMUComponent.read, lambda c: c)
 components.FMUComponent.write = timed("set", components.FMUComponent.write, lambda c: c)
 components.FMUComponent.do_step = timed("doStep", components.FMUComponent.do_step, lambda c: c)
