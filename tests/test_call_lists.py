@@ -117,6 +117,8 @@ def test_third_party_fmus_through_a_call_list_equal_the_steps_through_python(thi
     ([(1, 0)], TypeError, "a call is a tuple"),
     ([(2, 0, 0, 0, 1)], ValueError, "kind 2 with 5 items"),
     ([(1, "f", 0)], TypeError, "int"),
+    ([(2, 0, 0, 0, -1, 0)], OverflowError, "negative"),  # a count
+    ([(3, 0, 0, 0, 0, 0, -5)], OverflowError, "negative"),  # an address
     (5, TypeError, "calls must be a sequence"),
 ])
 def test_a_malformed_call_list_is_refused(calls, error, message):

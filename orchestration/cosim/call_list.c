@@ -19,6 +19,7 @@
 #include <Python.h>
 #include <stdbool.h>
 #include <stddef.h>
+#include <stdint.h>
 
 enum kind { DO_STEP2 = 1, VALUES2 = 2, DO_STEP3 = 3, VALUES3 = 4, GATHER = 5 };
 
@@ -46,9 +47,18 @@ typedef struct {
     PyObject *owners;
 } CallList;
 
-static void *address(PyObject *item, Py_ssize_t i) {
-    PyObject *value = PyTuple_GetItem(item, i);
-    return value == NULL ? NULL : PyLong_AsVoidPtr(value);
+/* Item i of an entry: an address (0 -> NULL) or a count; -1 with the error set, so that
+ * parsing stops at the first bad item. */
+static int address_at(PyObject *item, Py_ssize_t i, void **out) {
+    unsigned long long value = PyLong_AsUnsignedLongLong(PyTuple_GET_ITEM(item, i)); /* OverflowError if negative */
+    if (value == (unsigned long long)-1 && PyErr_Occurred()) return -1;
+    *out = (void *)(uintptr_t)value;
+    return 0;
+}
+
+static int count_at(PyObject *item, Py_ssize_t i, size_t *out) {
+    *out = PyLong_AsSize_t(PyTuple_GET_ITEM(item, i)); /* OverflowError if negative */
+    return *out == (size_t)-1 && PyErr_Occurred() ? -1 : 0;
 }
 
 static int parse_call(PyObject *item, fmi_call *call) {
@@ -59,24 +69,26 @@ static int parse_call(PyObject *item, fmi_call *call) {
     Py_ssize_t size = PyTuple_GET_SIZE(item);
     static const Py_ssize_t sizes[] = {0, 3, 6, 7, 7, 6};
     long kind = PyLong_AsLong(PyTuple_GET_ITEM(item, 0));
+    if (kind == -1 && PyErr_Occurred()) return -1;
     if (kind < DO_STEP2 || kind > GATHER || size != sizes[kind]) {
-        if (!PyErr_Occurred())
-            PyErr_Format(PyExc_ValueError, "call of kind %ld with %zd items", kind, size);
+        PyErr_Format(PyExc_ValueError, "call of kind %ld with %zd items", kind, size);
         return -1;
     }
     call->kind = (int)kind;
-    call->function = address(item, 1);
-    call->instance = address(item, 2);
+    if (address_at(item, 1, &call->function) < 0 || address_at(item, 2, &call->instance) < 0) return -1;
     if (kind == DO_STEP3)
-        for (int j = 0; j < 4; j++) call->flags[j] = address(item, 3 + j);
+        for (int j = 0; j < 4; j++)
+            if (address_at(item, 3 + j, &call->flags[j]) < 0) return -1;
     if (kind == VALUES2 || kind == VALUES3 || kind == GATHER) {
-        call->references = address(item, 3);
-        call->count = PyLong_AsSize_t(PyTuple_GET_ITEM(item, 4));
-        call->values = address(item, 5);
+        void *references;
+        if (address_at(item, 3, &references) < 0 || count_at(item, 4, &call->count) < 0 ||
+            address_at(item, 5, &call->values) < 0)
+            return -1;
+        call->references = references;
     }
-    if (kind == VALUES3) call->n_values = PyLong_AsSize_t(PyTuple_GET_ITEM(item, 6));
+    if (kind == VALUES3 && count_at(item, 6, &call->n_values) < 0) return -1;
     if (kind == GATHER) call->indices = (const Py_ssize_t *)call->instance;
-    return PyErr_Occurred() ? -1 : 0;
+    return 0;
 }
 
 static PyObject *CallList_new(PyTypeObject *type, PyObject *args, PyObject *kwds) {
@@ -132,8 +144,10 @@ static PyObject *CallList_run(CallList *self, PyObject *const *args, Py_ssize_t 
         PyErr_SetString(PyExc_TypeError, "run(t, h) takes two numbers");
         return NULL;
     }
-    double t = PyFloat_AsDouble(args[0]), h = PyFloat_AsDouble(args[1]);
-    if ((t == -1.0 || h == -1.0) && PyErr_Occurred()) return NULL;
+    double t = PyFloat_AsDouble(args[0]);
+    if (t == -1.0 && PyErr_Occurred()) return NULL;
+    double h = PyFloat_AsDouble(args[1]);
+    if (h == -1.0 && PyErr_Occurred()) return NULL;
     Py_ssize_t failed = -1;
     int status = 0;
     Py_BEGIN_ALLOW_THREADS
