@@ -2,11 +2,11 @@
 matrices of the plant's sensors (the same functions the plant measures with)."""
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..plant.memo import read_only, remembered
 from ..plant.sensors import sensor_matrices
 
 
@@ -50,7 +50,7 @@ def modal_estimator(x_sensor, n_modes: int) -> ModalEstimator:
     return _modal_estimator(tuple(float(x) for x in np.ravel(x_sensor)), int(n_modes))
 
 
-@functools.lru_cache(maxsize=16)
+@remembered(maxsize=16)
 def _modal_estimator(x_sensor: tuple[float, ...], n_modes: int) -> ModalEstimator:
     velocity, pressure = sensor_matrices(x_sensor, n_modes)
     for label, matrix in (("velocity", velocity), ("pressure", pressure)):
@@ -60,6 +60,5 @@ def _modal_estimator(x_sensor: tuple[float, ...], n_modes: int) -> ModalEstimato
                 f"from {label} readings (rank-deficient sensor matrix; need S >= N off the nodes)"
             )
     estimator = ModalEstimator(np.linalg.pinv(velocity), np.linalg.pinv(pressure))
-    for array in (estimator.velocity_pinv, estimator.pressure_pinv, estimator.readings_map):
-        array.flags.writeable = False  # shared by every caller
+    read_only(estimator.velocity_pinv, estimator.pressure_pinv, estimator.readings_map)
     return estimator

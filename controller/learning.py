@@ -20,18 +20,18 @@ costs half as much, and a co-simulation calls them every communication step.
 """
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, Mapping
 
 import numpy as np
 
+from ..plant.memo import read_only, remembered
 from ..plant.modes import modal_matrices
 from ..plant.parameters import DUCT_VALUE_NAMES, DuctParameters, duct_parameters_from_values
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # compared and hashed as an object: a cache key (_remembered_parts)
 class NominalModel:
     """The controller's model of the plant: z2' = f_hat(z) + g_hat u (N modes, K actuators).
 
@@ -57,6 +57,7 @@ class NominalModel:
         return -(self.stiffness.dot(z1) + self.damping.dot(z2))
 
 
+@remembered(maxsize=16)
 def nominal_model(params: DuctParameters, mass_scale: float = 1.0) -> NominalModel:
     """The nominal model from the plant's parameters and the mass factor s (spec §5).
 
@@ -65,23 +66,6 @@ def nominal_model(params: DuctParameters, mass_scale: float = 1.0) -> NominalMod
     Made once per (params, s) (a controller FMU makes one at each initialisation), with
     read-only arrays.
     """
-    try:
-        hash(params)
-    except TypeError:  # fields of lists instead of tuples: made, not remembered
-        return _nominal_model(params, float(mass_scale))
-    return _remembered_nominal_model(params, float(mass_scale))
-
-
-@functools.lru_cache(maxsize=16)
-def _remembered_nominal_model(params: DuctParameters, mass_scale: float) -> NominalModel:
-    model = _nominal_model(params, mass_scale)
-    for f in fields(model):
-        if isinstance(getattr(model, f.name), np.ndarray):
-            getattr(model, f.name).flags.writeable = False  # shared by every caller
-    return model
-
-
-def _nominal_model(params: DuctParameters, mass_scale: float) -> NominalModel:
     n, k = params.n_modes, params.n_actuators
     if k < n:
         raise ValueError(f"the controller needs K >= N actuators (K = {k}, N = {n}): g_hat has no right inverse")
@@ -95,7 +79,9 @@ def _nominal_model(params: DuctParameters, mass_scale: float) -> NominalModel:
             "(an actuator on a node of some mode, or two actuators coupled alike to all modes)"
         )
     inverse = np.linalg.inv(g) if k == n else np.linalg.pinv(g)
-    return NominalModel(stiffness, damping, g, inverse, float(mass_scale), inverse @ np.hstack([stiffness, damping]))
+    linearising_gain = inverse @ np.hstack([stiffness, damping])
+    read_only(stiffness, damping, g, inverse, linearising_gain)
+    return NominalModel(stiffness, damping, g, inverse, float(mass_scale), linearising_gain)
 
 
 @dataclass(frozen=True)
@@ -260,21 +246,12 @@ def fold_feedback(parts: tuple[np.ndarray, ...], feedback_map: np.ndarray) -> tu
     return tuple(np.hstack([part[:, :z_dim] @ feedback_map, part[:, z_dim:]]) for part in parts)
 
 
-_PARTS_KEPT: dict[int, tuple] = {}  # id(model) -> (model, settings, parts), at most 16
-
-
+@remembered(maxsize=16)
 def _remembered_parts(model: NominalModel, settings: LearningSettings) -> tuple[np.ndarray, ...]:
-    """sample_matrix_parts(model, settings), made once per model object and settings (the
-    nominal model is made once per parameters: nominal_model), read-only."""
-    kept = _PARTS_KEPT.get(id(model))
-    if kept is not None and kept[0] is model and kept[1] == settings:
-        return kept[2]
+    """sample_matrix_parts(model, settings), made once per model object (nominal_model
+    makes one per parameters) and settings, read-only."""
     parts = sample_matrix_parts(model, settings)
-    for part in parts:
-        part.flags.writeable = False
-    if len(_PARTS_KEPT) >= 16:
-        del _PARTS_KEPT[next(iter(_PARTS_KEPT))]
-    _PARTS_KEPT[id(model)] = (model, settings, parts)  # the model kept alive: its id is not reused
+    read_only(*parts)
     return parts
 
 

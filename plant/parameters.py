@@ -6,13 +6,13 @@ and the default hot-wire lag.
 """
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass, field, replace
 from typing import Any, Mapping
 
 import numpy as np
 
+from .memo import remembered
 from .sensors import sensor_matrices
 from .shapes import actuator_matrix
 
@@ -251,25 +251,11 @@ def _check_open_unit_interval(name: str, values) -> None:
             raise ValueError(f"{label} must lie in the open interval (0, 1), got {x!r}")
 
 
+@remembered(maxsize=64)  # found valid once, not checked again: the rank checks are SVDs
 def validate(p: DuctParameters) -> None:
-    """Raise ValueError naming the first parameter outside its allowed range (see
-    :func:`_check`). Parameters found valid once are not checked again: a sweep's runs
-    and an FMU's initialisations validate the same parameters again and again, and the
-    rank checks are singular value decompositions."""
-    try:
-        hash(p)
-    except TypeError:  # fields of lists instead of tuples: checked, not remembered
-        return _check(p)
-    _check_once(p)
+    """Raise ValueError naming the first parameter outside its allowed range.
 
-
-@functools.lru_cache(maxsize=64)
-def _check_once(p: DuctParameters) -> None:
-    _check(p)  # an exception is not remembered: invalid parameters are refused every time
-
-
-def _check(p: DuctParameters) -> None:
-    """Checks N >= 1; x_f and every position in (0, 1); tau >= 0; zeta >= 0 with N
+    Checks N >= 1; x_f and every position in (0, 1); tau >= 0; zeta >= 0 with N
     entries; actuator areas > 0; S >= N; a heat-release variant from
     HEAT_RELEASE_VARIANTS; an actuator matrix sin(j pi x_ak) of full rank min(N, K);
     sensor matrices of full column rank N (so the modes can be reconstructed).
