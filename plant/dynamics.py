@@ -61,13 +61,6 @@ def _vector(values, size: int, name: str, symbol: str) -> np.ndarray:
     return array
 
 
-def weighted_sum_of_squares(weights: np.ndarray, values: np.ndarray) -> float:
-    """sum_i w_i x_i^2 for arrays of one shape (a plant FMU outputs its energy every
-    step: two numpy calls, whatever the size; on Python floats it cost 1,500 instructions
-    less at N = 2 and 22,000 more at N = 20)."""
-    return float(values.dot(weights * values))
-
-
 def _remember(cache: dict, key: float, value):
     """Store ``value`` in a per-step-size cache of at most _MAX_CACHED_STEPS entries
     (the oldest goes first: a run uses one or two step sizes); returns ``value``."""
@@ -304,7 +297,7 @@ class DuctSimulation:
         self.noise_std, self.noise_seed = float(noise_std), int(noise_seed)
         self.steps = 0
         self.model = plant_model(params)
-        self._tau = params.tau  # every step needs it
+        self._tau = params.tau  # every delayed step needs it
         self._kinks = params.heat_release == "kings_law"  # a delayed window may hold Q's kink
         n = params.n_modes
         self._n_modes, self._n_actuators, self._n_sensors = n, params.n_actuators, params.n_sensors
@@ -469,7 +462,7 @@ class DuctSimulation:
 
     def acoustic_energy(self) -> float:
         """E = 1/4 sum_j (eta_j^2 + eta_dot_j^2 / (j pi)^2) (see plant.modes.acoustic_energy)."""
-        return weighted_sum_of_squares(self.model.energy_weights, self.z)
+        return float(self.z.dot(self.model.energy_weights * self.z))
 
     # --- state (for FMI get/set state and refused steps) ---------------------------------
 
