@@ -14,7 +14,8 @@ from pathlib import Path
 
 from rijke_cosim.orchestration.paper import PAPER_RUNS
 from rijke_cosim.orchestration.rijke.plots import plot_comparison
-from rijke_cosim.orchestration.results import atomic_write, write_results
+from rijke_cosim.orchestration.files import atomic_write
+from rijke_cosim.orchestration.results import write_results
 from rijke_cosim.orchestration.rijke.summary import summarize
 from rijke_cosim.orchestration.run import run
 from rijke_cosim.orchestration.config.scenario import load_scenario

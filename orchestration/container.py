@@ -40,7 +40,7 @@ from fmu_manipulation_toolbox.assembly import AssemblyNode
 from .config.scenario import Experiment, Scenario, ScenarioError
 from .config.system import System, require_fmi2
 from .cosim.variables import value_text
-from .results import atomic_write
+from .files import atomic_write
 from .run import prepare_system
 
 

@@ -5,7 +5,8 @@ import json
 from pathlib import Path
 
 from .config.scenario import load_scenario
-from .results import atomic_write, write_results
+from .files import atomic_write
+from .results import write_results
 from .rijke.plots import plot_comparison
 from .rijke.summary import summarize
 from .run import run

@@ -17,7 +17,7 @@ import os
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Callable, Iterator
+from typing import Iterator
 
 import numpy as np
 from fmpy.util import write_csv
@@ -26,13 +26,8 @@ from .cosim.errors import CosimError
 from .cosim.observers import Recorder
 from .cosim.result import RunResult
 from .csv_rows import RowWriter, RowWriterProcess
+from .files import atomic_write, new_file_mode
 from .rijke.summary import RunFigures, summarize
-
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
 
 LOCK_NAME = ".rijke-cosim.lock"
 
@@ -85,24 +80,6 @@ def _take(lock: Path, out_dir: Path):
 
 class OutputBusy(CosimError, RuntimeError):
     """Another run writes to the same output folder."""
-
-
-def atomic_write(path: Path, write: Callable[[Path], None]) -> Path:
-    """Call ``write`` on a temporary file beside ``path``, then rename it into place: the
-    file is whole or absent, never half-written, and gets the mode the user's umask
-    gives a new file (0644 under 022; mkstemp's own is 0600)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
 
 
 def read_result_csv(path: Path) -> np.ndarray:
@@ -209,7 +186,7 @@ class ResultStream:
         """Finish the CSV (whole, up to the last row recorded) and move it into place;
         returns a RunResult stub with the kept rows, the figures and the CSV's path."""
         self._writer.close()
-        os.chmod(self._tmp, 0o666 & ~_umask())
+        os.chmod(self._tmp, new_file_mode())
         os.replace(self._tmp, self.path)
         times = np.concatenate([t for t, _ in self._kept]) if self._kept else np.zeros(0)
         block = np.vstack([b for _, b in self._kept]) if self._kept else np.zeros((0, len(self.fields)))

@@ -26,7 +26,7 @@ from .build import BuildOptions, build_fmu
 from .config.scenario import Scenario, ScenarioError
 from .config.system import System, require_fmi2
 from .cosim.variables import value_text
-from .results import atomic_write
+from .files import atomic_write
 from .run import prepare_system
 
 NS = {

@@ -220,7 +220,7 @@ def iter_numbers(rows: Iterable[dict[str, Any]], key: str) -> list[float]:
 def plot_study(study: Study, table: Path) -> list[Path]:
     """The figures the study asks for ([[plots]]), next to its table."""
     from .rijke.plots import plot_study_histogram, plot_study_map
-    from .results import atomic_write
+    from .files import atomic_write
 
     rows = read_table(table)
     files = []

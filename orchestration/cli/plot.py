@@ -23,7 +23,8 @@ def register(commands) -> None:
 
 
 def handle(args: argparse.Namespace) -> int:
-    from ..results import atomic_write, read_result_csv
+    from ..files import atomic_write
+    from ..results import read_result_csv
     from ..rijke.plots import plot_csv
 
     source = Path(args.csv)
