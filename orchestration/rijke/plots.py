@@ -205,18 +205,37 @@ def _growth_or_bound(ax, t: np.ndarray, norm: np.ndarray) -> None:
                label=f"bounded: max ‖η‖ = {norm[late].max():.3g} for t ≥ {t[late][0]:g}")
 
 
-def plot_run(result, out_dir: Path, atomic: Callable | None = None, fmt: str = "png", dpi: int = 120) -> list[Path]:
+def plot_run(result, out_dir: Path, atomic: Callable | None = None, fmt: str = "png", dpi: int = 120,
+             part: tuple[int, int] = (0, 1)) -> list[Path]:
     """<name>_modes, and with a controller <name>_actuators, <name>_gains, <name>_d_hat
     (in ``fmt``: png, pdf or svg), each captioned with the run's scenario, step, plant
-    variant and algorithm."""
-    rows, t = result.rows, result.rows["time"]
+    variant and algorithm. ``part`` = (i, n): only the i-th of n parts of them (for n
+    processes drawing a run together): the modes (the largest) alone in the first, the
+    controller's three in the others, in turn; n = 1: all."""
+    index, parts = part
+    if not 0 <= index < parts:
+        raise ValueError(f"part must be (i, n) with 0 <= i < n, got {part!r}")
+
+    def mine(figure: int) -> bool:  # figure 0 is the modes, 1-3 the controller's, dealt in
+        # contiguous runs: the parts' files one after the other are all of them, in order
+        return parts == 1 or index == (0 if figure == 0 else 1 + (figure - 1) * (parts - 1) // 3)
+
     files = []
     plant, controller = result.roles.get("plant"), result.roles.get("controller")
-    if plant is not None and result.columns(f"{plant}.eta"):
+    if mine(0) and plant is not None and result.columns(f"{plant}.eta"):
         files.append(_modes(result, plant, out_dir, atomic, fmt, dpi))
     if controller is None:
         return files
-    panels = (
+    for figure, panel in enumerate(_controller_panels(result, controller), start=1):
+        if mine(figure):
+            files.append(_controller_figure(result, *panel, out_dir, atomic, fmt, dpi))
+    return files
+
+
+def _controller_panels(result, controller: str) -> tuple:
+    """(file suffix, the columns by label, y label, title) of the controller's figures."""
+    rows = result.rows
+    return (
         ("actuators", {c.split(".", 1)[1]: rows[c] for c in result.columns(f"{controller}.actuator")},
          "actuator command uₖ [-]", "actuator commands (held over each step)"),
         ("gains", {k: rows[f"{controller}.{k}"] for k in ("k1", "k2") if f"{controller}.{k}" in rows.dtype.names},
@@ -224,16 +243,18 @@ def plot_run(result, out_dir: Path, atomic: Callable | None = None, fmt: str = "
         ("d_hat", {c.split(".", 1)[1]: rows[c] for c in result.columns(f"{controller}.d_hat")},
          "disturbance dⱼ (applied), estimate d\u0302ⱼ [-]", "disturbance estimates"),
     )
-    for suffix, columns, ylabel, what in panels:
-        fig, ax = _figure(result)
-        _lines(ax, t, columns, ylabel, what)
-        _event_windows(ax, result)
-        if suffix == "d_hat":
-            _true_disturbance(ax, result, t)
-        if ax.get_legend_handles_labels()[0]:
-            _legend(ax)
-        files.append(_save(fig, out_dir / f"{result.name}_{suffix}.{fmt}", atomic, fmt, dpi))
-    return files
+
+
+def _controller_figure(result, suffix: str, columns: dict, ylabel: str, what: str, out_dir: Path, atomic,
+                       fmt: str, dpi: int) -> Path:
+    fig, ax = _figure(result)
+    _lines(ax, result.rows["time"], columns, ylabel, what)
+    _event_windows(ax, result)
+    if suffix == "d_hat":
+        _true_disturbance(ax, result, result.rows["time"])
+    if ax.get_legend_handles_labels()[0]:
+        _legend(ax)
+    return _save(fig, out_dir / f"{result.name}_{suffix}.{fmt}", atomic, fmt, dpi)
 
 
 def _true_disturbance(ax, result, t: np.ndarray) -> None:

@@ -8,7 +8,6 @@ from typing import Any, Mapping
 import numpy as np
 
 from ...fmi_adapter.names import is_element_of
-from ..config.choices import PLANT_VARIANT_PARAMETER
 from ..cosim.result import RunResult
 
 STATE = "eta"
@@ -28,6 +27,8 @@ def state_columns(roles: Mapping[str, str], columns: list[str]) -> tuple[list[st
 def plant_variant(roles: Mapping[str, str], components: Mapping[str, Any]) -> str | None:
     """The heat-release variant of the plant role's component (None: no such role or
     parameter); ``components``: name -> anything with ``variables`` and ``get_value``."""
+    from ..config.choices import PLANT_VARIANT_PARAMETER  # here: the figure workers import this module without fmpy
+
     plant = roles.get("plant")
     if plant is None or PLANT_VARIANT_PARAMETER not in components[plant].variables:
         return None
