@@ -108,7 +108,10 @@ def _lines(ax, t, columns: dict[str, np.ndarray], ylabel: str, title: str) -> No
         ax.plot(t, values, label=math_label(label), lw=1.0, zorder=3 - i / max(1, len(columns)), alpha=0.9)
     ax.set_xlabel("time t [-]")
     ax.set_ylabel(ylabel)
-    ax.set_title(title)
+    # at the top (y = 1), where matplotlib's automatic placement puts it above axes with
+    # nothing on top, without its measuring every tick label at each draw (0.03 s of
+    # case1's 0.5 s of figures; the same pixels)
+    ax.set_title(title, y=1.0)
     ax.grid(True, alpha=0.3)
     if columns:
         _legend(ax)
