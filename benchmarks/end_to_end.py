@@ -4,7 +4,9 @@ its wall time, its peak memory, and what its results cost, for T = 50, 5000, 200
     python benchmarks/end_to_end.py [--stop-times 50 5000 20000] [--baseline CHECKOUT] [--repeats 1]
 
 For each T it measures, each in a fresh process:
-  - the command line run: wall time and peak resident memory (the child's ru_maxrss);
+  - the command line run: wall time and peak resident memory (ru_maxrss of its process
+    tree: the largest of the command line and the processes it waited for, its figure
+    worker and CSV writer);
   - the co-simulation loop alone: ``wall_time_s`` of the run's JSON (stepping, recording
     and, for a streamed run, writing its rows);
   - the same run through the Python API without an output folder (no files, no figures):

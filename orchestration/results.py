@@ -26,6 +26,7 @@ from .cosim.errors import CosimError
 from .cosim.observers import Recorder
 from .cosim.result import RunResult
 from .csv_rows import RowWriter, RowWriterProcess
+from .figure_workers import FigureWorkers
 from .files import atomic_write, new_file_mode
 from .rijke.summary import RunFigures, summarize
 
@@ -198,9 +199,11 @@ class ResultStream:
                          csv=self.path)
 
 
-def write_results(result: RunResult, out_dir: Path, plots: bool = True, fmt: str = "png", dpi: int = 120) -> list[Path]:
+def write_results(result: RunResult, out_dir: Path, plots: bool = True, fmt: str = "png", dpi: int = 120,
+                  workers: FigureWorkers | None = None) -> list[Path]:
     """Write <name>.csv (unless the run streamed it there), <name>.json and (optionally)
-    the figures (``fmt``: png, pdf, svg; ``dpi`` for png); return the paths."""
+    the figures (``fmt``: png, pdf, svg; ``dpi`` for png), drawn by ``workers`` if given,
+    else in this process; return the paths."""
     out_dir = Path(out_dir)
     check_run_name(result.name, out_dir)
     summary = summarize(result)
@@ -212,7 +215,9 @@ def write_results(result: RunResult, out_dir: Path, plots: bool = True, fmt: str
                 lambda p: p.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")),
     ]
     if plots and len(result.rows) > 1:
-        from .rijke.plots import plot_run  # matplotlib (0.8 s to import) only when figures are drawn
+        if workers is not None:
+            return files + workers.plot_run(result, out_dir, fmt, dpi)
+        from .rijke.plots import plot_run  # matplotlib (0.4 s to import) only when figures are drawn
 
         files += plot_run(result, out_dir, atomic_write, fmt, dpi)
     return files

@@ -27,6 +27,7 @@ from .cosim.observers import STREAM_BLOCK, DivergenceGuard, Progress, Recorder
 from .cosim.opening import open_component
 from .cosim.pool import InstancePool
 from .cosim.result import RunResult
+from .figure_workers import FigureWorkers
 from .results import OutputBusy, ResultStream, check_run_name, output_lock, write_results
 from .rijke.roles import plant_variant, state_columns
 
@@ -124,13 +125,15 @@ def run_cosimulation(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: P
 
 
 def run(scenario: Scenario, out_dir: Path | None = None, mode: str = "cosimulation", fmu_dir: Path | None = None,
-        progress: bool = False, plots: bool = True, figure_format: str = "png", dpi: int = 120) -> list[RunResult]:
+        progress: bool = False, plots: bool = True, figure_format: str = "png", dpi: int = 120,
+        figure_workers: FigureWorkers | None = None) -> list[RunResult]:
     """Every run of ``scenario`` (one, or the scenario's [[runs]]); with ``out_dir``, write
-    each run's CSV, JSON and PNGs there. ``mode`` is "cosimulation" (FMI) or
-    "monolithic" (the same library code in one loop, no FMI)."""
+    each run's CSV, JSON and PNGs there (the figures drawn by ``figure_workers`` if given,
+    else in this process). ``mode`` is "cosimulation" (FMI) or "monolithic" (the same
+    library code in one loop, no FMI)."""
     if mode not in MODES:
         raise ValueError(f"mode must be cosimulation or monolithic, got {mode!r}")
-    figures = {"plots": plots, "fmt": figure_format, "dpi": dpi}  # how write_results draws them
+    figures = {"plots": plots, "fmt": figure_format, "dpi": dpi, "workers": figure_workers}  # for write_results
     if out_dir is None:
         return _runs(scenario, None, mode, fmu_dir, progress, figures)
     try:

@@ -162,6 +162,9 @@ def test_only_the_program_freezes_what_its_imports_made(capsys):
     assert refused.returncode == 2 and refused.stderr.splitlines()[-1] == "frozen True"
 
 
+FIGURES = ("modes", "actuators", "gains", "d_hat")
+
+
 def test_ctrl_c_during_a_run_keeps_its_partial_results_every_time(tmp_path):
     """SIGINT while FMUs step: the master finishes the step, writes what it has (marked
     interrupted) and exits with 130; never a crash, in five tries."""
@@ -191,6 +194,7 @@ def test_ctrl_c_during_a_run_keeps_its_partial_results_every_time(tmp_path):
         assert "Traceback" not in stderr and stderr.strip().startswith("rijke-cosim: interrupted")
         summary = json.loads((out / "case1.json").read_text())
         assert summary["complete"] is False and summary["status"] == "interrupted"
+        assert {p.name for p in out.glob("case1_*.png")} == {f"case1_{f}.png" for f in FIGURES}  # by the workers
         rows = read_csv(str(out / "case1.csv"))
         assert len(rows) > 10 and rows["time"][-1] == pytest.approx(summary["time_reached"])
         if summary["time_reached"] > 10:  # past the undisturbed run's end: it had settled, and says so

@@ -21,6 +21,7 @@ from typing import NoReturn
 
 from ..cosim.errors import EXIT_FAILED, EXIT_USAGE, CosimError
 from ..cosim.interrupts import deferred_interrupt
+from ..figure_workers import FigureWorkerError, FigureWorkers
 
 COMMANDS = ("build", "run", "max_step", "export_ssp", "export_fmu", "sweep", "plot", "listing", "paper")
 """The commands' modules, in the order ``--help`` lists them; imported when the parser is
@@ -67,16 +68,31 @@ def _configure_logging() -> None:
             logging.getLogger(name).setLevel(logging.INFO)
 
 
-def _prepare(argv: list[str] | None) -> argparse.Namespace:
-    """The parsed command line, with the modules its command requires imported."""
+def _prepare(argv: list[str] | None, ends_process: bool) -> argparse.Namespace:
+    """The parsed command line, with the modules its command requires imported. A
+    command that draws runs' figures (``draws``: the module that draws them) gets
+    ``args.figure_workers`` in a process that ends with it, started before the imports
+    (figure_workers.py); a process that goes on (tests, scripts calling :func:`main`)
+    imports matplotlib once and draws in itself."""
     with deferred_interrupt() as interrupt:
         args = make_parser().parse_args(argv)
         _configure_logging()
-        for module in args.requires:
+        draws = getattr(args, "draws", None)
+        args.figure_workers = _figure_workers() if ends_process and draws else None
+        for module in (*args.requires, *([draws] if draws and args.figure_workers is None else [])):
             importlib.import_module(module, __package__)
     if interrupt.requested:
         raise KeyboardInterrupt
     return args
+
+
+def _figure_workers() -> FigureWorkers | None:
+    """Figure workers, or None (the figures drawn in this process) if none would start."""
+    try:
+        return FigureWorkers()
+    except FigureWorkerError as exc:
+        logging.getLogger("rijke_cosim").warning(f"{exc}; the figures are drawn in this process")
+        return None
 
 
 def main(argv: list[str] | None = None, *, ends_process: bool = False) -> int:
@@ -85,7 +101,7 @@ def main(argv: list[str] | None = None, *, ends_process: bool = False) -> int:
     when this returns (:func:`program`), so what the imports made is frozen out of the
     garbage collector's sight (see :func:`program`)."""
     try:
-        args = _prepare(argv)
+        args = _prepare(argv, ends_process)
         if ends_process:
             gc.freeze()
         return args.func(args)

@@ -2,13 +2,17 @@
 from __future__ import annotations
 
 import argparse
+from contextlib import nullcontext
 from pathlib import Path
 
 from ..cosim.errors import EXIT_FAILED
 from .common import add_figure_options, add_option, add_scenario_options, print_result, progress_wanted, scenario_of
 
-REQUIRES = ("..run", "..results", "..rijke.summary", "..rijke.plots")
-"""The modules its handler imports (main imports them first, see __init__.py)."""
+REQUIRES = ("..run", "..results", "..rijke.summary")
+"""The modules its handler imports (main imports them first, see __init__.py), and
+DRAWS where it draws the figures itself."""
+
+DRAWS = "..rijke.plots"
 
 
 def register(commands) -> None:
@@ -20,7 +24,7 @@ def register(commands) -> None:
     r.add_argument("--monolithic", action="store_true",
                    help="run the library code in one loop without FMI (the coupling-error reference)")
     add_option(r, "fmu-dir")
-    r.set_defaults(func=handle, requires=REQUIRES)
+    r.set_defaults(func=handle, requires=REQUIRES, draws=DRAWS)
 
 
 def handle(args: argparse.Namespace) -> int:
@@ -28,8 +32,10 @@ def handle(args: argparse.Namespace) -> int:
 
     scenario = scenario_of(args)
     out_dir = Path(args.out) if args.out else Path("results") / scenario.name
-    results = run(scenario, out_dir, mode="monolithic" if args.monolithic else "cosimulation",
-                  fmu_dir=args.fmu_dir, progress=progress_wanted(), figure_format=args.format, dpi=args.dpi)
+    with args.figure_workers or nullcontext() as workers:
+        results = run(scenario, out_dir, mode="monolithic" if args.monolithic else "cosimulation",
+                      fmu_dir=args.fmu_dir, progress=progress_wanted(), figure_format=args.format, dpi=args.dpi,
+                      figure_workers=workers)
     for result in results:
         print_result(result, out_dir, args.format)
     return 0 if all(r.complete for r in results) else EXIT_FAILED
