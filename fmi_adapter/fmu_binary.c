@@ -81,6 +81,20 @@ static void *real_library = NULL;
 typedef enum { MODE_INSTANTIATED, MODE_INITIALIZATION, MODE_STEP_COMPLETE, MODE_TERMINATED } Mode;
 static const char *const MODE_NAMES[] = {"instantiated", "in initialization mode", "stepping", "terminated"};
 
+/* A list of value references that a get or set served from the block: a host names the
+ * same references from the same array every step (fmpy's, libcosim's and this project's
+ * masters do), so the next call with that array compares its contents with the copy
+ * (one memcmp) instead of checking every reference again, and copies values of
+ * consecutive positions with one memcpy. */
+#define PORT_LISTS 16
+typedef struct {
+    const fmi2ValueReference *vr; /* the host's array, NULL for an unused entry */
+    size_t n;
+    int type, setting;
+    fmi2ValueReference *copy; /* its contents when checked */
+    int first;                /* >= 0: the positions are first, first + 1, ...; else -1 */
+} PortList;
+
 typedef struct {
     fmi2Component inner;            /* pythonfmu's instance */
     fmi2CallbackFunctions host;     /* the host's callbacks */
@@ -92,6 +106,8 @@ typedef struct {
     int attached;    /* the Python slave uses the block (else every call goes to Python) */
     PyObject *step;  /* the slave's step function (borrowed: the slave keeps it), or NULL */
     PyObject *refuse_step; /* the slave's function undoing the last step (borrowed) */
+    PortList ports[PORT_LISTS]; /* the get/set lists last served from the block (see port_list) */
+    int next_port_list;
 } Instance;
 
 /* The instance whose Python slave is being created on this thread (see fmi_adapter_block). */
@@ -188,6 +204,7 @@ void fmi_adapter_step_function(PyObject *step, PyObject *refuse_step) {
 }
 
 static void free_instance(Instance *inst) {
+    for (int i = 0; i < PORT_LISTS; i++) free(inst->ports[i].copy);
     free(inst->name);
     free(inst->block);
     free(inst);
@@ -319,15 +336,39 @@ static int from_block(const Instance *inst, const fmi2ValueReference vr[], size_
 /* The common case of the two above, checked in one pass: every value reference a port of
  * this type in the block, after initialisation, and an input if setting. Then every check
  * of check_access passes and from_block holds (a master's get and set of every step). */
-static int block_ports(const Instance *inst, int type, int setting, const fmi2ValueReference vr[], size_t n,
-                       const void *values) {
-    if (!inst->attached || inst->mode != MODE_STEP_COMPLETE || (n > 0 && (!vr || !values))) return 0;
+static int block_ports(const Instance *inst, int type, int setting, const fmi2ValueReference vr[], size_t n) {
     for (size_t i = 0; i < n; i++) {
         if (vr[i] >= N_VARIABLES) return 0;
         const VariableInfo *v = &VARIABLES[vr[i]];
         if (v->type != type || v->position < 0 || (setting && v->causality != CAUSALITY_INPUT)) return 0;
     }
     return 1;
+}
+
+/* The kept list for a get or set that block_ports admits (checked once, see PortList), or
+ * NULL: not such a call (check_access then says why, or the call goes to Python), or no
+ * memory to keep it (block_ports' answer stands: *served). */
+static const PortList *port_list(Instance *inst, int type, int setting, const fmi2ValueReference vr[], size_t n,
+                                 const void *values, int *served) {
+    *served = 0;
+    if (!inst->attached || inst->mode != MODE_STEP_COMPLETE || n == 0 || !vr || !values) return NULL;
+    for (int i = 0; i < PORT_LISTS; i++) {
+        const PortList *kept = &inst->ports[i];
+        if (kept->vr == vr && kept->n == n && kept->type == type && kept->setting == setting &&
+            !memcmp(kept->copy, vr, n * sizeof *vr))
+            return *served = 1, kept;
+    }
+    if (!(*served = block_ports(inst, type, setting, vr, n))) return NULL;
+    PortList *entry = &inst->ports[inst->next_port_list];
+    fmi2ValueReference *copy = realloc(entry->copy, n * sizeof *vr);
+    if (!copy) return NULL;
+    memcpy(copy, vr, n * sizeof *vr);
+    int first = VARIABLES[vr[0]].position;
+    for (size_t i = 1; i < n && first >= 0; i++)
+        if (VARIABLES[vr[i]].position != first + (int)i) first = -1;
+    *entry = (PortList){vr, n, type, setting, copy, first};
+    inst->next_port_list = (inst->next_port_list + 1) % PORT_LISTS;
+    return entry;
 }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t n, const fmi2String categories[]) {
@@ -432,7 +473,13 @@ fmi2Status fmi2Reset(fmi2Component c) {
 #define GETTER(Kind, TYPE, C_TYPE, FROM_DOUBLE) \
     fmi2Status fmi2Get##Kind(fmi2Component c, const fmi2ValueReference vr[], size_t n, C_TYPE value[]) { \
         INSTANCE(c); \
-        int served = block_ports(inst, TYPE, 0, vr, n, value); \
+        int served; \
+        const PortList *kept = port_list(inst, TYPE, 0, vr, n, value, &served); \
+        if (kept && kept->first >= 0) { \
+            const double *from = inst->block + kept->first; \
+            for (size_t i = 0; i < n; i++) value[i] = FROM_DOUBLE(from[i]); \
+            return fmi2OK; \
+        } \
         if (!served && !check_access(inst, "fmi2Get" #Kind, TYPE, 0, vr, n, value)) return fmi2Error; \
         if (served || from_block(inst, vr, n, 0)) { \
             for (size_t i = 0; i < n; i++) value[i] = FROM_DOUBLE(inst->block[VARIABLES[vr[i]].position]); \
@@ -455,7 +502,12 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real value[]) {
     INSTANCE(c);
-    int served = block_ports(inst, TYPE_REAL, 1, vr, n, value);
+    int served;
+    const PortList *kept = port_list(inst, TYPE_REAL, 1, vr, n, value, &served);
+    if (kept && kept->first >= 0) {
+        memcpy(inst->block + kept->first, value, n * sizeof *value);
+        return fmi2OK;
+    }
     if (!served && !check_access(inst, "fmi2SetReal", TYPE_REAL, 1, vr, n, value)) return fmi2Error;
     if (served || from_block(inst, vr, n, 1)) { /* only inputs have positions among settable variables */
         for (size_t i = 0; i < n; i++) inst->block[VARIABLES[vr[i]].position] = value[i];

@@ -265,3 +265,29 @@ def test_keyboard_interrupts_in_slave_code_never_escape(fmu):
     """, {"fmu": fmu}, timeout=300)
     check(result, "doStep: interrupted (KeyboardInterrupt); the call was refused and changed nothing")
     assert result["refused"] >= 1, result
+
+
+def test_a_reused_value_reference_array_is_served_for_what_it_names_now(plant_fmu):
+    """The binary keeps the reference lists it served from its block (a host names the
+    same ones from the same array every step); a host that writes other references into
+    that array gets their values, in its order, and a refusal for one it may not set."""
+    result = run_probe("""
+        probe.initialize()
+        assert probe.step(0.0, 0.01) == 0
+        names = [("pressure[1]", "pressure[2]"), ("eta[1]", "eta[2]"), ("eta[2]", "pressure[1]")]
+        vr, values, served = probe.refs(*names[0]), (fmi2Real * 2)(), []
+        for pair in names + names:  # each list twice: checked, then found kept
+            vr[0], vr[1] = probe.vr[pair[0]], probe.vr[pair[1]]
+            assert probe.raw("fmi2GetReal", vr, 2, values) == 0
+            served.append(list(values) == probe.real(*pair))  # fmpy's fresh array: checked anew
+        inputs = probe.refs("actuator[1]", "actuator[2]")
+        for _ in range(2):
+            assert probe.raw("fmi2SetReal", inputs, 2, (fmi2Real * 2)(1.0, 2.0)) == 0
+        before = probe.state_bytes()
+        inputs[1] = probe.vr["eta[1]"]  # an output now
+        statuses = [probe.raw("fmi2SetReal", inputs, 2, (fmi2Real * 2)(3.0, 4.0))]
+        report(statuses=statuses, unchanged=before == probe.state_bytes() and probe.real("actuator[1]") == [1.0],
+               served=served)
+    """, {"plant": plant_fmu})
+    check(result, "fmi2SetReal: cannot set eta[1] (output Real): its causality forbids setting it")
+    assert result["served"] == [True] * 6
