@@ -59,6 +59,7 @@ class FigureWorkers:
             raise ValueError(f"count must be >= 1, got {count}")
         boot = _BOOT.format(path=list(sys.path), package=__package__)
         self._workers: list[subprocess.Popen] = []
+        self._sent = False  # a run sent to the workers
         try:
             for _ in range(count):
                 self._workers.append(subprocess.Popen([sys.executable, "-c", boot], stdin=subprocess.PIPE,
@@ -80,6 +81,7 @@ class FigureWorkers:
         return [path for _, files in answers for path in files]
 
     def _send(self, worker: subprocess.Popen, job: dict) -> None:
+        self._sent = True
         try:
             pickle.dump(job, worker.stdin, protocol=pickle.HIGHEST_PROTOCOL)
             worker.stdin.flush()
@@ -93,12 +95,17 @@ class FigureWorkers:
             raise FigureWorkerError(f"a figure worker ended without answering (exit code {worker.wait()})") from None
 
     def close(self) -> None:
-        """End the workers: their stdin closed, they exit once their last answer is sent."""
+        """End the workers: their stdin closed, they exit once their last answer is sent
+        (an interrupted command's figures are written whole); workers that were never
+        sent a run are stopped at once (a command that failed before drawing does not
+        wait for their imports)."""
         for worker in self._workers:
             try:
                 worker.stdin.close()
             except BrokenPipeError:
                 pass
+            if not self._sent:
+                worker.terminate()
         for worker in self._workers:
             worker.wait()
             worker.stdout.close()

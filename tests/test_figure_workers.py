@@ -124,3 +124,14 @@ def test_workers_that_cannot_start_leave_the_drawing_to_this_process(monkeypatch
     monkeypatch.setattr(logging.getLogger("rijke_cosim"), "propagate", True)
     assert cli._figure_workers() is None
     assert "the figures are drawn in this process" in caplog.text
+
+
+def test_workers_never_sent_a_run_are_stopped_at_once():
+    """A command that fails before drawing ends its workers without waiting for their
+    imports (matplotlib takes 0.5 s): stopped, not ended by their stdin."""
+    import signal
+
+    workers = FigureWorkers(2)
+    processes = list(workers._workers)
+    workers.close()
+    assert [p.returncode for p in processes] == [-signal.SIGTERM] * 2

@@ -30,9 +30,9 @@ def register(commands) -> None:
 def handle(args: argparse.Namespace) -> int:
     from ..run import run
 
-    scenario = scenario_of(args)
-    out_dir = Path(args.out) if args.out else Path("results") / scenario.name
-    with args.figure_workers or nullcontext() as workers:
+    with args.figure_workers or nullcontext() as workers:  # ended whatever happens (main started them)
+        scenario = scenario_of(args)
+        out_dir = Path(args.out) if args.out else Path("results") / scenario.name
         results = run(scenario, out_dir, mode="monolithic" if args.monolithic else "cosimulation",
                       fmu_dir=args.fmu_dir, progress=progress_wanted(), figure_format=args.format, dpi=args.dpi,
                       figure_workers=workers)
