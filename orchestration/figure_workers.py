@@ -5,8 +5,8 @@ line imports the rest and runs.
 The command line starts the workers as soon as it has parsed a command that draws a
 run's figures, before its own imports (cli/__init__.py); each imports the figure code
 and waits. A run's result then goes to every worker, pickled through its stdin; each
-draws its part of the run's figures (``plot_run``'s ``part``: the modes in one, the
-controller's three in the other) and answers through its stdout with the files it
+draws its part of the run's figures (``plot_run``'s ``part``: with two workers, two
+figures each) and answers through its stdout with the files it
 wrote, or with the exception it raised, which the command line raises as its own.
 
 A worker runs in a session of its own: the Ctrl-C that stops a run does not stop it, so
@@ -32,9 +32,9 @@ _BOOT = "import sys; sys.path[:0] = {path!r}; from {package}.figure_workers impo
 
 
 def worker_count() -> int:
-    """One core for the command line, the others for workers, at most two (the modes,
-    the controller's figures): on 2 cores two workers' imports slow the run more than
-    they speed the drawing (case1: 1.48 s against 1.39 s with one)."""
+    """One core for the command line, the others for workers, at most two (two figures
+    of a run's four each): on 2 cores two workers' imports slow the run more than they
+    speed the drawing (case1: 1.52-1.57 s against 1.37-1.45 s with one)."""
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     return min(2, max(1, cores - 1))
 
@@ -91,7 +91,7 @@ class FigureWorkers:
     def _receive(self, worker: subprocess.Popen) -> tuple[bool, Any]:
         try:
             return pickle.load(worker.stdout)
-        except EOFError:
+        except (EOFError, pickle.UnpicklingError):  # nothing, or half an answer
             raise FigureWorkerError(f"a figure worker ended without answering (exit code {worker.wait()})") from None
 
     def close(self) -> None:

@@ -17,11 +17,13 @@ import gc
 import importlib
 import logging
 import sys
-from typing import NoReturn
+from typing import TYPE_CHECKING, NoReturn
 
 from ..cosim.errors import EXIT_FAILED, EXIT_USAGE, CosimError
 from ..cosim.interrupts import deferred_interrupt
-from ..figure_workers import FigureWorkerError, FigureWorkers
+
+if TYPE_CHECKING:
+    from ..figure_workers import FigureWorkers
 
 COMMANDS = ("build", "run", "max_step", "export_ssp", "export_fmu", "sweep", "plot", "listing", "paper")
 """The commands' modules, in the order ``--help`` lists them; imported when the parser is
@@ -88,6 +90,8 @@ def _prepare(argv: list[str] | None, ends_process: bool) -> argparse.Namespace:
 
 def _figure_workers() -> FigureWorkers | None:
     """Figure workers, or None (the figures drawn in this process) if none would start."""
+    from ..figure_workers import FigureWorkerError, FigureWorkers  # here: this module imports little
+
     try:
         return FigureWorkers()
     except FigureWorkerError as exc:

@@ -213,15 +213,16 @@ def plot_run(result, out_dir: Path, atomic: Callable | None = None, fmt: str = "
     """<name>_modes, and with a controller <name>_actuators, <name>_gains, <name>_d_hat
     (in ``fmt``: png, pdf or svg), each captioned with the run's scenario, step, plant
     variant and algorithm. ``part`` = (i, n): only the i-th of n parts of them (for n
-    processes drawing a run together): the modes (the largest) alone in the first, the
-    controller's three in the others, in turn; n = 1: all."""
+    processes drawing a run together), the four dealt in order, in runs of about equal
+    length (n = 2: the modes and the actuators, then the gains and d̂; each figure takes
+    about as long to draw, the modes' two axes a little longer); n = 1: all."""
     index, parts = part
     if not 0 <= index < parts:
         raise ValueError(f"part must be (i, n) with 0 <= i < n, got {part!r}")
 
-    def mine(figure: int) -> bool:  # figure 0 is the modes, 1-3 the controller's, dealt in
-        # contiguous runs: the parts' files one after the other are all of them, in order
-        return parts == 1 or index == (0 if figure == 0 else 1 + (figure - 1) * (parts - 1) // 3)
+    def mine(figure: int) -> bool:  # figure 0 is the modes, 1-3 the controller's: the
+        # parts' files one after the other are all of them, in order
+        return index == figure * parts // 4
 
     files = []
     plant, controller = result.roles.get("plant"), result.roles.get("controller")
