@@ -167,8 +167,11 @@ FIGURES = ("modes", "actuators", "gains", "d_hat")
 
 def test_ctrl_c_during_a_run_keeps_its_partial_results_every_time(tmp_path):
     """SIGINT while FMUs step: the master finishes the step, writes what it has (marked
-    interrupted) and exits with 130; never a crash, in five tries."""
+    interrupted) and exits with 130; never a crash, in five tries. The signal goes to the
+    command's process group, as a terminal's Ctrl-C does (its figure worker and CSV
+    writer, in sessions of their own, go on and finish the files)."""
     import json
+    import os
     import signal
     import time
 
@@ -182,13 +185,13 @@ def test_ctrl_c_during_a_run_keeps_its_partial_results_every_time(tmp_path):
     for attempt in range(5):
         out = tmp_path / f"out{attempt}"
         proc = subprocess.Popen([str(exe), "run", "case1", "--stop-time", "5000", "--out", str(out)], cwd=tmp_path,
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
         # while the FMUs step: once the run has streamed rows to its (temporary) CSV
         deadline = time.monotonic() + 120
         while not any(p.stat().st_size > 100_000 for p in out.glob(".case1.csv.*")) and time.monotonic() < deadline:
             time.sleep(0.05)
         time.sleep(0.3 * attempt)
-        proc.send_signal(signal.SIGINT)
+        os.killpg(proc.pid, signal.SIGINT)
         stdout, stderr = proc.communicate(timeout=120)
         assert proc.returncode == 130, f"try {attempt}: exit {proc.returncode}\n{stderr[-2000:]}"
         assert "Traceback" not in stderr and stderr.strip().startswith("rijke-cosim: interrupted")

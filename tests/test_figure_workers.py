@@ -135,3 +135,17 @@ def test_workers_never_sent_a_run_are_stopped_at_once():
     processes = list(workers._workers)
     workers.close()
     assert [p.returncode for p in processes] == [-signal.SIGTERM] * 2
+
+
+class Unbuildable(Exception):
+    def __init__(self, a, b):  # pickle rebuilds it from args = (message,): a TypeError
+        super().__init__(f"{a} and {b}")
+
+
+def test_an_exception_pickle_cannot_rebuild_is_sent_as_its_type_and_message():
+    from rijke_cosim.orchestration.figure_workers import _picklable
+
+    sent = _picklable(Unbuildable("one", "two"))
+    assert type(sent) is RuntimeError and str(sent) == "Unbuildable: one and two"
+    kept = OSError(2, "No such file", "x.png")
+    assert _picklable(kept) is kept
