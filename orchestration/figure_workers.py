@@ -1,6 +1,7 @@
-"""A run's figures drawn by worker processes, so that matplotlib's import (0.4 s) and the
-drawing (0.5 s for case1's four figures) happen on the other cores while the command
-line imports the rest and runs.
+"""A run's figures drawn by worker processes, so that matplotlib's import and the figure
+code's (0.5 s) happen on another core while the command line imports the rest and runs;
+only the drawing (0.5 s for case1's four figures, which need the whole run) follows the
+run (`rijke-cosim run case1`: 1.46 s against 1.77 s drawn in process, README).
 
 The command line starts the workers as soon as it has parsed a command that draws a
 run's figures, before its own imports (cli/__init__.py); each imports the figure code
