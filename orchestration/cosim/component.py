@@ -95,7 +95,7 @@ class Channel:
         self.values = (c_type * len(variables))()
         self.array = np.frombuffer(self.values, dtype=np.float64 if self.kind == "Real" else np.intc)
         self.gets: list[tuple[str, Callable[[], int]]] = []
-        self._get_runs: list[tuple[Any, tuple, int]] = []  # (function, arguments, address) per get
+        self._get_runs: list[tuple[str, Any, tuple, int]] = []  # (kind, function, arguments, address) per get
         start = 0
         for kind, run in runs.items():
             if run:
@@ -103,7 +103,7 @@ class Channel:
                 get, arguments = getattr(dll, f"fmi2Get{kind}"), _arguments(handle, run)
                 self.gets.append((kind, functools.partial(_unchecked(get), *arguments,
                                                           ctypes.byref(self.values, offset))))
-                self._get_runs.append((get, arguments, ctypes.addressof(self.values) + offset))
+                self._get_runs.append((kind, get, arguments, ctypes.addressof(self.values) + offset))
                 start += len(run)
         self._set_arguments = _arguments(handle, variables)
         self._raw_set = dll.fmi2SetReal
@@ -113,8 +113,7 @@ class Channel:
     def get_calls(self) -> list[tuple[tuple, str]]:
         """The gets that fill ``values``, as a call list's entries (call_lists.py), each
         with its name (getReal, getInteger, getBoolean)."""
-        return [(_values_call(get, arguments, address), f"get{kind}")
-                for (kind, _), (get, arguments, address) in zip(self.gets, self._get_runs)]
+        return [(_values_call(get, arguments, address), f"get{kind}") for kind, get, arguments, address in self._get_runs]
 
     def set_call(self, address: int) -> tuple:
         """The set of these Reals from the doubles at ``address``, as a call list's entry."""
@@ -310,11 +309,11 @@ class FMUComponent:
         return call_lists.DO_STEP2, function_address(self._raw_do_step), self._handle.value
 
     def output_calls(self) -> list[tuple[tuple, str]] | None:
-        """The gets that fill output_values()' and discrete_values()' buffers as a call
-        list's entries, each with its name (None if the Real ones cannot be entries)."""
+        """output_values()' and discrete_values()' gets as call-list entries with their names;
+        None if the Real ones cannot be (discrete ones that cannot: read through Python)."""
         real = self._outputs.get_calls() if self.real_outputs else []
-        discrete = (self._discrete.get_calls() if self._discrete is not None else None) or []
-        return None if real is None else real + discrete
+        discrete = self._discrete.get_calls() if self._discrete is not None else None
+        return None if real is None else real + (discrete or [])
 
     def after_calls(self, current: frozenset[str]) -> None:
         """A call list stepped this component; the gets named in ``current`` were made
