@@ -149,7 +149,9 @@ def run_study(
                                      pure=False, retries=RETRIES): (run_id, values) for run_id, values in todo}
             bar = tqdm(total=len(study.runs), initial=len(study.runs) - len(todo), desc=study.name, unit="run",
                        disable=not progress)
-            for future in as_completed(futures):
+            # this client's loop, not the default client's: a program's own client (the
+            # default, or made after this one) may close while the sweep runs
+            for future in as_completed(futures, loop=client.loop):
                 writer.writerow({k: _tidy(v) for k, v in _row(future, *futures[future]).items()})
                 f.flush()
                 os.fsync(f.fileno())  # a finished run survives an interrupted sweep
@@ -164,11 +166,12 @@ def run_study(
 
 def _client(scheduler: str | None, workers: int):
     """(client, cluster): a client of the scheduler at ``scheduler``, or of a new local
-    cluster of ``workers`` processes (then also returned, to be closed)."""
+    cluster of ``workers`` processes (then also returned, to be closed). Neither becomes
+    the default client: a program's own client stays its default while the sweep runs."""
     from dask.distributed import Client, LocalCluster
 
     if scheduler:
-        return Client(scheduler), None
+        return Client(scheduler, set_as_default=False), None
     # the workers ignore Ctrl-C (it is inherited): the sweep ends in this process, once
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
@@ -179,7 +182,7 @@ def _client(scheduler: str | None, workers: int):
                                silence_logs=40)
     finally:
         signal.signal(signal.SIGINT, previous)
-    return Client(cluster), cluster
+    return Client(cluster, set_as_default=False), cluster
 
 
 def _tidy(value: Any) -> Any:
