@@ -176,61 +176,67 @@ def rows_by_id_whole(table: Path) -> dict[str, dict]:
     return rows_by_id(path)
 
 
-def test_a_dead_worker_is_retried_not_the_end_of_the_sweep(tmp_path, fmu_dir, dask_cluster):
-    import os
-    import signal as signals
+FOUR_RUNS = {**SMALL, "grid": {"controller.mass_scale": [1.0, 1.1, 1.2, 1.3]}}
+
+
+def start_sweep(study, out_dir: Path, scheduler: str, fmu_dir: Path):
+    """run_study in a thread: (the thread, the dict its table's path goes into). A daemon:
+    a sweep that never ends fails its test, not the suite's exit."""
     import threading
 
-    import psutil
-    from dask.distributed import Client
-
-    study = parse_study({**SMALL, "set": {"stop_time": 50.0}, "grid": {"controller.mass_scale": [1.0, 1.1, 1.2, 1.3]}})
     outcome = {}
     sweep = threading.Thread(target=lambda: outcome.update(
-        table=run_study(study, tmp_path / "out", scheduler=dask_cluster, fmu_dir=fmu_dir)),
-        daemon=True)  # a sweep that never ends fails the test, not the suite's exit
+        table=run_study(study, out_dir, scheduler=scheduler, fmu_dir=fmu_dir)), daemon=True)
     sweep.start()
-    with Client(dask_cluster) as client:
-        deadline = time.time() + 120
-        while not client.processing() or not any(client.processing().values()):
-            assert time.time() < deadline, "no task started"
-            time.sleep(0.1)
-        [pid] = client.run(os.getpid).values()
-    psutil.Process(pid).send_signal(signals.SIGKILL)  # the worker process dies mid-run; its nanny restarts it
+    return sweep, outcome
+
+
+def wait_for_a_task(client) -> None:
+    deadline = time.time() + 120
+    while not any(client.processing().values()):
+        assert time.time() < deadline, "no task started"
+        time.sleep(0.05)
+
+
+def assert_ends_with_four_complete_rows(sweep, outcome) -> None:
     sweep.join(timeout=600)
     assert not sweep.is_alive() and "table" in outcome
     rows = rows_by_id(outcome["table"])
     assert sorted(rows) == [f"grid-{i:05d}" for i in range(4)]
     assert all(r["status"] == "complete" for r in rows.values()), rows
+
+
+def test_a_dead_worker_is_retried_not_the_end_of_the_sweep(tmp_path, fmu_dir, dask_cluster):
+    import os
+    import signal as signals
+
+    import psutil
+    from dask.distributed import Client
+
+    study = parse_study({**FOUR_RUNS, "set": {"stop_time": 50.0}})
+    sweep, outcome = start_sweep(study, tmp_path / "out", dask_cluster, fmu_dir)
+    with Client(dask_cluster) as client:
+        wait_for_a_task(client)
+        [pid] = client.run(os.getpid).values()
+    psutil.Process(pid).send_signal(signals.SIGKILL)  # the worker process dies mid-run; its nanny restarts it
+    assert_ends_with_four_complete_rows(sweep, outcome)
 
 
 def test_a_programs_own_client_stays_its_default_and_may_close_while_a_sweep_runs(tmp_path, fmu_dir, dask_cluster):
     """A sweep waits on its own client's loop: a program's client that closes during it
     (here its default) does not leave the sweep waiting for ever."""
-    import threading
-
     from dask.distributed import Client, default_client
 
-    study = parse_study({**SMALL, "set": {"stop_time": 200.0}, "grid": {"controller.mass_scale": [1.0, 1.1, 1.2, 1.3]}})
-    outcome = {}
+    study = parse_study({**FOUR_RUNS, "set": {"stop_time": 200.0}})
     program_client = Client(dask_cluster)
     try:
-        sweep = threading.Thread(target=lambda: outcome.update(
-            table=run_study(study, tmp_path / "out", scheduler=dask_cluster, fmu_dir=fmu_dir)), daemon=True)
-        sweep.start()
-        deadline = time.time() + 120
-        while not any(program_client.processing().values()):
-            assert time.time() < deadline, "no task started"
-            time.sleep(0.05)
+        sweep, outcome = start_sweep(study, tmp_path / "out", dask_cluster, fmu_dir)
+        wait_for_a_task(program_client)
         assert default_client() is program_client
     finally:
         program_client.close()
     assert sweep.is_alive(), "the sweep ended before the program's client closed: nothing was tested"
-    sweep.join(timeout=600)
-    assert not sweep.is_alive() and "table" in outcome
-    rows = rows_by_id(outcome["table"])
-    assert sorted(rows) == [f"grid-{i:05d}" for i in range(4)]
-    assert all(r["status"] == "complete" for r in rows.values()), rows
+    assert_ends_with_four_complete_rows(sweep, outcome)
 
 
 def test_ctrl_c_ends_a_sweep_with_one_line_and_the_table_intact(tmp_path, fmu_dir):
