@@ -47,7 +47,7 @@ def test_the_parts_of_a_run_are_its_figures_once_each_in_order(result, tmp_path,
     for n in (2, 3, 4):
         parts = [plots.plot_run(result, tmp_path, part=(i, n)) for i in range(n)]
         assert [p.name for part in parts for p in part] == every
-        assert max(map(len, parts)) - min(map(len, parts)) <= 1 + (n > 4)
+        assert max(map(len, parts)) - min(map(len, parts)) <= 1
     with pytest.raises(ValueError, match=r"part must be \(i, n\) with 0 <= i < n, got \(2, 2\)"):
         plots.plot_run(result, tmp_path, part=(2, 2))
 
