@@ -16,6 +16,7 @@ another run is replacing.
 from __future__ import annotations
 
 import ast
+import contextlib
 import fcntl
 import functools
 import hashlib
@@ -287,7 +288,6 @@ def build_fmu(model: str, options: BuildOptions = BuildOptions(), dest: Path | N
     options.validate()
     recipe = RECIPES[model]
     dest = Path(dest) if dest is not None else default_fmu_dir() / f"{model}.fmu"
-    dest.parent.mkdir(parents=True, exist_ok=True)
     digest = source_hash()
     modules_before = set(sys.modules)
     path_before = list(sys.path)
@@ -312,6 +312,7 @@ def build_fmu(model: str, options: BuildOptions = BuildOptions(), dest: Path | N
         except BinaryBuildError as exc:
             raise BuildError(str(exc)) from exc
         add_bytecode(tmp_fmu)
+        dest.parent.mkdir(parents=True, exist_ok=True)  # only now: a failed build leaves no folder
         beside = dest.with_name(f".{dest.name}.{os.getpid()}.tmp")
         try:
             shutil.copyfile(tmp_fmu, beside)
@@ -363,15 +364,20 @@ def _package(script: Path, tmp: Path, project_files: list[Path], model: str, fmi
 
 @contextmanager
 def build_lock(folder: Path) -> Iterator[None]:
-    """Hold the FMU folder's build lock (a lock file in it; released on exit, also when
-    the process dies)."""
+    """Hold the FMU folder's build lock: a lock on the folder itself, so that no lock
+    file is left behind (released on exit, also when the process dies). A folder this
+    call made is removed again if the build leaves it empty (a failed build)."""
+    made = not folder.exists()
     folder.mkdir(parents=True, exist_ok=True)
-    with open(folder / ".rijke-build.lock", "a") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(lock, fcntl.LOCK_UN)
+    descriptor = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        fcntl.flock(descriptor, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(descriptor)  # releases the lock
+        if made:
+            with contextlib.suppress(OSError):  # not empty (the build succeeded), or gone
+                folder.rmdir()
 
 
 def ensure_fmu(model: str, options: BuildOptions = BuildOptions(), dest: Path | None = None,

@@ -140,4 +140,19 @@ def test_runs_started_together_build_the_fmus_once(tmp_path):
         assert proc.returncode == 0, stderr
     built = {p.name: fmu_build_info(p) for p in fmus.glob("*.fmu")}
     assert sorted(built) == ["LearningController.fmu", "RijkePlant.fmu"]
-    assert [p.name for p in fmus.iterdir() if p.name.endswith(".tmp")] == []
+    # only the FMUs: no temporary file and no lock file is left beside them
+    assert sorted(p.name for p in fmus.iterdir()) == ["LearningController.fmu", "RijkePlant.fmu"]
+
+
+@pytest.mark.parametrize("folder_exists", [False, True])
+def test_a_failed_build_leaves_nothing_behind(tmp_path, folder_exists):
+    exe = Path(sys.executable).with_name("rijke-cosim")
+    fmus = tmp_path / "fmus"
+    if folder_exists:
+        fmus.mkdir()
+    env = {**os.environ, "CC": "/bin/false"}  # a compiler that fails: the binary cannot be built
+    result = subprocess.run([str(exe), "run", "case1", "--stop-time", "0.1", "--fmu-dir", str(fmus),
+                             "--out", str(tmp_path / "out")], cwd=tmp_path, env=env, capture_output=True, text=True)
+    assert result.returncode != 0
+    assert "compiling" in result.stderr and "Traceback" not in result.stderr
+    assert fmus.exists() == folder_exists and (not folder_exists or list(fmus.iterdir()) == [])
