@@ -29,9 +29,9 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 from pythonfmu.builder import FmuBuilder
 
-from rijke_cosim.orchestration.run import run_cosimulation
-from rijke_cosim.orchestration.rijke.monolithic import run_monolithic
 from rijke_cosim.orchestration.config.scenario import load_scenario, parse_scenario
+from rijke_cosim.orchestration.rijke.monolithic import run_monolithic
+from rijke_cosim.orchestration.run import run_cosimulation
 
 TIME_UNIT_S = 1.0 / 344.0  # L0 / c0 with Table 2's values
 H = 0.01
@@ -105,7 +105,7 @@ def round_robin(measurements: dict, repeats: int) -> dict[str, list[float]]:
 def median_ratio(samples: dict[str, list[float]], name: str, base: str) -> float:
     """The median over the rounds of name / base within each round: the machine's speed
     drifts between rounds, much less within one."""
-    return statistics.median(a / b for a, b in zip(samples[name], samples[base]))
+    return statistics.median(a / b for a, b in zip(samples[name], samples[base], strict=True))
 
 
 def main() -> None:
@@ -138,7 +138,8 @@ def main() -> None:
             value, mono = statistics.median(values), ""
             if name.startswith("co-simulation"):
                 mono = f"{median_ratio(samples, name, name.replace('co-simulation', 'monolithic')):13.2f}"
-            print(f"{name:<38} {value:9.1f} {value / realtime_us:17.2f} {median_ratio(samples, name, minimal):16.2f} {mono}")
+            floor_ratio = median_ratio(samples, name, minimal)
+            print(f"{name:<38} {value:9.1f} {value / realtime_us:17.2f} {floor_ratio:16.2f} {mono}")
 
         print(f"\n{'N':>3} {'S':>3} {'us/step':>9} {'/ N=' + str(args.modes[0]):>7} {'/ minimal floor':>16}")
         by_modes = {}

@@ -19,11 +19,12 @@ import tempfile
 import time
 from pathlib import Path
 
+from cosim_speed import floor_fmus, floor_scenario
+
 import rijke_cosim.orchestration.cosim.call_lists as call_lists
 import rijke_cosim.orchestration.cosim.component as components
-from rijke_cosim.orchestration.run import run_cosimulation
 from rijke_cosim.orchestration.config.scenario import load_scenario
-from cosim_speed import floor_fmus, floor_scenario
+from rijke_cosim.orchestration.run import run_cosimulation
 
 totals: dict[str, float] = collections.defaultdict(float)
 calls: collections.Counter = collections.Counter()

@@ -70,7 +70,9 @@ def child(run: str, regions_lib: str, fmu_dir: str) -> None:
         go = lambda stop: cosim_speed.minimal_floor_us(*fmus, stop)  # noqa: E731
     else:
         variant, sizes = spec[0], [int(n) for n in spec[1:]]  # case1's own sizes, or N = K, S = N + 2
-        sets = {f"shared.{k}": n + extra for n in sizes for k, extra in (("modes", 0), ("actuators", 0), ("sensors", 2))}
+        sets = {
+            f"shared.{k}": n + extra for n in sizes for k, extra in (("modes", 0), ("actuators", 0), ("sensors", 2))
+        }
         scenario = load_scenario("case1").with_overrides(plant_variant=variant, sets=sets)
         if kind == "co":
             go = lambda stop: run_cosimulation(scenario.with_overrides(stop_time=stop), fmu_dir=fmu_dir)  # noqa: E731
@@ -100,7 +102,9 @@ def count(run: str, tree: int, python_path: str, tmp: Path, regions_lib: Path) -
                           env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     totals = []
     for dump in sorted(tmp.glob(out.name + ".*"), key=lambda p: int(p.suffix[1:])):
-        totals.append(next(int(line.split()[1]) for line in dump.read_text().splitlines() if line.startswith("totals:")))
+        totals.append(
+            next(int(line.split()[1]) for line in dump.read_text().splitlines() if line.startswith("totals:"))
+        )
     if len(totals) != len(STOP_TIMES):
         last = [line for line in done.stderr.splitlines() if not line.startswith("==")][-3:]
         raise RuntimeError(f"{run}: {len(totals)} of {len(STOP_TIMES)} regions counted (exit {done.returncode}): "

@@ -96,7 +96,7 @@ def main() -> None:
           f"median of {args.repeats} rounds")
     print(f"{'run':<40} {'us/step':>9} {'/ ours':>7}")
     for name, values in times.items():
-        ratio = statistics.median(v / b for v, b in zip(values, base))
+        ratio = statistics.median(v / b for v, b in zip(values, base, strict=True))
         print(f"{name:<40} {1e6 * statistics.median(values) / steps:9.1f} {ratio:7.2f}")
 
 

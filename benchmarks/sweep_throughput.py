@@ -7,8 +7,8 @@ h = 0.01. Reports runs/s for each worker count and the parallel efficiency
 (throughput with W workers / (W x throughput with 1)). The cluster's start-up is not
 timed. First, in this process, the fixed cost of one run of a sweep (what run_one does
 for a run of one step: load, instantiate, initialise, step once, summarise, its row) beside
-the cost of a macro step (from a run of --stop-time), and their ratio. This machine has as many cores as `nproc` says; more workers than cores only
-measure contention.
+the cost of a macro step (from a run of --stop-time), and their ratio. This machine has as
+many cores as `nproc` says; more workers than cores only measure contention.
 """
 from __future__ import annotations
 

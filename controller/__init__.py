@@ -15,4 +15,8 @@ from .learning import (
     target_error,
 )
 
-__all__ = [name for name in dir() if not name.startswith("_")]
+__all__ = [
+    "LearningController", "LearningSettings", "LearningState", "ModalEstimator", "NominalModel", "control_law",
+    "cost", "cost_gradient", "learning_update", "modal_estimator", "nominal_model", "stability_condition",
+    "target_error",
+]

@@ -9,8 +9,8 @@ it is therefore FMI itself (orchestration/rijke/monolithic.py runs it as the ref
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -108,7 +108,8 @@ def closed_loop(
     """
     loop = ClosedLoop(plant, controller, feedback, delay_steps)
     n_steps = int(round((stop_time - plant.time) / step))
-    rows = {k: [] for k in ("time", "eta", "eta_dot", "actuator", "command", "k1", "k2", "d_hat", "cost")}
+    names = ("time", "eta", "eta_dot", "actuator", "command", "k1", "k2", "d_hat", "cost")
+    rows: dict[str, list] = {k: [] for k in names}
     t0 = plant.time
     for n in range(n_steps + 1):
         t = t0 + n * step

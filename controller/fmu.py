@@ -16,20 +16,20 @@ import math
 
 import numpy as np
 
-from ..fmi_adapter.names import element_name
 from ..fmi_adapter.build_config import build_sizes
-from ..fmi_adapter.slave import GuardedSlave, SlaveError
-from .estimation import modal_estimator
+from ..fmi_adapter.names import element_name
+from ..fmi_adapter.slave import SlaveError
+from ..plant.fmu import DuctParameterSlave, register_duct_parameters
+from ..plant.parameters import duct_parameters
+from .estimation import ModalEstimator, modal_estimator
 from .learning import CONTROLLER_OUTPUTS, CONTROLLER_VALUE_NAMES, LearningSettings, learning_controller_from_values
 from .learning import LearningController as SampledController
-from ..plant.fmu import register_duct_parameters
-from ..plant.parameters import duct_parameters
 
 FEEDBACK_MODES = ("sensors", "modal")
 BAD_INPUT_POLICIES = ("error", "hold")
 
 
-class LearningController(GuardedSlave):
+class LearningController(DuctParameterSlave):
     """Learning-enabled robust controller (Reyhanoglu & Jafari 2025): feedback
     linearisation with gains k1, k2 and disturbance estimate d_hat learnt online."""
 
@@ -44,8 +44,8 @@ class LearningController(GuardedSlave):
     def declare(self) -> None:
         n, k, s = self.n_modes, self.n_actuators, self.n_sensors = build_sizes(self.resources)
         defaults = duct_parameters(n, k, s, heat_release="expanded")
-        self.controller: SampledController | None = None
-        self.estimator = None
+        self.controller: SampledController = None  # type: ignore[assignment]  # made by initialize()
+        self.estimator: ModalEstimator = None  # type: ignore[assignment]  # likewise
         self.held_commands = 0
 
         # nominal model: the plant's parameters, same names
@@ -118,7 +118,7 @@ class LearningController(GuardedSlave):
         self.actuator, self.d_hat = np.zeros(k), np.zeros(n)
         self.k1, self.k2, self.cost, self.stability_condition_met = 1.0, 1.0, 0.0, False
         names = {name: declared[name]() for name in CONTROLLER_OUTPUTS}
-        return names["actuator"]
+        return list(names["actuator"] or ())
 
     def initialize(self) -> None:
         for name, allowed in (("feedback", FEEDBACK_MODES), ("on_bad_input", BAD_INPUT_POLICIES)):
@@ -126,7 +126,10 @@ class LearningController(GuardedSlave):
                 raise SlaveError(f"{name} must be one of {', '.join(allowed)}; got {getattr(self, name)!r}")
         values = {name: getattr(self, name) for name in CONTROLLER_VALUE_NAMES}
         self.estimator = modal_estimator(self.x_sensor, self.n_modes)
-        self._sensor_inputs, self._modal_inputs = self.port_view("pressure", "velocity"), self.port_view("eta", "eta_dot")
+        self._sensor_inputs, self._modal_inputs = (
+            self.port_view("pressure", "velocity"),
+            self.port_view("eta", "eta_dot"),
+        )
         # what a sample takes, straight from the inputs: the readings (p, v), through the
         # estimator's map folded into the sample's product, or (eta, eta_dot) as they are
         sensors = self.feedback == "sensors"
@@ -165,8 +168,10 @@ class LearningController(GuardedSlave):
         for name, values in used:
             bad = np.nonzero(~np.isfinite(values))[0]
             if bad.size:
-                raise SlaveError(f"input {element_name(name, int(bad[0]) + 1)} = {values[bad[0]]!r} at t = {current_time:g} "
-                                 "is not finite; step refused")
+                raise SlaveError(
+                    f"input {element_name(name, int(bad[0]) + 1)} = {values[bad[0]]!r} at t = {current_time:g} "
+                    "is not finite; step refused"
+                )
 
     def advance(self, current_time: float, step_size: float) -> None:
         # with on_bad_input = "error", check_inputs has already refused non-finite feedback

@@ -21,8 +21,9 @@ costs half as much, and a co-simulation calls them every communication step.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -113,7 +114,7 @@ class LearningSettings:
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
 
-    def fixed_gain(self) -> "LearningSettings":
+    def fixed_gain(self) -> LearningSettings:
         """The same settings with learning off (alpha = 0): the baseline controller."""
         return replace(self, alpha1=0.0, alpha2=0.0, alpha_d=0.0)
 
@@ -126,7 +127,7 @@ class LearningState:
     k2: float = 1.0
     d_hat: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
-    def copy(self) -> "LearningState":
+    def copy(self) -> LearningState:
         return LearningState(self.k1, self.k2, self.d_hat.copy())
 
 
@@ -173,7 +174,9 @@ def learning_update(
     return LearningState(k1, k2, estimate_update(state.d_hat, c, h, settings))
 
 
-def control_law(model: NominalModel, state: LearningState, z1: np.ndarray, z2: np.ndarray, u_max: float = 0.0) -> np.ndarray:
+def control_law(
+    model: NominalModel, state: LearningState, z1: np.ndarray, z2: np.ndarray, u_max: float = 0.0
+) -> np.ndarray:
     """u = g_hat^-1 (-f_hat(z) - k1 z1 - k2 z2 - d_hat), clipped to |u_k| <= u_max if u_max > 0; shape (K,).
 
     Computed as linearising_gain @ (z1, z2) - g_hat^-1 (k1 z1 + k2 z2 + d_hat): the

@@ -11,7 +11,6 @@ from typing import Any
 
 import numpy as np
 
-
 _PENDING = object()  # above the threshold at the last sample seen: settled at the next one, if any
 
 
@@ -26,7 +25,7 @@ class Settling:
         self._start: float | None = None
         self._settled: object = None  # None (never above), _PENDING, or the time
 
-    def update(self, time: np.ndarray, norm: np.ndarray) -> "Settling":
+    def update(self, time: np.ndarray, norm: np.ndarray) -> Settling:
         if len(time) == 0:
             return self
         if self._first is None:
@@ -42,7 +41,7 @@ class Settling:
     def time(self) -> float:
         if self._settled is None:
             return self._start if self._start is not None else float("nan")
-        return float("nan") if self._settled is _PENDING else float(self._settled)
+        return float("nan") if self._settled is _PENDING else float(self._settled)  # type: ignore[arg-type]  # a time
 
 
 def settling_time(time: np.ndarray, norm: np.ndarray, fraction: float) -> float:
@@ -68,7 +67,7 @@ class ModalFigures:
         self._initial: float | None = None
         self._final: float | None = None
 
-    def update(self, time: np.ndarray, eta: np.ndarray) -> "ModalFigures":
+    def update(self, time: np.ndarray, eta: np.ndarray) -> ModalFigures:
         if len(time):
             norm = np.linalg.norm(eta, axis=1)
             self._initial = float(norm[0]) if self._initial is None else self._initial
@@ -82,7 +81,8 @@ class ModalFigures:
             "eta_norm_initial": self._initial,
             "eta_norm_final": _finite_or_none(self._final),
             **{key: _finite_or_none(s.time()) for key, s in self._settling.items()},
-            "converged_0.1pct": bool(complete and self._final < 1e-3 * self._initial),
+            "converged_0.1pct": bool(complete and self._final is not None and self._initial is not None
+                                     and self._final < 1e-3 * self._initial),
         }
 
 
@@ -105,7 +105,7 @@ class ControllerFigures:
         self._stability: bool | None = None
 
     def update(self, actuator: np.ndarray | None = None, final: dict[str, np.ndarray] | None = None,
-               d_hat: np.ndarray | None = None, stability: np.ndarray | None = None) -> "ControllerFigures":
+               d_hat: np.ndarray | None = None, stability: np.ndarray | None = None) -> ControllerFigures:
         """Columns of one block: ``actuator`` (rows, K), ``final`` name -> (rows,),
         ``d_hat`` (rows, N), ``stability`` (rows,)."""
         if actuator is not None and actuator.size:

@@ -12,13 +12,13 @@ import argparse
 import json
 from pathlib import Path
 
-from rijke_cosim.orchestration.paper import PAPER_RUNS
-from rijke_cosim.orchestration.rijke.plots import plot_comparison
+from rijke_cosim.orchestration.config.scenario import load_scenario
 from rijke_cosim.orchestration.files import atomic_write
+from rijke_cosim.orchestration.paper import PAPER_RUNS
 from rijke_cosim.orchestration.results import write_results
+from rijke_cosim.orchestration.rijke.plots import plot_comparison
 from rijke_cosim.orchestration.rijke.summary import summarize
 from rijke_cosim.orchestration.run import run
-from rijke_cosim.orchestration.config.scenario import load_scenario
 
 CASES = PAPER_RUNS  # (scenario, plant variant or None): change this line for other cases
 

@@ -12,8 +12,8 @@ import argparse
 from pathlib import Path
 
 from rijke_cosim.orchestration.config.scenario import load_scenario
-from rijke_cosim.orchestration.studies import largest_converging_step
 from rijke_cosim.orchestration.config.study import parse_study
+from rijke_cosim.orchestration.studies import largest_converging_step
 from rijke_cosim.orchestration.sweep import plot_study, read_table, run_study
 
 

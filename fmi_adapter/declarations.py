@@ -7,7 +7,8 @@ FMI 2.0 glue (an array is one scalar variable per element) and the FMI 3.0 glue 
 array is one variable)."""
 from __future__ import annotations
 
-from typing import Any, Callable, NamedTuple, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any, NamedTuple
 
 KINDS = ("real", "integer", "boolean", "string")
 """The kinds of variable a model declares (FMI 2.0 Real/Integer/Boolean/String, FMI 3.0

@@ -9,14 +9,16 @@ this glue and ``Fmi3Slave`` among its bases (orchestration/build.py).
 """
 from __future__ import annotations
 
+from typing import Any
 from xml.etree.ElementTree import Element, SubElement
 
-from pythonfmu3 import Boolean, Dimension, Fmi3Causality, Fmi3Slave, Fmi3Status, Fmi3Variability, Float64, Int32, String
+from pythonfmu3 import Boolean, Dimension, Float64, Fmi3Causality, Fmi3Slave, Fmi3Status, Fmi3Variability, Int32, String
 from pythonfmu3.default_experiment import DefaultExperiment
 from pythonfmu3.enums import Fmi3Initial
 
 from .declarations import SI_UNITS, VariableSpec
 from .guard import guarded
+from .model_description import child
 
 _VARIABLES = {"real": Float64, "integer": Int32, "boolean": Boolean, "string": String}
 _CAUSALITY = {c.name: c for c in Fmi3Causality}
@@ -65,7 +67,7 @@ class Fmi3Glue(Fmi3Slave):
             self._register_time()
         if spec.size and spec.kind != "real":
             raise ValueError(f"{spec.name}: only Float64 arrays are declared")
-        options = {"dimensions": [Dimension(start=str(spec.size))]} if spec.size else {}
+        options: dict[str, Any] = {"dimensions": [Dimension(start=str(spec.size))]} if spec.size else {}
         if spec.kind == "real":
             options["unit"] = spec.unit
         initial = Fmi3Initial.calculated if spec.causality == "calculatedParameter" else None
@@ -138,8 +140,8 @@ def _model_structure(structure: Element, variables: list, dependencies: dict[str
     """Outputs with their direct dependencies, and the initial unknowns with theirs: the
     parameters and the inputs their output depends on (FMI 3.0 section 2.4.8; without
     ``dependencies`` an unknown depends on every known and hosts see algebraic loops)."""
-    for child in list(structure):
-        structure.remove(child)
+    for element in list(structure):
+        structure.remove(element)
     vr = {v.name: str(v.value_reference) for v in variables}
     inputs_of = _whole_variables(dependencies, vr)
     for v in variables:
@@ -178,4 +180,4 @@ def _add_units(root: Element, units: dict[str, str]) -> None:
     existing = root.find("UnitDefinitions")
     if existing is not None:
         root.remove(existing)
-    root.insert(list(root).index(root.find("CoSimulation")) + 1, definitions)
+    root.insert(list(root).index(child(root, "CoSimulation")) + 1, definitions)

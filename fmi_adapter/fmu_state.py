@@ -5,7 +5,8 @@ this FMU before anything is applied, and serialised as ``.npz`` (bit-exact, no p
 from __future__ import annotations
 
 import io
-from typing import Any, Callable, Mapping
+from collections.abc import Callable, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -66,7 +67,8 @@ def to_bytes(state: dict[str, Any]) -> bytes:
     # numpy's .npz keeps every float bit for bit and loads without pickle
     try:
         buffer = io.BytesIO()
-        np.savez(buffer, **{k: np.asarray(v) for k, v in state.items()})
+        arrays: dict[str, Any] = {k: np.asarray(v) for k, v in state.items()}
+        np.savez(buffer, **arrays)
         return buffer.getvalue() if state else b""
     except BaseException:  # noqa: BLE001
         return b""

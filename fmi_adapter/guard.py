@@ -16,8 +16,9 @@ import signal
 import threading
 import traceback
 import warnings
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 OK, DISCARD, ERROR = 0, 2, 3
 """fmi2Status and fmi3Status values (the two versions number them alike)."""
@@ -58,7 +59,7 @@ class _DeferredInterrupt:
             else:
                 previous(signum, frame)
 
-        handler.defers_slave_code = True
+        handler.defers_slave_code = True  # type: ignore[attr-defined]  # a mark: this handler is ours
         try:
             signal.signal(signal.SIGINT, handler)
         except ValueError:  # not the interpreter's main thread after all (a C host's thread that

@@ -11,14 +11,22 @@ from pythonfmu.enums import Fmi2Initial
 from .declarations import SI_UNITS, Declarations
 
 
+def child(element: Element, tag: str) -> Element:
+    """The first child ``tag`` of an element the libraries wrote, which always has one."""
+    found = element.find(tag)
+    if found is None:
+        raise ValueError(f"the model description has no <{tag}> in <{element.tag}>")
+    return found
+
+
 def complete(root: Element, variables: list, declared: Declarations) -> Element:
     """``root`` (pythonfmu's modelDescription element) with units, flags and the
     ModelStructure of ``variables`` (in value-reference order) as ``declared``."""
-    cosimulation = root.find("CoSimulation")
+    cosimulation = child(root, "CoSimulation")
     cosimulation.set("maxOutputDerivativeOrder", "0")
     cosimulation.set("providesDirectionalDerivative", "false")
     _add_units(root, declared.units)
-    _model_structure(root.find("ModelStructure"), variables, declared.output_dependencies)
+    _model_structure(child(root, "ModelStructure"), variables, declared.output_dependencies)
     return root
 
 
@@ -54,9 +62,9 @@ def _add_units(root: Element, units: dict[str, str]) -> None:
     for unit in sorted(set(units.values())):
         SubElement(SubElement(definitions, "Unit", name=unit), "BaseUnit",
                    {k: str(v) for k, v in SI_UNITS[unit].items()})
-    position = list(root).index(root.find("CoSimulation")) + 1
+    position = list(root).index(child(root, "CoSimulation")) + 1
     root.insert(position, definitions)
-    for scalar in root.find("ModelVariables"):
-        unit = units.get(scalar.get("name"))
-        if unit is not None:
-            scalar.find("Real").set("unit", unit)
+    for scalar in child(root, "ModelVariables"):
+        name_unit = units.get(scalar.get("name", ""))
+        if name_unit is not None:
+            child(scalar, "Real").set("unit", name_unit)

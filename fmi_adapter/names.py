@@ -3,7 +3,7 @@ this project writes it. The one place that builds, parses and expands them (the 
 array ports, the master's components and connections, results, the SSP export)."""
 from __future__ import annotations
 
-from typing import Iterable
+from collections.abc import Iterable
 
 
 def element_name(name: str, index: int) -> str:

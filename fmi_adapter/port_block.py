@@ -4,8 +4,9 @@ layout, defined here once, and the slave's side of it.
 Layout: ``block[STATUS]`` is the status of the slave's last call (the binary returns
 fmi2Error / fmi3Error where the slave wrote it); the ports follow from
 ``block[FIRST_PORT]`` on, one double per value (an FMI 3.0 array port holds its size),
-in value-reference order: Real inputs and outputs, Integer and Boolean outputs. The binary's variable table (binary.py) is generated from
-:func:`port_positions`, so the C side indexes the block as the slave does.
+in value-reference order: Real inputs and outputs, Integer and Boolean outputs. The
+binary's variable table (binary.py) is generated from :func:`port_positions`, so the C
+side indexes the block as the slave does.
 
 Input arrays are views into the block, and outputs are published into it after every
 change (or written there by the model: ``in_place`` arrays), so that after
@@ -15,8 +16,9 @@ from __future__ import annotations
 
 import ctypes
 import math
+from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any
 
 import numpy as np
 
@@ -137,8 +139,11 @@ class PortBlock:
 
     def _real_ports(self, causality: str, scalars: list[tuple[int, str]]) -> list[tuple[str, int, int, bool]]:
         """(name, start, stop, is_array) of the Real ports of a causality, by position."""
-        arrays = [(n, self.positions[vrs[0]], self.positions[vrs[0]] + size, True)
-                  for n, (_, vrs, c, size) in self._declared.arrays.items() if c == causality and vrs[0] in self.positions]
+        arrays = [
+            (n, self.positions[vrs[0]], self.positions[vrs[0]] + size, True)
+            for n, (_, vrs, c, size) in self._declared.arrays.items()
+            if c == causality and vrs[0] in self.positions
+        ]
         reals = [(n, position, position + 1, False) for position, n in scalars if n in self._declared.units]
         return sorted(arrays + reals, key=lambda port: port[1])
 
@@ -156,7 +161,7 @@ class PortBlock:
         """One writable view of the block over the array ports ``names``, which must lie
         there one after another in this order (value-reference order)."""
         start = stop = None
-        for previous, name in zip((None,) + names, names):
+        for previous, name in zip((None,) + names, names, strict=False):
             _, vrs, causality, size = self._declared.arrays.get(name, (None, [], None, 0))
             if not (causality == "input" or name in self._declared.in_place):
                 raise ValueError(f"port_view: {name} is neither an input array nor an output array declared in_place")

@@ -23,10 +23,12 @@ from __future__ import annotations
 
 import math
 import sys
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
+
 from . import fmu_state
 from .guard import DEFERRED_INTERRUPT, ERROR, OK, SlaveError, failure_message, guarded
 from .port_block import STATUS, PortBlock, binary_memory, port_positions
@@ -86,7 +88,8 @@ class GuardedSlave(VariablesModel):
     def binary_path(self, model: str):
         """Where the FMU's binary of this platform is (the glue's BINARY_FOLDER), or None
         outside an FMU."""
-        return None if self.resources is None else Path(self.resources).parent / "binaries" / self.BINARY_FOLDER / f"{model}.so"
+        folder = None if self.resources is None else Path(self.resources).parent / "binaries" / self.BINARY_FOLDER
+        return None if folder is None else folder / f"{model}.so"
 
     def _port_layout(self) -> list[tuple[int, str, str, int]]:
         """(value reference, kind, causality, size) of every variable: port_positions' input."""
@@ -189,6 +192,7 @@ class GuardedSlave(VariablesModel):
     @guarded("doStep")
     def _refuse_step_for_binary(self) -> None:
         """Undo the last step, whose outputs the binary found not finite, and say which."""
+        assert self._unchecked_step is not None  # the binary refuses only a step it was handed
         mark, end = self._unchecked_step
         self._unchecked_step = None
         try:

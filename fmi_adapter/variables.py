@@ -8,7 +8,8 @@ points. :class:`GuardedSlave` (slave.py) adds the life cycle on top.
 """
 from __future__ import annotations
 
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -28,6 +29,23 @@ class VariablesModel:
     one array variable, FMI 3.0), ``_register(spec) -> value reference``,
     ``DEFAULT_EXPERIMENT`` (the library's class) and ``BINARY_FOLDER`` (where its FMUs
     keep the Linux binary)."""
+
+    if TYPE_CHECKING:  # what the glue and the subclass provide (see above), for the type checker
+        from .port_block import PortBlock
+
+        vars: dict[int, Any]
+        resources: str | None
+        log_queue: list[Any]
+        STATUS: Any
+        elementwise_arrays: bool
+        DEFAULT_EXPERIMENT: Any
+        BINARY_FOLDER: str
+        _ports: PortBlock
+        _by_name: dict[str, Any]
+
+        def log(self, msg: str, status: Any = ..., category: str | None = ..., debug: bool = ...) -> None: ...
+
+        def _register(self, spec: Any) -> int: ...
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -118,7 +136,7 @@ class VariablesModel:
                 raise SlaveError(f"{name} takes {size} values, got {len(values)}")
             getattr(self, attribute)[:] = values  # in place: input arrays are views into the block
 
-        text = description("i")  # type: ignore[arg-type] - the texts only format the index
+        text = description("i")  # type: ignore[arg-type]  # the texts only format the index
         vr = self.add_variable(name, "real", causality, text, getter, setter if writable else None,
                                size=size, **options)
         self._declared.element(vr, attribute, 0, size, writable)

@@ -30,10 +30,10 @@ import shutil
 import sys
 import tempfile
 import zipfile
+from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Iterator
 
 import pythonfmu
 from pythonfmu.builder import FmuBuilder
@@ -56,7 +56,7 @@ def default_fmu_dir() -> Path:
 
 def package_dir(package: str) -> Path:
     """Where the sources of ``rijke_cosim.<package>`` are (a clone or site-packages)."""
-    return Path(importlib.import_module(f"{PACKAGE}.{package}").__file__).resolve().parent
+    return Path(str(importlib.import_module(f"{PACKAGE}.{package}").__file__)).resolve().parent
 
 
 @dataclass(frozen=True)
@@ -144,7 +144,7 @@ def source_hash() -> str:
 @functools.lru_cache(maxsize=4)
 def _hash_of(files: tuple, roots: tuple) -> str:
     digest = hashlib.sha256(_library_versions().encode())
-    folders = dict(zip(SHIPPED_PACKAGES, map(Path, roots)))
+    folders = dict(zip(SHIPPED_PACKAGES, map(Path, roots), strict=True))
     for package, relative, _, _ in files:
         digest.update(f"{package}/{relative}".encode())
         digest.update((folders[package] / relative).read_bytes())
@@ -159,7 +159,7 @@ def check_relocatable(source: str, filename: str = "<source>") -> None:
             [node.module or ""] if isinstance(node, ast.ImportFrom) and node.level == 0 else [])
         for name in names:
             if name.split(".")[0] in (PACKAGE, *SHIPPED_PACKAGES, "orchestration"):
-                raise BuildError(f"{filename}:{node.lineno}: code shipped in an FMU imports {name!r}; "
+                raise BuildError(f"{filename}:{getattr(node, 'lineno', '?')}: code shipped in an FMU imports {name!r}; "
                                  "import the project's modules relatively (from ..plant import ...)")
 
 
@@ -332,7 +332,10 @@ def add_bytecode(fmu: Path) -> None:
     with zipfile.ZipFile(fmu) as z:
         sources = {name: z.read(name) for name in z.namelist()
                    if name.startswith("resources/") and name.endswith(".py")}
-    with tempfile.TemporaryDirectory(prefix="rijke_bytecode_") as tmp, zipfile.ZipFile(fmu, "a", zipfile.ZIP_DEFLATED) as z:
+    with (
+        tempfile.TemporaryDirectory(prefix="rijke_bytecode_") as tmp,
+        zipfile.ZipFile(fmu, "a", zipfile.ZIP_DEFLATED) as z,
+    ):
         source, compiled = Path(tmp) / "source.py", Path(tmp) / "compiled.pyc"
         for name, text in sources.items():
             source.write_bytes(text)
@@ -411,6 +414,8 @@ def fmu_paths(scenario: Scenario, fmu_dir: Path | None = None) -> dict[str, Path
     for name, spec in scenario.components.items():
         if spec.fmu is not None:
             paths[name] = Path(spec.fmu)
+        elif spec.model is None:
+            raise BuildError(f"component {name}: names neither a model nor an fmu")
         else:
             options = BuildOptions(**scenario.build_options, fmi_version=spec.fmi_version or "2.0")
             digest = digest or source_hash()  # one walk of the sources for every component

@@ -30,9 +30,10 @@ import re
 import shutil
 import tempfile
 import zipfile
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 from xml.etree import ElementTree as ET
 
 from fmu_manipulation_toolbox.assembly import AssemblyNode
@@ -75,8 +76,11 @@ def _with_default_experiment(container: Path, target: Path, e: Experiment) -> No
                 experiment = root.find("DefaultExperiment")
                 if experiment is None:  # its place in the schema: just before ModelVariables
                     experiment = ET.Element("DefaultExperiment")
-                    root.insert(list(root).index(root.find("ModelVariables")), experiment)
-                experiment.attrib.update(startTime=repr(e.start_time), stopTime=repr(e.stop_time), stepSize=repr(e.step))
+                    variables = root.find("ModelVariables")
+                    root.insert(len(root) if variables is None else list(root).index(variables), experiment)
+                experiment.attrib.update(
+                    startTime=repr(e.start_time), stopTime=repr(e.stop_time), stepSize=repr(e.step)
+                )
                 data = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
             out.writestr(item, data)
 

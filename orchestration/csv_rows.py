@@ -27,13 +27,13 @@ def format_rows(times: np.ndarray, block: np.ndarray, integral: list[int]) -> st
     columns = [times.tolist(), *(block[:, j].tolist() for j in range(block.shape[1]))]
     for j in integral:
         columns[j + 1] = block[:, j].astype(np.int64).tolist()
-    return "".join(",".join(map(repr, row)) + "\n" for row in zip(*columns))
+    return "".join(",".join(map(repr, row)) + "\n" for row in zip(*columns, strict=True))
 
 
 class RowWriter:
     """Appends formatted rows to ``path`` in this process."""
 
-    def __init__(self, path: Path, integral: list[int]):
+    def __init__(self, path: Path | str, integral: list[int]):
         self._file = open(path, "a")
         self._integral = integral
 
@@ -49,17 +49,19 @@ class RowWriterProcess:
     script), fed each block's doubles through its stdin. It runs in its own session, so
     the Ctrl-C that stops a run does not stop it before it has written every row."""
 
-    def __init__(self, path: Path, n_columns: int, integral: list[int]):
+    def __init__(self, path: Path | str, n_columns: int, integral: list[int]):
         self._process = subprocess.Popen(
             [sys.executable, __file__, str(path), str(n_columns), *map(str, integral)],
             stdin=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
 
     def write(self, times: np.ndarray, block: np.ndarray) -> None:
         data = np.ascontiguousarray(block, dtype=np.float64)
+        assert self._process.stdin is not None  # opened with a pipe
         self._process.stdin.write(_COUNT.pack(len(times)) + np.ascontiguousarray(times).tobytes() + data.tobytes())
 
     def close(self) -> None:
         """Wait until every row is written; OSError if the writer failed."""
+        assert self._process.stdin is not None and self._process.stderr is not None  # opened with pipes
         self._process.stdin.close()
         error = self._process.stderr.read().decode(errors="replace").strip()
         if self._process.wait() != 0:

@@ -83,6 +83,7 @@ class FigureWorkers:
 
     def _send(self, worker: subprocess.Popen, job: dict) -> None:
         self._sent = True
+        assert worker.stdin is not None  # started with pipes
         try:
             pickle.dump(job, worker.stdin, protocol=pickle.HIGHEST_PROTOCOL)
             worker.stdin.flush()
@@ -90,6 +91,7 @@ class FigureWorkers:
             raise FigureWorkerError(f"a figure worker has ended (exit code {worker.wait()})") from None
 
     def _receive(self, worker: subprocess.Popen) -> tuple[bool, Any]:
+        assert worker.stdout is not None  # started with pipes
         try:
             return pickle.load(worker.stdout)
         except (EOFError, pickle.UnpicklingError):  # nothing, or half an answer
@@ -101,6 +103,7 @@ class FigureWorkers:
         sent a run are stopped at once (a command that failed before drawing does not
         wait for their imports)."""
         for worker in self._workers:
+            assert worker.stdin is not None and worker.stdout is not None  # started with pipes
             try:
                 worker.stdin.close()
             except BrokenPipeError:
@@ -109,7 +112,7 @@ class FigureWorkers:
                 worker.terminate()
         for worker in self._workers:
             worker.wait()
-            worker.stdout.close()
+            worker.stdout.close()  # type: ignore[union-attr]  # started with pipes (checked above)
         self._workers = []
 
     def __enter__(self) -> FigureWorkers:
@@ -134,6 +137,7 @@ def serve() -> None:
         except Exception as exc:  # noqa: BLE001 - e.g. matplotlib absent: said in every answer
             missing = exc
         while (job := _next_job(jobs, answers)) is not None:
+            answer: tuple[bool, Any]
             try:
                 if missing is not None:
                     raise missing

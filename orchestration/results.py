@@ -15,9 +15,9 @@ import json
 import math
 import os
 import tempfile
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator
 
 import numpy as np
 from fmpy.util import write_csv
@@ -111,7 +111,7 @@ _BOOLEAN_TEXT = {"True": 1.0, "False": 0.0, "true": 1.0, "false": 0.0}
 def numeric(rows: np.ndarray) -> np.ndarray:
     """``rows`` with Boolean fields as 0/1: fmpy's write_csv writes True/False, which its
     own read_csv (and most CSV readers of simulation results) cannot read back."""
-    dtype = [(name, np.int8 if rows.dtype[name] == np.bool_ else rows.dtype[name]) for name in rows.dtype.names]
+    dtype = [(name, np.int8 if rows.dtype[name] == np.bool_ else rows.dtype[name]) for name in rows.dtype.names or ()]
     return rows.astype(dtype)
 
 
@@ -176,7 +176,7 @@ class ResultStream:
         buckets = (self.rows + np.arange(len(times))) // self._bucket
         edges = np.flatnonzero(np.diff(buckets)) + 1
         chosen = []
-        for a, b in zip(np.r_[0, edges], np.r_[edges, len(times)]):
+        for a, b in zip(np.r_[0, edges], np.r_[edges, len(times)], strict=True):
             segment = values[a:b]
             chosen += [a, b - 1, *(a + np.nanargmin(segment, axis=0)), *(a + np.nanargmax(segment, axis=0))] \
                 if np.isfinite(segment).any(axis=0).all() else list(range(a, b))
@@ -191,7 +191,7 @@ class ResultStream:
         os.replace(self._tmp, self.path)
         times = np.concatenate([t for t, _ in self._kept]) if self._kept else np.zeros(0)
         block = np.vstack([b for _, b in self._kept]) if self._kept else np.zeros((0, len(self.fields)))
-        rows = np.zeros(len(times), dtype=[("time", np.float64)] + list(zip(self.fields, self.types)))
+        rows = np.zeros(len(times), dtype=[("time", np.float64)] + list(zip(self.fields, self.types, strict=True)))
         rows["time"] = times
         for j, name in enumerate(self.fields):
             rows[name] = block[:, j]

@@ -154,8 +154,8 @@ def _runs(scenario: Scenario, out_dir: Path | None, mode: str, fmu_dir: Path | N
         if mode == "monolithic":
             from .rijke.monolithic import run_monolithic
 
-            stream = None if stream_to is None else (lambda recorder, capacity: ResultStream(
-                stream_to, recorder, capacity, scenario.roles))
+            stream = None if stream_to is None else (lambda recorder, capacity, path=stream_to: ResultStream(
+                path, recorder, capacity, scenario.roles))
             result = run_monolithic(scenario, spec, progress, stream)
         else:
             result = run_cosimulation(scenario, spec, fmu_dir, progress, stream_to)

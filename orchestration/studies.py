@@ -41,9 +41,9 @@ def largest_converging_step(scenario: Scenario, fmu_dir: Path | None = None, min
     horizon = scenario.experiment.stop_time - scenario.experiment.start_time
     for spec in scenario.run_specs():
         single = replace(scenario.with_values(spec.sets), runs=())
-        tried = []
+        tried: list[tuple[float, bool]] = []
 
-        def ok(n: int) -> bool:
+        def ok(n: int, single: Scenario = single, tried: list[tuple[float, bool]] = tried) -> bool:
             h = horizon / n
             result = run(single.with_overrides(step=h), fmu_dir=fmu_dir, mode=mode)[0]
             tried.append((h, converged(result)))

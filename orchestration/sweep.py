@@ -14,9 +14,10 @@ import logging
 import math
 import os
 import signal
+from collections.abc import Iterable
 from dataclasses import replace
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 from .config.scenario import Scenario, ScenarioError, load_scenario
 from .config.study import Study, StudyError, apply
@@ -33,7 +34,7 @@ _POOL = None
 """The instances a worker keeps between its runs (cosim/pool.py), made at its first run."""
 
 
-def run_one(scenario: Scenario, run_id: str, values: dict[str, Any], fmu_dir: str | None) -> dict[str, Any]:
+def run_one(scenario: Scenario, run_id: str, values: dict[str, Any], fmu_dir: Path | str | None) -> dict[str, Any]:
     """One run of a study (a Dask task): its row, whatever happens. A worker's runs reuse
     its FMU instances (reset between runs; a reset costs far less than instantiating)."""
     global _POOL
@@ -44,7 +45,8 @@ def run_one(scenario: Scenario, run_id: str, values: dict[str, Any], fmu_dir: st
     _POOL = _POOL or InstancePool()
     row: dict[str, Any] = {"run_id": run_id, **values}
     try:
-        result = run_cosimulation(apply(scenario, values), fmu_dir=fmu_dir, pool=_POOL)
+        result = run_cosimulation(apply(scenario, values), fmu_dir=None if fmu_dir is None else Path(fmu_dir),
+                                  pool=_POOL)
         summary = summarize(result)
         row.update({k: summary.get(k) for k in METRICS})
     except Exception as exc:  # noqa: BLE001 - a failed run is a row, not the end of the sweep
@@ -222,8 +224,8 @@ def iter_numbers(rows: Iterable[dict[str, Any]], key: str) -> list[float]:
 
 def plot_study(study: Study, table: Path) -> list[Path]:
     """The figures the study asks for ([[plots]]), next to its table."""
-    from .rijke.plots import plot_study_histogram, plot_study_map
     from .files import atomic_write
+    from .rijke.plots import plot_study_histogram, plot_study_map
 
     rows = read_table(table)
     files = []
@@ -231,7 +233,9 @@ def plot_study(study: Study, table: Path) -> list[Path]:
         kind = plot.get("kind")
         path = table.with_name(f"{study.name}_{kind}{i + 1}.png")
         if kind == "map":
-            files.append(plot_study_map(rows, plot["x"], plot["y"], plot["value"], path, plot.get("facet"), atomic_write))
+            files.append(
+                plot_study_map(rows, plot["x"], plot["y"], plot["value"], path, plot.get("facet"), atomic_write)
+            )
         elif kind == "histogram":
             files.append(plot_study_histogram(rows, plot["value"], path, atomic_write))
         else:

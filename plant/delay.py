@@ -134,11 +134,13 @@ class DelayHistory:
         }
 
     @classmethod
-    def from_arrays(cls, arrays: dict[str, np.ndarray]) -> "DelayHistory":
+    def from_arrays(cls, arrays: dict[str, np.ndarray]) -> DelayHistory:
         """Rebuild a history saved by :meth:`to_arrays`, bit for bit."""
         t, v, dv = (np.asarray(arrays[k], dtype=float) for k in ("t", "v", "dv"))
         if not (t.ndim == 1 and t.shape == v.shape == dv.shape and len(t) >= 1):
-            raise ValueError(f"delay history: t, v, dv must be 1-D of one length >= 1; got {t.shape}, {v.shape}, {dv.shape}")
+            raise ValueError(
+                f"delay history: t, v, dv must be 1-D of one length >= 1; got {t.shape}, {v.shape}, {dv.shape}"
+            )
         if not (np.isfinite(t).all() and np.isfinite(v).all() and np.isfinite(dv).all() and (np.diff(t) > 0).all()):
             raise ValueError("delay history: t must increase and every value be finite")
         history = cls(float(arrays["start_time"]), 0.0, 0.0)

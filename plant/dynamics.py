@@ -27,8 +27,9 @@ communication step.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 from scipy.linalg import expm
@@ -36,9 +37,9 @@ from scipy.linalg import expm
 from .delay import DelayHistory
 from .heat_release import delayed_heat_release, expanded_coefficients, heat_release, uses_true_delay
 from .modes import modal_matrices
-from .shapes import mode_numbers
 from .parameters import DUCT_VALUE_NAMES, DuctParameters, default_initial_eta, duct_parameters_from_values, validate
 from .sensors import sensor_matrices, sensor_noise
+from .shapes import mode_numbers
 
 # Q at x = s/dt = 0, 1/3, 2/3, 1 -> coefficients of 1, x, x^2, x^3 of the cubic through them
 _NODES = np.array([0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0])
@@ -387,12 +388,12 @@ class DuctSimulation:
         """Equal sub-steps no longer than max_step between the breakpoints up to t_end."""
         held = self.model.input_matrix.dot(u) + d if self._rk4_only else None  # RK4's forcing
         edges = [self.time, *self._breakpoints(t_end), t_end]
-        for a, b in zip(edges[:-1], edges[1:]):
+        for a, b in zip(edges[:-1], edges[1:], strict=True):
             n_sub = max(1, math.ceil((b - a) / self.max_step - 1e-9))
             dt = (b - a) / n_sub
             for i in range(n_sub):
                 t_next = b if i == n_sub - 1 else a + (i + 1) * dt
-                if self._rk4_only:
+                if held is not None:  # RK4 only
                     self._rk4(t_next - self.time, held)
                 else:
                     self._exponential_step(t_next, u, d)
@@ -402,9 +403,10 @@ class DuctSimulation:
         tau, dt = self._tau, t_next - self.time
         # v_f at the four delayed nodes, as Python floats (for four values numpy only adds
         # overhead); the first is where the last step ended, the last where the next starts
-        s0 = self.time - tau
-        v = self.history.values((s0 + dt / 3.0, s0 + 2.0 * dt / 3.0, t_next - tau))
-        v.insert(0, self.history.value(s0) if self._pending is None else self._pending)
+        s0, history = self.time - tau, self.history
+        assert history is not None  # the delayed variants keep one
+        v = history.values((s0 + dt / 3.0, s0 + 2.0 * dt / 3.0, t_next - tau))
+        v.insert(0, history.value(s0) if self._pending is None else self._pending)
         if self._kinks and depth < _MAX_KINK_HALVINGS:
             if min(v) + 1.0 / 3.0 < 0.0 < max(v) + 1.0 / 3.0:  # the wire's velocity reverses: Q has a kink here
                 middle = self.time + 0.5 * dt
@@ -419,8 +421,8 @@ class DuctSimulation:
         end = self._z_start + 2 * self._n_modes
         self._outputs, self.z = after[:end], after[self._z_start:end]
         self._pending = v[3]  # where the next step starts
-        self.history.append(t_next, *after[end:].tolist())  # v_f, v_f' at t_next
-        self.history.discard_before(t_next - tau)
+        history.append(t_next, *after[end:].tolist())  # v_f, v_f' at t_next
+        history.discard_before(t_next - tau)
 
     def _rk4(self, dt: float, held: np.ndarray) -> None:
         """Classical RK4 on the full right-hand side (King's law without delay)."""
@@ -475,7 +477,7 @@ class DuctSimulation:
         """Return to the state of :meth:`checkpoint` (after steps that must not count)."""
         self.time, self.steps, outputs, self._pending, history = mark
         self._outputs, self.z = outputs, outputs[self._z_start:]
-        if history is not None:
+        if history is not None and self.history is not None:
             self.history.rollback(history)
 
     def get_state(self) -> dict[str, np.ndarray]:
@@ -514,7 +516,13 @@ def plant_outputs(sim: DuctSimulation) -> dict[str, Any]:
             "acoustic_energy": sim.acoustic_energy()}
 
 
-SIMULATION_VALUE_NAMES = DUCT_VALUE_NAMES + ("eta_start", "eta_dot_start", "max_internal_step", "noise_std", "noise_seed")
+SIMULATION_VALUE_NAMES = DUCT_VALUE_NAMES + (
+    "eta_start",
+    "eta_dot_start",
+    "max_internal_step",
+    "noise_std",
+    "noise_seed",
+)
 """The names (as the plant FMU names its parameters) that :func:`duct_simulation_from_values` takes."""
 
 

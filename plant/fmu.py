@@ -14,11 +14,29 @@ import numpy as np
 
 from ..fmi_adapter.build_config import build_sizes
 from ..fmi_adapter.slave import GuardedSlave
-from .dynamics import (DEFAULT_MAX_STEP, PLANT_OUTPUTS, SIMULATION_VALUE_NAMES, DuctSimulation,
-                       duct_simulation_from_values)
+from .dynamics import (
+    DEFAULT_MAX_STEP,
+    PLANT_OUTPUTS,
+    SIMULATION_VALUE_NAMES,
+    DuctSimulation,
+    duct_simulation_from_values,
+)
 from .parameters import CONSTANT_DESCRIPTIONS, CONSTANT_UNITS, DuctParameters, default_initial_eta, duct_parameters
 
-def register_duct_parameters(slave: GuardedSlave, defaults: DuctParameters, note: str = "") -> None:
+
+class DuctParameterSlave(GuardedSlave):
+    """A slave that holds the duct's parameters as attributes (register_duct_parameters):
+    the plant, and the controller for its nominal model."""
+
+    x_f: float
+    tau: float
+    zeta: np.ndarray
+    x_actuator: np.ndarray
+    alpha_actuator: np.ndarray
+    x_sensor: np.ndarray
+
+
+def register_duct_parameters(slave: DuctParameterSlave, defaults: DuctParameters, note: str = "") -> None:
     """Register the duct's parameters (Table 2 constants, x_f, tau, zeta[j], x_actuator[k],
     alpha_actuator[k], x_sensor[i]) on a slave, with the library's names and defaults.
     ``note`` prefixes each description (the controller's "Nominal model: ")."""
@@ -26,7 +44,8 @@ def register_duct_parameters(slave: GuardedSlave, defaults: DuctParameters, note
     for name, text in CONSTANT_DESCRIPTIONS.items():
         setattr(slave, name, float(getattr(defaults.constants, name)))
         slave.add_scalar(name, "real", "parameter", note + text, unit=CONSTANT_UNITS[name])
-    slave.x_f, slave.tau = defaults.x_f, defaults.tau
+    slave.x_f = defaults.x_f
+    slave.tau = defaults.tau
     slave.add_scalar("x_f", "real", "parameter", f"{note}Heater position x_f in (0, 1) [-]")
     slave.add_scalar("tau", "real", "parameter", f"{note}Heat-release time delay tau >= 0, in units of L0/c0 [-]")
     slave.zeta = np.array(defaults.zeta)
@@ -39,7 +58,7 @@ def register_duct_parameters(slave: GuardedSlave, defaults: DuctParameters, note
     slave.add_array("x_sensor", s, "parameter", lambda i: f"Position of sensor {i} in (0, 1) [-]")
 
 
-class RijkePlant(GuardedSlave):
+class RijkePlant(DuctParameterSlave):
     """Rijke duct: N acoustic modes, a hot wire with King's-law heat release and delay,
     K monopole actuators and S pressure/velocity sensors (nondimensional)."""
 
@@ -55,7 +74,7 @@ class RijkePlant(GuardedSlave):
     def declare(self) -> None:
         n, k, s = self.n_modes, self.n_actuators, self.n_sensors = build_sizes(self.resources)
         defaults = duct_parameters(n, k, s)
-        self.simulation: DuctSimulation | None = None
+        self.simulation: DuctSimulation = None  # type: ignore[assignment]  # made by initialize()
 
         register_duct_parameters(self, defaults)
         self.heat_release = "kings_law"

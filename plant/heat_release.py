@@ -4,8 +4,8 @@ v_f is the acoustic velocity at the heater, v_f = psi_f^T eta. All values nondim
 """
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from math import sqrt
-from typing import Callable, Sequence
 
 SQRT_THIRD = sqrt(1.0 / 3.0)
 ONE_THIRD = SQRT_THIRD**2  # as King's law is written (it rounds to 1/3 exactly)

@@ -4,7 +4,7 @@ the real one) ask for the same validation, nominal model and matrices again and 
 from __future__ import annotations
 
 import functools
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

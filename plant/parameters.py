@@ -7,8 +7,9 @@ and the default hot-wire lag.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -181,7 +182,7 @@ class DuctParameters:
     def kings_constant(self) -> float:
         return kings_constant(self.constants)
 
-    def with_(self, **changes) -> "DuctParameters":
+    def with_(self, **changes) -> DuctParameters:
         """A copy with some fields changed (a thin alias of dataclasses.replace)."""
         return replace(self, **changes)
 
@@ -204,7 +205,7 @@ def duct_parameters(
         raise ValueError(f"n_actuators must be an integer >= 1, got {k!r}")
     if not isinstance(n_sensors, (int, np.integer)) or n_sensors < 1:
         raise ValueError(f"n_sensors must be an integer >= 1, got {n_sensors!r}")
-    values = dict(
+    values: dict[str, Any] = dict(
         n_modes=int(n_modes),
         zeta=tuple(damping_coefficients(n_modes)),
         x_actuator=default_actuator_positions(k),

@@ -17,6 +17,8 @@ from fmpy.validation import validate_fmu
 from hypothesis import settings
 from hypothesis.configuration import set_hypothesis_home_dir
 
+from rijke_cosim.orchestration.build import BuildOptions, build_fmu
+
 # hypothesis keeps no example database, and its caches in a temporary folder, not the
 # working folder: tests write under temporary folders only
 settings.register_profile("suite", database=None)
@@ -24,8 +26,6 @@ settings.load_profile("suite")
 _HYPOTHESIS_HOME = tempfile.mkdtemp(prefix="rijke_hypothesis_")
 set_hypothesis_home_dir(_HYPOTHESIS_HOME)
 atexit.register(shutil.rmtree, _HYPOTHESIS_HOME, True)
-
-from rijke_cosim.orchestration.build import BuildOptions, build_fmu
 
 
 def fmutool_problems(fmu: Path) -> list[str]:

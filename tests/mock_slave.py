@@ -5,8 +5,8 @@ tested in-process, without building or loading an FMU."""
 from __future__ import annotations
 
 import ctypes
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -66,7 +66,7 @@ class MockSlave:
 
     def write(self, channel: MockChannel, values) -> None:
         self.calls.append(("set", self.name, tuple(channel.names)))
-        self.inputs.update(zip(channel.names, np.frombuffer(values, dtype=np.float64).tolist()))
+        self.inputs.update(zip(channel.names, np.frombuffer(values, dtype=np.float64).tolist(), strict=True))
 
     def output_values(self) -> np.ndarray:
         return self._outputs

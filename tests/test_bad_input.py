@@ -164,14 +164,23 @@ def test_set_overrides_of_the_wrong_type_are_named(sandbox, setting, expected):
     refused(cli("run", "case1", "--stop-time", "1", "--set", setting, "--out", "out", cwd=sandbox), expected)
 
 
-@pytest.mark.parametrize("text, expected", [
-    ('name = "s"\nscenario = "case1"\n[grid]\n"plant.nope" = [1.0]', ["run grid-00000", "plant has no variable 'nope'"]),
-    ('name = "s"\nscenario = "case1"\n[grid]\nstep = []', ["grid.step", "at least 1 item"]),
-    ('name = "s"\nscenario = "case1"\n[monte_carlo]\nsamples = "10"\nseed = 1\n[monte_carlo.parameters]\n'
-     'step = { uniform = [0.01, 0.02] }', ["monte_carlo.samples must be a valid integer, got '10'"]),
-    ('name = "../s"\nscenario = "case1"\n[grid]\nstep = [0.01]', ["name must be a name matching"]),
-    ('name = "s"\nscenario = "case1"\n[grid]\nstep = [0.01, -1.0]', ["step must be finite and > 0"]),
-])
+@pytest.mark.parametrize(
+    "text, expected",
+    [
+        (
+            'name = "s"\nscenario = "case1"\n[grid]\n"plant.nope" = [1.0]',
+            ["run grid-00000", "plant has no variable 'nope'"],
+        ),
+        ('name = "s"\nscenario = "case1"\n[grid]\nstep = []', ["grid.step", "at least 1 item"]),
+        (
+            'name = "s"\nscenario = "case1"\n[monte_carlo]\nsamples = "10"\nseed = 1\n[monte_carlo.parameters]\n'
+            "step = { uniform = [0.01, 0.02] }",
+            ["monte_carlo.samples must be a valid integer, got '10'"],
+        ),
+        ('name = "../s"\nscenario = "case1"\n[grid]\nstep = [0.01]', ["name must be a name matching"]),
+        ('name = "s"\nscenario = "case1"\n[grid]\nstep = [0.01, -1.0]', ["step must be finite and > 0"]),
+    ],
+)
 def test_bad_studies_do_not_start(sandbox, text, expected):
     study = sandbox / "study.toml"
     study.write_text(text + "\n")

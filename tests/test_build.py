@@ -10,15 +10,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fmpy import read_model_description
-
 from fmu_helpers import LoadedFMU
+
 from rijke_cosim.orchestration.build import (
     BuildError,
     BuildOptions,
+    check_relocatable,
     fmu_build_info,
     is_current,
     package_dir,
-    check_relocatable,
     source_hash,
 )
 
@@ -92,7 +92,9 @@ def build_from_modified_copy(tmp_path: Path) -> Path:
     (src / "rijke_cosim").mkdir(parents=True)
     shutil.copy(package_dir("plant").parent / "__init__.py", src / "rijke_cosim" / "__init__.py")
     for package in ("plant", "controller", "fmi_adapter", "orchestration"):
-        shutil.copytree(package_dir(package), src / "rijke_cosim" / package, ignore=shutil.ignore_patterns("__pycache__"))
+        shutil.copytree(
+            package_dir(package), src / "rijke_cosim" / package, ignore=shutil.ignore_patterns("__pycache__")
+        )
     params = src / "rijke_cosim" / "plant" / "parameters.py"
     params.write_text(params.read_text().replace("0.04 * j**2 + 0.004", "0.08 * j**2 + 0.004"))
     fmu = tmp_path / "Modified.fmu"

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from pythonfmu.builder import FmuBuilder
-
 from recording import recorded_steps
+
 from rijke_cosim.orchestration.config.scenario import Event, load_scenario
 from rijke_cosim.orchestration.cosim import call_lists
 from rijke_cosim.orchestration.cosim.component import FMUComponent
@@ -60,7 +60,7 @@ def test_case1_through_a_call_list_equals_the_steps_through_python(fmu_dir, monk
                                                                     algorithm, versions):
     case1 = load_scenario("case1").with_overrides(stop_time=3.0, algorithm=algorithm, plant_variant="kings_law")
     components = dict(case1.components)
-    for name, version in zip(("plant", "controller"), versions):
+    for name, version in zip(("plant", "controller"), versions, strict=True):
         components[name] = replace(components[name], fmi_version=version)
     case1 = replace(case1, components=components)
     compiled = run_cosimulation(case1, fmu_dir=fmu_dir)
@@ -93,8 +93,10 @@ def third_party(tmp_path_factory):
 def third_party_rows(third_party, algorithm: str) -> tuple[np.ndarray, bool]:
     """A sine through a live gain (its output follows its input at once) into an
     integrator, and a counter of Integer and Boolean outputs, recorded every step."""
-    comps = {name: FMUComponent(name, third_party[model])
-             for name, model in (("src", "Sine"), ("gain", "LiveGain"), ("integ", "Integrator"), ("counter", "Counter"))}
+    comps = {
+        name: FMUComponent(name, third_party[model])
+        for name, model in (("src", "Sine"), ("gain", "LiveGain"), ("integ", "Integrator"), ("counter", "Counter"))
+    }
     conns = connect("src.y", "gain.u", comps) + connect("gain.y", "integ.u", comps)
     master = Master(comps, SystemStructure(comps, conns), algorithm)
     recorded = [("y", "gain", "y"), ("x", "integ", "x"), ("odd", "counter", "odd"), ("count", "counter", "count")]

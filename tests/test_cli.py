@@ -88,7 +88,9 @@ def test_output_interval_must_be_a_multiple_of_the_step(capsys, tmp_path, fmu_di
 
 
 def test_bad_connection_and_unconnected_input(capsys, tmp_path, fmu_dir):
-    bad = write_scenario(tmp_path, BASE + '[[connections]]\nfrom = "plant.pressure"\nto = "controller.presure"\n', "bad")
+    bad = write_scenario(
+        tmp_path, BASE + '[[connections]]\nfrom = "plant.pressure"\nto = "controller.presure"\n', "bad"
+    )
     code, _, err = cli(capsys, "run", bad, "--fmu-dir", str(fmu_dir))
     assert code == 2
     assert_one_line_error(err, "controller has no variable 'presure'")
@@ -141,7 +143,9 @@ def test_list_names_every_shipped_scenario(capsys):
 
 
 def test_console_script_error_has_no_traceback(tmp_path):
-    proc = subprocess.run([str(Path(sys.executable).with_name("rijke-cosim")), "run", "nope"], capture_output=True, text=True)
+    proc = subprocess.run(
+        [str(Path(sys.executable).with_name("rijke-cosim")), "run", "nope"], capture_output=True, text=True
+    )
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert proc.stderr.strip() == "rijke-cosim: error: unknown scenario 'nope'; shipped: case1, case2, case3, case4, " \
                                   "open_loop (or give the path of a .toml file)"

@@ -5,9 +5,9 @@ import pytest
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
+from fmu_helpers import LoadedFMU
 
 from rijke_cosim.controller import LearningController, modal_estimator, nominal_model
-from fmu_helpers import LoadedFMU
 from rijke_cosim.plant import duct_parameters
 
 ERROR = r"status 3 \(error\)"
@@ -84,9 +84,9 @@ def test_two_fmus_close_the_loop_in_one_process(plant_fmu, controller_fmu):
     sensors = [f"pressure[{i}]" for i in range(1, S + 1)] + [f"velocity[{i}]" for i in range(1, S + 1)]
     eta = []
     for n in range(n_steps):
-        ctl.set(dict(zip(sensors, plant.real(*sensors))))
+        ctl.set(dict(zip(sensors, plant.real(*sensors), strict=True)))
         ctl.fmu.doStep(n * h, h)
-        plant.set(dict(zip(["actuator[1]", "actuator[2]"], ctl.real("actuator[1]", "actuator[2]"))))
+        plant.set(dict(zip(["actuator[1]", "actuator[2]"], ctl.real("actuator[1]", "actuator[2]"), strict=True)))
         plant.fmu.doStep(n * h, h)
         eta.append(plant.real("eta[1]", "eta[2]"))
     plant.free()

@@ -6,12 +6,18 @@ import signal
 
 import numpy as np
 import pytest
-
 from mock_slave import MockSlave
-from rijke_cosim.orchestration.cosim.errors import (EXIT_FAILED, EXIT_USAGE, ComponentError, CosimError,
-                                                    RunError, StopRun, StructureError)
-from rijke_cosim.orchestration.cosim.execution import (COMPLETE, DIVERGED, FAILED, INTERRUPTED, Execution,
-                                                       run_to_end)
+
+from rijke_cosim.orchestration.cosim.errors import (
+    EXIT_FAILED,
+    EXIT_USAGE,
+    ComponentError,
+    CosimError,
+    RunError,
+    StopRun,
+    StructureError,
+)
+from rijke_cosim.orchestration.cosim.execution import COMPLETE, DIVERGED, FAILED, INTERRUPTED, Execution, run_to_end
 from rijke_cosim.orchestration.cosim.manipulators import Action, EventSchedule
 from rijke_cosim.orchestration.cosim.master import Master
 from rijke_cosim.orchestration.cosim.observers import DivergenceGuard, Recorder
@@ -96,7 +102,10 @@ def test_structure_errors_name_the_fault():
     with pytest.raises(StructureError, match="unknown component"):
         connect("c.y", "a.u", comps)
     mirror = {"a": comps["a"], "c": MockSlave("c", inputs=("y",), outputs=("u",))}
-    assert {(c.source, c.output, c.target) for c in connect_by_name("a", "c", mirror)} == {("a", "y", "c"), ("c", "u", "a")}
+    assert {(c.source, c.output, c.target) for c in connect_by_name("a", "c", mirror)} == {
+        ("a", "y", "c"),
+        ("c", "u", "a"),
+    }
     with pytest.raises(StructureError, match="share no variable name"):
         connect_by_name("a", "b", comps)
     with pytest.raises(StructureError, match="algorithm must be one of gauss-seidel, jacobi"):
@@ -154,7 +163,7 @@ def test_the_divergence_guard_stops_at_the_first_norm_over_its_bound_or_nan():
         recorder = Recorder.of_components(comps, [("a.p", "a", "p"), ("a.q", "a", "q")], capacity=11)
         guard = DivergenceGuard(recorder, ["a.p", "a.q"], 5.0, "a.z")
         execution = Execution(master, 0.0, H, 10, [recorder, guard])
-        status, error, _ = run_to_end(execution, lambda: recorder.last_time)
+        status, error, _ = run_to_end(execution, lambda recorder=recorder: recorder.last_time)
         assert (status, execution.steps) == (DIVERGED, expected_steps), error
         assert "||a.z||" in error and "max_state_norm = 5" in error
 

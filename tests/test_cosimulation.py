@@ -6,10 +6,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from rijke_cosim.orchestration.config.scenario import Event, load_scenario
 from rijke_cosim.orchestration.results import write_results
 from rijke_cosim.orchestration.rijke.roles import state_norm
 from rijke_cosim.orchestration.run import run
-from rijke_cosim.orchestration.config.scenario import Event, load_scenario
 
 
 @pytest.fixture(scope="module")

@@ -11,13 +11,12 @@ from fmpy.ssp.simulation import simulate_ssp
 from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssd
 from lxml import etree
 
+from rijke_cosim.orchestration.config.scenario import load_scenario
 from rijke_cosim.orchestration.cosim.component import FMUComponent
 from rijke_cosim.orchestration.cosim.master import Master
 from rijke_cosim.orchestration.cosim.structure import SystemStructure, connect_by_name
 from rijke_cosim.orchestration.run import run
-from rijke_cosim.orchestration.config.scenario import load_scenario
 from rijke_cosim.orchestration.ssp import export_ssp
-
 
 NS_PER_UNIT = 1_000_000_000  # libcosim counts time in integer nanoseconds; one time unit = 1 "s"
 H, STOP = 0.01, 50.0
@@ -194,7 +193,7 @@ def test_two_hundred_load_cycles_leak_no_memory(build, model):
     for _ in range(50):  # warm up: imports, caches, allocator pools
         cycle()
     growth = []
-    for window in range(3):  # a leak grows every window; the allocator's moods do not
+    for _window in range(3):  # a leak grows every window; the allocator's moods do not
         gc.collect()
         before = rss_kib()
         for _ in range(200):

@@ -8,12 +8,11 @@ import numpy as np
 import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
-
 from fmu_helpers import read_fmpy_csv
+
+from rijke_cosim.orchestration.config.scenario import ScenarioError, load_scenario
 from rijke_cosim.orchestration.container import export_fmu
 from rijke_cosim.orchestration.run import run
-from rijke_cosim.orchestration.config.scenario import ScenarioError, load_scenario
-
 
 STOP = 20.0  # case1 settles to 1 % by t = 5.9
 MESSAGES: list = []

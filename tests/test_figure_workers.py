@@ -8,12 +8,11 @@ import sys
 import numpy as np
 import pytest
 from matplotlib.image import imread
+from test_figures import closed_loop
 
 from rijke_cosim.orchestration.figure_workers import FigureWorkerError, FigureWorkers, worker_count
 from rijke_cosim.orchestration.files import atomic_write
 from rijke_cosim.orchestration.rijke import plots
-
-from test_figures import closed_loop
 
 
 @pytest.fixture
@@ -30,7 +29,7 @@ def test_workers_draw_what_this_process_draws(result, tmp_path, count):
         there = workers.plot_run(result, tmp_path / "there")
     assert [p.name for p in there] == [p.name for p in here] == ["r_modes.png", "r_actuators.png", "r_gains.png",
                                                                   "r_d_hat.png"]
-    for a, b in zip(here, there):
+    for a, b in zip(here, there, strict=True):
         assert np.array_equal(imread(a), imread(b)), a.name
 
 
@@ -107,7 +106,9 @@ def test_the_program_draws_in_workers_and_a_script_in_itself(fmu_dir, tmp_path):
         assert proc.stderr.strip() == f"matplotlib {call != 'cli.program()'}"
         files[call] = sorted(p.name for p in out.iterdir())
     assert files["cli.program()"] == files["sys.exit(cli.main(sys.argv[1:]))"]
-    assert {"case1_modes.png", "case1_actuators.png", "case1_gains.png", "case1_d_hat.png"} <= set(files["cli.program()"])
+    assert {"case1_modes.png", "case1_actuators.png", "case1_gains.png", "case1_d_hat.png"} <= set(
+        files["cli.program()"]
+    )
 
 
 def test_workers_that_cannot_start_leave_the_drawing_to_this_process(monkeypatch, caplog):

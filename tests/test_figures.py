@@ -74,7 +74,7 @@ def test_a_norm_that_underflows_keeps_a_readable_log_axis(figures, tmp_path):
     assert low == pytest.approx(1e-16 * 1.118, rel=0.01) and high == pytest.approx(2 * 1.118, rel=0.01)
 
 
-SUPERSCRIPT = dict(zip("⁻⁰¹²³⁴⁵⁶⁷⁸⁹", "-0123456789"))
+SUPERSCRIPT = dict(zip("⁻⁰¹²³⁴⁵⁶⁷⁸⁹", "-0123456789", strict=True))
 
 
 def test_log_ticks_and_symbols_are_plain_text_that_reads_as_the_values(figures, tmp_path):

@@ -10,8 +10,8 @@ import subprocess
 import fmpy
 import numpy as np
 import pytest
-
 from fmi3_probe import run_probe3
+
 from rijke_cosim.orchestration.config.scenario import load_scenario
 from rijke_cosim.orchestration.run import run_cosimulation
 
@@ -61,7 +61,7 @@ def test_case1_through_this_master_equals_the_fmi2_run_bit_for_bit(fmi3, build, 
     reference = run_cosimulation(case1)
     fmus = {"2.0": {m: build(m) for m in MODELS}, "3.0": fmi3}
     components = {name: dataclasses.replace(spec, model=None, fmu=fmus[version][spec.model])
-                  for (name, spec), version in zip(case1.components.items(), versions)}
+                  for (name, spec), version in zip(case1.components.items(), versions, strict=True)}
     mixed = run_cosimulation(dataclasses.replace(case1, components=components))
     assert mixed.status == reference.status == "complete"
     assert mixed.rows.dtype.names == reference.rows.dtype.names

@@ -68,7 +68,7 @@ def drive(slave, inputs, t0: float, steps: int, h: float = 0.01) -> float:
 def plant_inputs(slave, seed: int):
     rng = np.random.default_rng(seed)
     vrs = [slave._by_name[f"actuator[{k}]"].value_reference for k in (1, 2)]
-    return lambda n: dict(zip(vrs, rng.normal(size=2).tolist()))
+    return lambda n: dict(zip(vrs, rng.normal(size=2).tolist(), strict=True))
 
 
 def controller_inputs(slave, seed: int, bad_at: int | None = None):
@@ -81,7 +81,7 @@ def controller_inputs(slave, seed: int, bad_at: int | None = None):
         values = (0.1 * rng.normal(size=len(vrs))).tolist()
         if n == bad_at:
             values[0] = float("nan")  # held (on_bad_input = "hold") and counted
-        return dict(zip(vrs, values))
+        return dict(zip(vrs, values, strict=True))
     return inputs
 
 

@@ -90,8 +90,8 @@ def test_linear_delay_root_converges_at_fourth_order_as_the_internal_step_shrink
     expected = delay_root(eig[np.argmax(eig.real + 1e-9 * eig.imag)])
     steps = (0.1, 0.05, 0.025, 0.0125)
     roots = [measured_dominant_root("linear_delay", dt=0.1, max_step=h) for h in steps]
-    differences = [abs(a - b) for a, b in zip(roots, roots[1:])]
-    orders = [np.log2(a / b) for a, b in zip(differences, differences[1:])]
+    differences = [abs(a - b) for a, b in zip(roots, roots[1:], strict=False)]
+    orders = [np.log2(a / b) for a, b in zip(differences, differences[1:], strict=False)]
     assert all(3.3 < order < 4.7 for order in orders), (differences, orders)
     assert abs(roots[-1] - expected) < 5e-5 * abs(expected), (roots[-1], expected)
 

@@ -3,7 +3,14 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from rijke_cosim.plant import DelayHistory, DuctSimulation, duct_parameters, modal_acceleration, modal_matrices, plant_model
+from rijke_cosim.plant import (
+    DelayHistory,
+    DuctSimulation,
+    duct_parameters,
+    modal_acceleration,
+    modal_matrices,
+    plant_model,
+)
 
 ETA0, ETA_DOT0 = np.array([0.2, 0.16]), np.array([0.1, -0.2])
 STEPS = [0.02, 0.01, 0.005, 0.0025]
@@ -82,7 +89,7 @@ def test_delayed_variants_converge_at_fourth_order(variant, tau):
         return np.r_[sim.eta, sim.eta_dot]
 
     states = [final(dt) for dt in steps]
-    errors = [np.linalg.norm(a - b) for a, b in zip(states[:-1], states[1:])]
+    errors = [np.linalg.norm(a - b) for a, b in zip(states[:-1], states[1:], strict=False)]
     assert fitted_order(steps[:-1], errors) == pytest.approx(4.0, abs=0.2)
     if tau is not None:
         assert observed_orders(errors) == pytest.approx([4.0] * 4, abs=0.15)
@@ -204,7 +211,7 @@ def test_kings_law_without_delay_is_integrated_at_fourth_order():
         return np.r_[sim.eta, sim.eta_dot]
 
     states = [final(dt) for dt in (0.04, 0.02, 0.01, 0.005)]
-    errors = [np.linalg.norm(a - b) for a, b in zip(states, states[1:])]
+    errors = [np.linalg.norm(a - b) for a, b in zip(states, states[1:], strict=False)]
     assert observed_orders(errors) == pytest.approx([4.0, 4.0], abs=0.4)
     assert errors[0] > 1e-10  # the path was stepped, not skipped
 

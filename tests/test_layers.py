@@ -138,7 +138,7 @@ def test_the_rule_sees_a_violation(tmp_path):
 def test_functions_and_classes_are_short_enough_to_read_at_once():
     # outside tests and benchmarks: no function over 60 lines, no class over 250
     long = []
-    for name, path in modules().items():
+    for path in modules().values():
         for node in ast.walk(ast.parse(path.read_text())):
             limit = 60 if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) else (
                 250 if isinstance(node, ast.ClassDef) else None)

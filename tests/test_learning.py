@@ -15,9 +15,9 @@ from rijke_cosim.controller import (
     stability_condition,
     target_error,
 )
+from rijke_cosim.controller.closed_loop import closed_loop
 from rijke_cosim.controller.learning import learning_controller_from_values, sample_matrix, sample_matrix_parts
 from rijke_cosim.controller.performance import settling_time
-from rijke_cosim.controller.closed_loop import closed_loop
 from rijke_cosim.plant import DuctSimulation, default_initial_eta, duct_parameters, modal_acceleration, plant_model
 
 SETTINGS = LearningSettings()
@@ -39,7 +39,7 @@ def test_updates_follow_the_negative_finite_difference_gradient():
     state = LearningState(0.7, 1.3, np.array([0.2, -0.1]))
     eps = 1e-6
 
-    def perturbed(k1=0.0, k2=0.0, dd=np.zeros(2)):
+    def perturbed(k1=0.0, k2=0.0, dd=(0.0, 0.0)):
         return closed_loop_cost(params, LearningState(state.k1 + k1, state.k2 + k2, state.d_hat + dd), z1, z2, d)
 
     fd = [(perturbed(k1=eps) - perturbed(k1=-eps)) / (2 * eps), (perturbed(k2=eps) - perturbed(k2=-eps)) / (2 * eps)]
@@ -154,7 +154,11 @@ def test_the_defaults_are_the_specs():
     state = LearningState()
     assert (state.k1, state.k2, state.d_hat.tolist()) == (1.0, 1.0, [])
     controller = LearningController(nominal_model(duct_parameters(2)))
-    assert (controller.learning.k1, controller.learning.k2, controller.learning.d_hat.tolist()) == (1.0, 1.0, [0.0, 0.0])
+    assert (controller.learning.k1, controller.learning.k2, controller.learning.d_hat.tolist()) == (
+        1.0,
+        1.0,
+        [0.0, 0.0],
+    )
     with pytest.raises(AttributeError):  # settings and models are values: shared, never changed
         LearningSettings().alpha1 = 2.0
     with pytest.raises(AttributeError):

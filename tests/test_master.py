@@ -4,12 +4,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 from pythonfmu.builder import FmuBuilder
+from recording import recorded_steps
 
 from rijke_cosim.orchestration.cosim.component import ComponentError, FMUComponent
 from rijke_cosim.orchestration.cosim.errors import StructureError
 from rijke_cosim.orchestration.cosim.master import Master
 from rijke_cosim.orchestration.cosim.structure import SystemStructure, connect, connect_by_name
-from recording import recorded_steps
 
 HERE = Path(__file__).parent / "third_party"
 
@@ -17,7 +17,10 @@ HERE = Path(__file__).parent / "third_party"
 @pytest.fixture(scope="session")
 def third_party(tmp_path_factory):
     out = tmp_path_factory.mktemp("third_party")
-    return {name: FmuBuilder.build_FMU(HERE / f"{name}.py", dest=out) for name in ("Sine", "Integrator", "Gain", "LiveGain", "Counter")}
+    return {
+        name: FmuBuilder.build_FMU(HERE / f"{name}.py", dest=out)
+        for name in ("Sine", "Integrator", "Gain", "LiveGain", "Counter")
+    }
 
 
 def make(third_party, **names):
@@ -153,12 +156,17 @@ def test_connections_in_any_order_carry_the_right_values(build, algorithm):
     # first goes straight from the plant's buffer, the others are gathered first
     comps = {"plant": FMUComponent("plant", build("RijkePlant")),
              "controller": FMUComponent("controller", build("LearningController"))}
-    conns = (connect("plant.pressure", "controller.pressure", comps)
-             + [c for i in range(4) for c in connect(f"plant.velocity[{4 - i}]", f"controller.velocity[{i + 1}]", comps)]
-             + connect("plant.eta[2]", "controller.eta[1]", comps) + connect("plant.velocity[1]", "controller.eta[2]", comps)
-             + connect("controller.actuator", "plant.actuator", comps))
+    conns = (
+        connect("plant.pressure", "controller.pressure", comps)
+        + [c for i in range(4) for c in connect(f"plant.velocity[{4 - i}]", f"controller.velocity[{i + 1}]", comps)]
+        + connect("plant.eta[2]", "controller.eta[1]", comps)
+        + connect("plant.velocity[1]", "controller.eta[2]", comps)
+        + connect("controller.actuator", "plant.actuator", comps)
+    )
     master = master_of(comps, conns, algorithm)
-    master.initialize(0.0, 1.0, {"plant": {"heat_release": "expanded", "eta_dot_start[1]": 0.3, "eta_dot_start[2]": -0.2}})
+    master.initialize(
+        0.0, 1.0, {"plant": {"heat_release": "expanded", "eta_dot_start[1]": 0.3, "eta_dot_start[2]": -0.2}}
+    )
     into_controller = [c for c in conns if c.target == "controller"]
     for n in range(3):
         before = {c.output: comps["plant"].get_value(c.output) for c in into_controller}

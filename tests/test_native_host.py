@@ -15,10 +15,9 @@ import numpy as np
 import pytest
 from fmpy import extract
 
-from rijke_cosim.plant import DuctSimulation, default_initial_eta, duct_parameters
-from rijke_cosim.orchestration.run import run
-from rijke_cosim.orchestration.run import prepare_system
 from rijke_cosim.orchestration.config.scenario import load_scenario
+from rijke_cosim.orchestration.run import prepare_system, run
+from rijke_cosim.plant import DuctSimulation, default_initial_eta, duct_parameters
 
 HERE = Path(__file__).parent / "native_host"
 EMPTY_ENVIRONMENT = {"PATH": "/usr/bin:/bin"}

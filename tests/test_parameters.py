@@ -4,7 +4,13 @@ import math
 import numpy as np
 import pytest
 
-from rijke_cosim.plant import PhysicalConstants, damping_coefficients, default_time_delay, duct_parameters, kings_constant
+from rijke_cosim.plant import (
+    PhysicalConstants,
+    damping_coefficients,
+    default_time_delay,
+    duct_parameters,
+    kings_constant,
+)
 
 
 def test_kings_constant_matches_spec():

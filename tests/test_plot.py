@@ -46,7 +46,10 @@ def test_plot_reads_the_booleans_fmpys_writer_puts_as_true_false(tmp_path):
 def test_plot_names_a_missing_column_or_an_unreadable_file(tmp_path):
     (tmp_path / "r.csv").write_text('"time","x[1]","x[2]"\n0,1,2\n1,2,3\n')
     proc = plot("r.csv", "--variables", "y", cwd=tmp_path)
-    assert proc.returncode == 2 and proc.stderr.strip() == "rijke-cosim: error: r.csv has no column 'y'; its columns: x[1], x[2]"
+    assert (
+        proc.returncode == 2
+        and proc.stderr.strip() == "rijke-cosim: error: r.csv has no column 'y'; its columns: x[1], x[2]"
+    )
     (tmp_path / "bad.csv").write_text("not a result\n")
     proc = plot("bad.csv", cwd=tmp_path)
     assert proc.returncode == 2 and "cannot read it as a result CSV" in proc.stderr and "Traceback" not in proc.stderr

@@ -24,7 +24,7 @@ def test_a_run_on_reset_instances_is_the_run_on_fresh_ones(build, fmi_version):
     pool = InstancePool()
     seen = set()
     try:
-        for scenario, expected in zip(runs, fresh):
+        for scenario, expected in zip(runs, fresh, strict=True):
             pooled = run_cosimulation(scenario, pool=pool)
             assert pooled.status == expected.status == "complete"
             assert pooled.rows.tolist() == expected.rows.tolist()

@@ -6,11 +6,11 @@ import json
 
 import numpy as np
 import pytest
+from fmi_probe import run_probe
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from fmi_probe import run_probe
 from rijke_cosim.fmi_adapter import fmu_state
 from rijke_cosim.orchestration.config.scenario import ScenarioError, parse_scenario
 from rijke_cosim.orchestration.config.study import StudyError, parse_study
@@ -35,13 +35,12 @@ def test_any_state_of_numbers_survives_serialisation_bit_for_bit(state):
 
 
 @pytest.mark.parametrize("model", ["RijkePlant", "LearningController"])
-def test_random_and_mutated_bytes_only_ever_get_fmi2error(build, model):
+def test_random_and_mutated_bytes_only_ever_get_fmi2error(build, model, tmp_path):
     # hypothesis runs inside the probe's process: a crash there ends the process and shows here
     result = run_probe("""
-        import tempfile
         from hypothesis import given, settings, strategies as st
         from hypothesis.configuration import set_hypothesis_home_dir
-        set_hypothesis_home_dir(tempfile.mkdtemp(prefix="rijke_hypothesis_"))  # not the working folder
+        set_hypothesis_home_dir(HYPOTHESIS_HOME)  # the test's temporary folder, removed with it
         probe.initialize()
         probe.step(0.0, 0.01)
         good, statuses = probe.state_bytes(), []
@@ -67,7 +66,7 @@ def test_random_and_mutated_bytes_only_ever_get_fmi2error(build, model):
 
         feed()
         report(statuses=statuses, unchanged=probe.state_bytes() == good, count=len(statuses))
-    """, {"fmu": build(model)}, timeout=600)
+    """.replace("HYPOTHESIS_HOME", repr(str(tmp_path / "hypothesis"))), {"fmu": build(model)}, timeout=600)
     assert result["returncode"] == 0, result["stderr"][-3000:]
     assert result["count"] >= 250 and set(result["statuses"]) == {3}, result["statuses"][:20]
     assert result["unchanged"]

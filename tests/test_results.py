@@ -4,9 +4,9 @@ from __future__ import annotations
 import numpy as np
 from fmpy.util import read_csv
 
+from rijke_cosim.orchestration.config.scenario import load_scenario
 from rijke_cosim.orchestration.results import RunResult, write_results
 from rijke_cosim.orchestration.run import run
-from rijke_cosim.orchestration.config.scenario import load_scenario
 
 
 def test_fmpy_reads_a_closed_loop_result_back(tmp_path, fmu_dir):

@@ -18,13 +18,13 @@ def matvec(a, x):
 
 
 def dot(x, y):
-    return sum(p * q for p, q in zip(x, y))
+    return sum(p * q for p, q in zip(x, y, strict=True))
 
 
 def law(model, k1, k2, d_hat, z1, z2):
     stiffness, damping, inverse = (m.tolist() for m in (model.stiffness, model.damping, model.input_inverse))
-    minus_f = [a + b for a, b in zip(matvec(stiffness, z1), matvec(damping, z2))]  # -f_hat(z)
-    return matvec(inverse, [m - k1 * p - k2 * q - d for m, p, q, d in zip(minus_f, z1, z2, d_hat)])
+    minus_f = [a + b for a, b in zip(matvec(stiffness, z1), matvec(damping, z2), strict=True)]  # -f_hat(z)
+    return matvec(inverse, [m - k1 * p - k2 * q - d for m, p, q, d in zip(minus_f, z1, z2, d_hat, strict=True)])
 
 
 SAMPLES = [  # (t, z1 = eta, z2 = eta_dot); intervals 0.01, 0.015, 0.005, 0.01 (a host may vary its step)
@@ -46,11 +46,11 @@ def test_the_first_samples_follow_the_spec_by_hand(mass_scale):
     for t, z1, z2 in SAMPLES:
         if previous is not None:
             h = t - previous[0]
-            z2_dot = [(now - before) / h for now, before in zip(z2, previous[2])]
+            z2_dot = [(now - before) / h for now, before in zip(z2, previous[2], strict=True)]
             c = [z2_dot[j] + settings.k2d * z2[j] + settings.k1d * z1[j] for j in range(2)]
             cost = 0.5 * dot(c, c)
             k1, k2 = k1 + h * settings.alpha1 * dot(c, z1), k2 + h * settings.alpha2 * dot(c, z2)
-            d_hat = [d + h * settings.alpha_d * cj for d, cj in zip(d_hat, c)]
+            d_hat = [d + h * settings.alpha_d * cj for d, cj in zip(d_hat, c, strict=True)]
         expected = law(model, k1, k2, d_hat, z1, z2)
         u = controller.sample(t, np.array(z1), np.array(z2))
         assert u.tolist() == pytest.approx(expected, rel=1e-12, abs=1e-12), t

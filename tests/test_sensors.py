@@ -7,7 +7,7 @@ from rijke_cosim.plant import DuctSimulation, default_initial_eta, duct_paramete
 
 def test_noise_is_a_pure_function_of_seed_and_sample():
     a = sensor_noise(3, 17, 4, 0.1)
-    assert all(np.array_equal(x, y) for x, y in zip(a, sensor_noise(3, 17, 4, 0.1)))
+    assert all(np.array_equal(x, y) for x, y in zip(a, sensor_noise(3, 17, 4, 0.1), strict=True))
     assert not np.array_equal(a[0], sensor_noise(3, 18, 4, 0.1)[0])
     assert not np.array_equal(a[0], sensor_noise(4, 17, 4, 0.1)[0])
 

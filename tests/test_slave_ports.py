@@ -7,9 +7,9 @@ import signal
 import numpy as np
 import pytest
 
+from rijke_cosim.fmi_adapter.fmi2 import fmi2_slave
 from rijke_cosim.fmi_adapter.port_block import port_positions
 from rijke_cosim.plant import DuctSimulation, default_initial_eta, duct_parameters
-from rijke_cosim.fmi_adapter.fmi2 import fmi2_slave
 from rijke_cosim.plant.fmu import RijkePlant as PlantModel
 
 RijkePlant = fmi2_slave(PlantModel)

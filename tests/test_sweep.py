@@ -9,10 +9,10 @@ from pathlib import Path
 
 import pytest
 
-from rijke_cosim.orchestration.rijke.summary import summarize
-from rijke_cosim.orchestration.run import run
 from rijke_cosim.orchestration.config.scenario import load_scenario
 from rijke_cosim.orchestration.config.study import apply, load_study, parse_study
+from rijke_cosim.orchestration.rijke.summary import summarize
+from rijke_cosim.orchestration.run import run
 from rijke_cosim.orchestration.sweep import read_table, run_study
 
 SMALL = {
@@ -39,7 +39,11 @@ def test_grid_on_a_local_cluster_matches_single_runs(tmp_path, fmu_dir):
     for run_id, values in study.runs:
         direct = summarize(run(apply(base, values), fmu_dir=fmu_dir)[0])
         for key in ("settling_time_0.1pct", "final_k1", "peak_abs_actuator"):
-            assert rows[run_id][key] == pytest.approx(direct[key]) if direct[key] is not None else rows[run_id][key] is None
+            assert (
+                rows[run_id][key] == pytest.approx(direct[key])
+                if direct[key] is not None
+                else rows[run_id][key] is None
+            )
 
 
 def test_resume_skips_finished_runs(tmp_path, fmu_dir):

@@ -83,7 +83,9 @@ def test_an_interpreter_without_numpy_or_of_another_version_is_refused_by_name(s
     """))
     impostor.chmod(0o755)
     unzipped = moved(setting["fmu"], setting["root"] / "moved_refused")
-    proc = run_host(threaded_host, unzipped, setting["fmu"], RIJKE_COSIM_PYTHON=str(bare), PATH=f"{impostor.parent}:/bin")
+    proc = run_host(
+        threaded_host, unzipped, setting["fmu"], RIJKE_COSIM_PYTHON=str(bare), PATH=f"{impostor.parent}:/bin"
+    )
     assert proc.returncode == 1, (proc.returncode, proc.stderr[-2000:])  # a refusal, not a signal
     assert f"{bare}: its environment cannot import numpy and scipy" in proc.stderr
     assert f"{impostor}: Python 3.9, not {VERSION}" in proc.stderr

@@ -31,5 +31,7 @@ def handle(args: argparse.Namespace) -> int:
     out = Path(args.out)
     for model in RECIPES:
         path = build_fmu(model, options, out / fmu_file_name(model, options))  # the name runs look for
-        print(f"built {path} (FMI {options.fmi_version}, N={options.modes}, K={options.actuators}, S={options.sensors})")
+        print(
+            f"built {path} (FMI {options.fmi_version}, N={options.modes}, K={options.actuators}, S={options.sensors})"
+        )
     return 0

@@ -32,7 +32,7 @@ def handle(args: argparse.Namespace) -> int:
         rows = read_result_csv(source)
     except (OSError, ValueError, UnicodeDecodeError) as exc:
         raise CommandError(f"{source}: cannot read it as a result CSV ({exc})") from None
-    names = [n for n in rows.dtype.names if n != "time"]
+    names = [n for n in rows.dtype.names or () if n != "time"]
     wanted = []
     for name in args.variables or names:
         wanted += _columns(name, names, source)

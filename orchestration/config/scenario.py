@@ -13,13 +13,21 @@ import tomllib
 from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict
 
 from ..cosim.errors import CosimError, StructureError
 from ..cosim.structure import check_order
 from .choices import ALGORITHM_NAMES, BUILD_KEYS, EVENT_ALIGNMENTS, FMI_VERSIONS, MODEL_NAMES, PLANT_VARIANT_PARAMETER
 from .schema import SchemaError, check
 from .timing import on_grid
+
+
+class BuildSizes(TypedDict):
+    """What sizes a built-in FMU: N modes, K actuators, S sensors."""
+
+    modes: int
+    actuators: int
+    sensors: int
 
 
 class ScenarioError(CosimError, ValueError):
@@ -61,7 +69,8 @@ class Experiment:
     order: tuple[str, ...] | None = None
     max_state_norm: float = 1e6  # divergence guard on ||eta|| of the plant role
     initial_exchange: bool = True  # False: inputs keep start values until the first step (fmpy's SSP runner)
-    event_alignment: str = "next"  # an event between communication points acts at the next one (warned), or "exact": refused
+    # an event between communication points acts at the next one (warned), or "exact": refused
+    event_alignment: str = "next"
 
     @property
     def n_steps(self) -> int:
@@ -96,9 +105,13 @@ class Scenario:
     source: Path | None = None
 
     @property
-    def build_options(self) -> dict[str, int]:
+    def build_options(self) -> BuildSizes:
         n = int(self.shared.get("modes", 2))
-        return {"modes": n, "actuators": int(self.shared.get("actuators", n)), "sensors": int(self.shared.get("sensors", 4))}
+        return {
+            "modes": n,
+            "actuators": int(self.shared.get("actuators", n)),
+            "sensors": int(self.shared.get("sensors", 4)),
+        }
 
     def shared_parameters(self) -> dict[str, Any]:
         return {k: v for k, v in self.shared.items() if k not in BUILD_KEYS}
@@ -111,7 +124,7 @@ class Scenario:
         plant_variant: str | None = None,
         sets: dict[str, Any] | None = None,
         fmi_version: str | None = None,
-    ) -> "Scenario":
+    ) -> Scenario:
         """A copy with command-line overrides applied and validated.
 
         ``sets`` maps 'component.variable' (or 'shared.name') to a value; ``fmi_version``
@@ -143,14 +156,16 @@ class Scenario:
         validate(scenario)
         return scenario
 
-    def with_values(self, sets: dict[str, Any]) -> "Scenario":
+    def with_values(self, sets: dict[str, Any]) -> Scenario:
         """A copy with 'component.variable' or 'shared.name' values set."""
         shared = dict(self.shared)
         components = {k: replace(v, parameters=dict(v.parameters)) for k, v in self.components.items()}
         for key, value in sets.items():
             target, _, name = key.partition(".")
             if not name:
-                raise ScenarioError(f"--set {key}: write component.variable=value (components: {', '.join(self.components)})")
+                raise ScenarioError(
+                    f"--set {key}: write component.variable=value (components: {', '.join(self.components)})"
+                )
             if target == "shared":
                 shared[name] = value
             elif target in components:
@@ -239,7 +254,9 @@ def _validate_components(s: Scenario) -> None:
         if c.model is not None and c.model not in MODEL_NAMES:
             raise ScenarioError(f"component {c.name}: unknown model {c.model!r}; built-in: {', '.join(MODEL_NAMES)}")
         if c.fmi_version is not None and c.fmi_version not in FMI_VERSIONS:
-            raise ScenarioError(f"component {c.name}: fmi_version {c.fmi_version!r} is not one of {', '.join(FMI_VERSIONS)}")
+            raise ScenarioError(
+                f"component {c.name}: fmi_version {c.fmi_version!r} is not one of {', '.join(FMI_VERSIONS)}"
+            )
         if c.fmu is not None and c.fmi_version is not None:
             raise ScenarioError(f"component {c.name}: fmi_version is for built-in models; an fmu file says its own")
     for role, comp in s.roles.items():

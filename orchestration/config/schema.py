@@ -60,21 +60,30 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
 
 
+# The choices are computed at import (choices.py), which a static Literal cannot say;
+# pydantic reads them from these aliases at run time.
+AlgorithmName = Literal[ALGORITHM_NAMES]  # type: ignore[valid-type]
+EventAlignment = Literal[EVENT_ALIGNMENTS]  # type: ignore[valid-type]
+ModelName = Literal[MODEL_NAMES]  # type: ignore[valid-type]
+FmiVersion = Literal[FMI_VERSIONS]  # type: ignore[valid-type]
+RoleName = Literal[ROLE_NAMES]  # type: ignore[valid-type]
+
+
 class ExperimentFile(_Strict):
     start_time: Number = 0.0
     stop_time: Number = 50.0
     step: PositiveNumber = 0.01
     output_interval: PositiveNumber | None = None
-    algorithm: Literal[ALGORITHM_NAMES] = "gauss-seidel"
+    algorithm: AlgorithmName = "gauss-seidel"
     order: list[Name] | None = None
     max_state_norm: PositiveNumber = 1e6
     initial_exchange: bool = True
-    event_alignment: Literal[EVENT_ALIGNMENTS] = "next"
+    event_alignment: EventAlignment = "next"
 
 
 class ComponentFile(_Strict):
-    model: Literal[MODEL_NAMES] | None = None
-    fmi_version: Literal[FMI_VERSIONS] | None = None
+    model: ModelName | None = None
+    fmi_version: FmiVersion | None = None
     fmu: Text | None = None
     parameters: dict[Text, Any] = {}
     free_inputs: list[Text] = []
@@ -106,7 +115,7 @@ class ScenarioFile(_Strict):
     components: dict[Name, ComponentFile] = {}
     connections: list[ConnectionFile] = []
     events: list[EventFile] = []
-    roles: dict[Literal[ROLE_NAMES], Name] = {}
+    roles: dict[RoleName, Name] = {}
     runs: list[RunFile] = []
     outputs: list[Text] | None = None
 
@@ -119,7 +128,7 @@ class DistributionFile(_Strict):
     choice: Annotated[list[Any], Field(min_length=1)] | None = None
 
     @model_validator(mode="after")
-    def _one_law(self) -> "DistributionFile":
+    def _one_law(self) -> DistributionFile:
         laws = [name for name in ("uniform", "normal", "choice") if getattr(self, name) is not None]
         if len(laws) != 1:
             raise ValueError("needs exactly one of uniform = [low, high], normal = [mean, std], choice = [...]")
@@ -144,7 +153,7 @@ class PlotFile(_Strict):
     facet: Text | None = None
 
     @model_validator(mode="after")
-    def _axes(self) -> "PlotFile":
+    def _axes(self) -> PlotFile:
         if self.kind == "map" and (self.x is None or self.y is None):
             raise ValueError("a map needs x and y")
         return self
@@ -160,7 +169,7 @@ class StudyFile(_Strict):
     plots: list[PlotFile] = []
 
     @model_validator(mode="after")
-    def _one_design(self) -> "StudyFile":
+    def _one_design(self) -> StudyFile:
         if (self.grid is None) == (self.monte_carlo is None):
             raise ValueError("give exactly one of [grid] or [monte_carlo]")
         return self
@@ -180,7 +189,7 @@ def _key_path(location: tuple) -> str:
     return path
 
 
-def _message(error: dict) -> str:
+def _message(error: Any) -> str:
     """What is allowed, in one phrase ending with what was given."""
     kind, given = error["type"], error.get("input")
     if kind == "extra_forbidden":
@@ -194,7 +203,7 @@ def _message(error: dict) -> str:
     return text if "got " in text else f"{text}, got {given!r}"
 
 
-def check(data: dict[str, Any], source: Path | str | None, model: type[BaseModel] = None) -> Any:
+def check(data: dict[str, Any], source: Path | str | None, model: type[BaseModel] | None = None) -> Any:
     """The data of one scenario file (or, with ``model=StudyFile``, a study file),
     checked against the schema (see the module docstring)."""
     try:

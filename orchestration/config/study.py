@@ -56,7 +56,7 @@ def _grid(spec: dict[str, list]) -> list[dict[str, Any]]:
         _check_key(key, "grid")
         if not isinstance(spec[key], list) or not spec[key]:
             raise StudyError(f"grid: {key} needs a non-empty list of values")
-    return [dict(zip(keys, values)) for values in itertools.product(*(spec[k] for k in keys))]
+    return [dict(zip(keys, values, strict=True)) for values in itertools.product(*(spec[k] for k in keys))]
 
 
 def _draw(key: str, law: dict[str, Any], rng: np.random.Generator) -> Any:

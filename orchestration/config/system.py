@@ -7,9 +7,10 @@ Nothing here builds or instantiates an FMU: the FMU files are given.
 from __future__ import annotations
 
 import logging
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 from ..cosim.errors import ComponentError, RunError, StructureError
 from ..cosim.manipulators import Action
@@ -158,7 +159,12 @@ def _check_inputs(scenario: Scenario, models, connections: list[Connection], val
         for prefix in scenario.components[name].free_inputs:
             free.update(model.scalar_values({prefix: 0}, f"component {name} free_inputs"))
         for var in model.names("input"):
-            if (name, var) not in connected and (name, var) not in evented and var not in values[name] and var not in free:
+            if (
+                (name, var) not in connected
+                and (name, var) not in evented
+                and var not in values[name]
+                and var not in free
+            ):
                 raise RunError(f"unconnected input {name}.{var}: connect it, give it a value, "
                                    f"or list it in free_inputs of component {name}")
 

@@ -7,7 +7,8 @@ new algorithm is a new class in :data:`ALGORITHMS`, not a branch in the master.
 """
 from __future__ import annotations
 
-from typing import Mapping, Protocol
+from collections.abc import Mapping
+from typing import Protocol
 
 from .call_lists import gauss_seidel_step, jacobi_step
 from .component import FMUComponent
@@ -37,7 +38,7 @@ class GaussSeidel:
         self.plan = [(components[name], self.links.into[name]) for name in structure.order]
         self.compiled = gauss_seidel_step(self.plan)
         if self.compiled is not None:  # the same calls in C (call_lists.py)
-            self.step = self.compiled.step
+            self.step = self.compiled.step  # type: ignore[method-assign]  # the same step, in C
 
     def step(self, t: float, h: float) -> None:
         """The step through Python (where no CompiledStep can be made)."""
@@ -59,7 +60,7 @@ class Jacobi:
         self.stepping = [components[name] for name in structure.order]
         self.compiled = jacobi_step(self.stepping, self.links.all)
         if self.compiled is not None:  # the same calls in C (call_lists.py)
-            self.step = self.compiled.step
+            self.step = self.compiled.step  # type: ignore[method-assign]  # the same step, in C
 
     def step(self, t: float, h: float) -> None:
         """The step through Python (where no CompiledStep can be made)."""

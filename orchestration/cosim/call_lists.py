@@ -15,12 +15,12 @@ An entry of a list is (kind, function address, instance address, ...): see call_
 """
 from __future__ import annotations
 
-from typing import Iterable, Sequence
+from collections.abc import Iterable, Sequence
 
 try:
     from .call_list import DO_STEP2, DO_STEP3, GATHER, VALUES2, VALUES3, CallList
 except ImportError:  # a source tree on sys.path without the built extension
-    CallList = None
+    CallList = None  # type: ignore[assignment,misc]  # no extension: the steps go through Python
 
 __all__ = ["CallList", "CompiledStep", "DO_STEP2", "DO_STEP3", "GATHER", "VALUES2", "VALUES3"]
 
@@ -115,8 +115,9 @@ def jacobi_step(stepping: Sequence, links: Sequence) -> CompiledStep | None:
         return None
     own = [component_calls(component) for component in stepping]
     entries = [link.calls() for link in links]
-    if None in own or None in entries:
+    if any(calls is None for calls in own) or any(entry is None for entry in entries):
         return None
-    calls = [step for step, _ in own] + [get for _, gets in own for get in gets]
-    calls += [entry for link_entries in entries for entry in link_entries]
+    known = [calls for calls in own if calls is not None]  # all of them; said again for the type checker
+    calls = [step for step, _ in known] + [get for _, gets in known for get in gets]
+    calls += [entry for link_entries in entries if link_entries is not None for entry in link_entries]
     return CompiledStep(calls, stepping, owners=(list(stepping), list(links)))

@@ -11,8 +11,9 @@ from __future__ import annotations
 import ctypes
 import functools
 import logging
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 from fmpy import calloc, free
@@ -107,13 +108,16 @@ class Channel:
                 start += len(run)
         self._set_arguments = _arguments(handle, variables)
         self._raw_set = dll.fmi2SetReal
-        self.set = functools.partial(_unchecked(self._raw_set), *self._set_arguments) if self.kind == "Real" else None
+        self.set: Callable[[Any], int] = (
+            functools.partial(_unchecked(self._raw_set), *self._set_arguments) if self.kind == "Real" else cannot_set)
         self.takes_pointer = True  # set may take a pointer into another component's buffer
 
     def get_calls(self) -> list[tuple[tuple, str]]:
         """The gets that fill ``values``, as a call list's entries (call_lists.py), each
         with its name (getReal, getInteger, getBoolean)."""
-        return [(_values_call(get, arguments, address), f"get{kind}") for kind, get, arguments, address in self._get_runs]
+        return [
+            (_values_call(get, arguments, address), f"get{kind}") for kind, get, arguments, address in self._get_runs
+        ]
 
     def set_call(self, address: int) -> tuple:
         """The set of these Reals from the doubles at ``address``, as a call list's entry."""
@@ -145,9 +149,21 @@ def logging_callbacks(log_message: Callable) -> fmi2CallbackFunctions:
     return callbacks
 
 
+def cannot_set(values: Any) -> int:
+    """The ``set`` of a channel of Integers and Booleans: the master sets only Reals."""
+    raise ComponentError("only Real variables are set through a channel")
+
+
 def function_address(function) -> int:
     """The address of a C function of a loaded library (a ctypes function)."""
-    return ctypes.cast(function, ctypes.c_void_p).value
+    address = ctypes.cast(function, ctypes.c_void_p).value
+    if address is None:
+        raise ComponentError("a C function of the FMU's binary has no address")
+    return address
+
+
+_FMI2_ACCESSORS = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean"}
+"""fmpy's get/set method of each variable type (the rest: String)."""
 
 
 class FMUComponent:
@@ -175,7 +191,7 @@ class FMUComponent:
         # the Integer and Boolean outputs, read as the Real ones are (discrete_values())
         discrete = [n for n in self.names("output") if self.variables[n].type in ("Integer", "Boolean")]
         self._discrete = self.channel(discrete) if discrete else None
-        self._discrete_gets = frozenset(f"get{kind}" for kind, _ in self._discrete.gets) if discrete else None
+        self._discrete_gets = frozenset(f"get{kind}" for kind, _ in self._discrete.gets) if self._discrete else None
         # counts the calls that may change an output; output_values() reads again after one
         self._changes = 0
         self._outputs_read_at = self._discrete_read_at = -1
@@ -258,6 +274,7 @@ class FMUComponent:
 
     def discrete_values(self) -> np.ndarray:
         """The Integer, then the Boolean outputs, read as :meth:`output_values` reads the Reals."""
+        assert self._discrete is not None, "asked only of components with Integer or Boolean outputs"
         if self._discrete_read_at != self._changes:
             self.read(self._discrete)
             self._discrete_read_at = self._changes
@@ -354,8 +371,7 @@ class FMUComponent:
 
     def _accessor(self, verb: str, kind: str):
         """fmpy's get or set method for variables of this FMI 2.0 type."""
-        name = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean"}.get(kind, "String")
-        return getattr(self.fmu, f"{verb}{name}")
+        return getattr(self.fmu, f"{verb}{_FMI2_ACCESSORS.get(kind, 'String')}")
 
     def get_many(self, kind: str, value_references: list[int]) -> list:
         """Values of one type (Real, Integer or Boolean) in one FMI call."""

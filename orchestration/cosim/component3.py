@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import ctypes
 import functools
-from typing import Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from fmpy.fmi3 import FMU3Slave, fmi3Boolean, fmi3Float64, fmi3Int32, fmi3ValueReference
 
 from . import call_lists
-from .component import FMUComponent, _unchecked, channel_runs, function_address
+from .component import FMUComponent, _unchecked, cannot_set, channel_runs, function_address
 from .errors import ComponentError
 from .variables import Variable, extracted
 
@@ -76,7 +77,7 @@ class Channel3:
             group = groups[0][1]
             self.values, self.array = group.buffer, group.view
             self.gets = [("Real", group.get)]
-            self.set = group.set_from
+            self.set: Callable[[Any], int] = group.set_from
             return
         c_type = fmi3Float64 if self.kind == "Real" else ctypes.c_int
         self.values = (c_type * len(self.names))()
@@ -85,7 +86,8 @@ class Channel3:
         for kind, group in groups:
             self.gets.append((kind, functools.partial(self._gather, group, slice(start, start + len(group.positions)))))
             start += len(group.positions)
-        self.set = functools.partial(self._scatter, groups[0][1], mirror, variables) if self.kind == "Real" else None
+        real = self.kind == "Real"
+        self.set = functools.partial(self._scatter, groups[0][1], mirror, variables) if real else cannot_set
 
     def get_calls(self) -> list[tuple] | None:
         """The get that fills ``values`` as a call list's entry (call_lists.py); None
@@ -128,7 +130,8 @@ class FMU3Component(FMUComponent):
     def _instantiate(self) -> None:
         md = self.model_description
         self._mirrors: dict[int, np.ndarray] = {}
-        self._start_time, self._stop_time = 0.0, None
+        self._start_time: float = 0.0
+        self._stop_time: float | None = None
         self.fmu = FMU3Slave(guid=md.guid, unzipDirectory=extracted(self.path),
                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName=self.name)
         self.fmu.instantiate(loggingOn=True, logMessage=self._log_message3)
@@ -151,7 +154,7 @@ class FMU3Component(FMUComponent):
         # FMI 3.0 passes the message as text, not a printf format
         self._log_message(env, b"", status, category, message.replace(b"%", b"%%") if message else b"")
 
-    def channel(self, names: list[str]) -> Channel3:
+    def channel(self, names: list[str]) -> Channel3:  # type: ignore[override]  # a sibling of Channel, same attributes
         try:
             return Channel3([self.variable(n) for n in names], self.fmu.dll, self._handle, self._mirror)
         except ComponentError as exc:
@@ -170,7 +173,7 @@ class FMU3Component(FMUComponent):
         ``vr``: what a set of some of its elements writes to the others."""
         if vr not in self._mirrors:
             elements = sorted((v for v in self.variables.values() if v.value_reference == vr), key=lambda v: v.element)
-            self._mirrors[vr] = np.array([float(v.start) if v.start is not None else 0.0 for v in elements])
+            self._mirrors[vr] = np.array([0.0 if v.start is None else float(v.start) for v in elements])  # type: ignore[arg-type]  # a Real's start
         return self._mirrors[vr]
 
     def set_value(self, name: str, value) -> None:

@@ -14,7 +14,8 @@ checked between steps (interrupts.py), never an exception inside FMU code.
 from __future__ import annotations
 
 import time
-from typing import Callable, Iterable, Protocol
+from collections.abc import Callable, Iterable
+from typing import Protocol
 
 from .errors import StopRun
 from .interrupts import deferred_interrupt

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import signal
 import threading
+from collections.abc import Iterator
 from contextlib import contextmanager
-from typing import Iterator
 
 
 class InterruptFlag:
@@ -37,7 +37,7 @@ def deferred_interrupt() -> Iterator[InterruptFlag]:
 
     # it raises nothing, so the FMUs' slaves need not defer it when it lands in their code
     # (fmi_adapter/guard.py): the run learns of the signal at once, not at a later doStep
-    handler.raises_nothing = True
+    handler.raises_nothing = True  # type: ignore[attr-defined]  # a mark read by fmi_adapter/guard.py
     signal.signal(signal.SIGINT, handler)
     try:
         yield flag

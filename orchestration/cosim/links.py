@@ -8,7 +8,7 @@ they lie there in order (the usual case), else gathered into the link's own chan
 from __future__ import annotations
 
 import ctypes
-from typing import Mapping
+from collections.abc import Mapping
 
 import numpy as np
 

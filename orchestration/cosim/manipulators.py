@@ -6,6 +6,7 @@ value the variable had before the event.
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -32,7 +33,7 @@ class Settable(Protocol):
 
 
 class EventSchedule:
-    def __init__(self, actions: list[Action], components: dict[str, Settable]):
+    def __init__(self, actions: list[Action], components: Mapping[str, Settable]):
         self.components = components
         self._at: dict[int, list[Action]] = {}
         for action in actions:  # an action before the start acts before the first step

@@ -5,7 +5,8 @@ structure as it is (structure.py checked it).
 """
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 from .algorithms import ALGORITHMS, Algorithm
 from .component import FMUComponent

@@ -8,7 +8,8 @@
 from __future__ import annotations
 
 import math
-from typing import Callable
+from collections.abc import Callable
+from typing import Any, Protocol
 
 import numpy as np
 from tqdm import tqdm
@@ -21,6 +22,15 @@ RECORDED_TYPES = {"Real": np.float64, "Integer": np.int32, "Boolean": np.bool_}
 
 STREAM_BLOCK = 4096
 """The rows a recorder with a sink holds before it hands them on."""
+
+
+class RowSink(Protocol):
+    """Where a recorder hands its full blocks of rows (results.ResultStream)."""
+
+    def __call__(self, times: np.ndarray, data: np.ndarray) -> None: ...
+
+    def close(self, complete: bool) -> Any:
+        """The run's end: an object with the kept ``rows``, the ``figures`` and the ``csv``."""
 
 
 class Recorder:
@@ -36,7 +46,7 @@ class Recorder:
 
     def __init__(self, columns: list[tuple[str, type]], readers: list[tuple[Callable, int, int]], capacity: int,
                  interval: int = 1, fields: list[str] | None = None,
-                 sink: Callable[[np.ndarray, np.ndarray], None] | None = None):
+                 sink: RowSink | None = None):
         self.interval = interval
         self.fields = fields or [name for name, _ in columns]
         self.types = dict(columns)
@@ -51,13 +61,14 @@ class Recorder:
 
     @classmethod
     def of_components(cls, components: dict[str, FMUComponent], recorded: list[tuple[str, str, str]],
-                      capacity: int, interval: int = 1) -> "Recorder":
+                      capacity: int, interval: int = 1) -> Recorder:
         """A recorder of FMU outputs, ``recorded`` as (column, component, variable).
 
         Two reads per component at most: its Real outputs come from output_values(),
         which the master's connections share, and its Integers and Booleans from one
         channel (Integers first, as the channel holds them)."""
-        columns, readers = [], []
+        columns: list[tuple[str, type]] = []
+        readers: list[Any] = []
         for comp in components.values():
             mine = {kind: [(q, v) for q, c, v in recorded if c == comp.name and comp.variables[v].type == kind]
                     for kind in RECORDED_TYPES}

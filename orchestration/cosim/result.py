@@ -49,7 +49,7 @@ class RunResult:
 
     def columns(self, prefix: str) -> list[str]:
         """The fields ``prefix[1]``, ``prefix[2]``, ... (an array), in index order."""
-        return [n for n in expand(prefix, self.rows.dtype.names) if n != prefix]
+        return [n for n in expand(prefix, self.rows.dtype.names or ()) if n != prefix]
 
     def matrix(self, prefix: str) -> np.ndarray:
         """The array variable ``prefix`` as shape (rows, elements)."""

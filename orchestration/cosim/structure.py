@@ -10,9 +10,10 @@ output depends directly on its inputs steps before the component that consumes i
 """
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from graphlib import CycleError, TopologicalSorter
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 from .errors import ComponentError, StructureError
 
@@ -49,7 +50,7 @@ def connect(source: str, target: str, components: Mapping[str, Any]) -> list[Con
         raise StructureError(f"connection {source} -> {target}: {exc}") from None
     if len(outs) != len(ins):
         raise StructureError(f"connection {source} -> {target}: {len(outs)} outputs but {len(ins)} inputs")
-    return [Connection(src, o, dst, i) for o, i in zip(outs, ins)]
+    return [Connection(src, o, dst, i) for o, i in zip(outs, ins, strict=True)]
 
 
 def connect_by_name(a: str, b: str, components: Mapping[str, Any]) -> list[Connection]:
@@ -107,7 +108,9 @@ def check_connections(connections: Sequence[Connection], components: Mapping[str
             if var.causality != causality:
                 raise StructureError(f"connection {c}: {comp}.{name} is not an {causality} (it is {var.causality})")
             if var.type != "Real":
-                raise StructureError(f"connection {c}: only Real variables can be connected ({comp}.{name} is {var.type})")
+                raise StructureError(
+                    f"connection {c}: only Real variables can be connected ({comp}.{name} is {var.type})"
+                )
         key = (c.target, c.input)
         if key in driven:
             raise StructureError(f"{c.target}.{c.input} is driven twice: by {driven[key]} and by {c}")

@@ -135,7 +135,7 @@ class ModelVariables:
     def scalar_values(self, values: dict[str, Any], label: str) -> dict[str, Any]:
         """{'x': [..]} -> {'x[1]': .., ...}; a scalar for an array is broadcast.
         ``label`` says where the values come from, in messages."""
-        out = {}
+        out: dict[str, Any] = {}
         for name, value in values.items():
             if not self.has(name):
                 raise ComponentError(f"{label}: {self.name} has no variable {name!r}")
@@ -144,7 +144,7 @@ class ModelVariables:
                 if len(value) != len(names):
                     raise ComponentError(f"{label}: {self.name}.{name} has {len(names)} elements, "
                                          f"got {len(value)} values")
-                out.update(zip(names, value))
+                out.update(zip(names, value, strict=True))
             else:
                 out.update({n: value for n in names})
         return out

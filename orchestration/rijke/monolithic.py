@@ -9,7 +9,8 @@ output at t_n is the one its FMU shows after the step that ends at t_n.
 """
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 

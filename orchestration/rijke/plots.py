@@ -6,8 +6,8 @@ parser took a third of a short run's figure time (0.28 s of pyparsing and 0.17 s
 look-ups for case1's four figures, cProfile), and the text reads the same."""
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Callable, Sequence
 
 import matplotlib
 
@@ -163,6 +163,7 @@ def _modes(result, plant: str, out_dir: Path, atomic, fmt: str, dpi: int) -> Pat
     _event_windows(ax, result)
     _legend(ax)
     norm = state_norm(result)
+    assert norm is not None  # the modes figure is drawn only where the modes were recorded
     axn.semilogy(t, norm, color="k", lw=1.0, label="‖η‖")
     _log_ticks(axn.yaxis)
     _log_floor(axn, norm)
@@ -236,7 +237,7 @@ def plot_run(result, out_dir: Path, atomic: Callable | None = None, fmt: str = "
     return files
 
 
-def _controller_panels(result, controller: str) -> tuple:
+def _controller_panels(result, controller: str) -> tuple[tuple[str, dict, str, str], ...]:
     """(file suffix, the columns by label, y label, title) of the controller's figures."""
     rows = result.rows
     return (
@@ -273,7 +274,7 @@ def _true_disturbance(ax, result, t: np.ndarray) -> None:
         modes = _disturbed_modes(ev["set"], f"{plant}.disturbance", n)
         end = ev["ends_at"] if ev.get("ends_at") is not None else np.inf
         during = (t >= ev["acts_at"]) & (t < end)
-        for j, value in zip(modes, _per_mode(ev["value"], len(modes))):
+        for j, value in zip(modes, _per_mode(ev["value"], len(modes)), strict=True):
             if _is_number(value):  # "nan"/"inf" (as the JSON holds them) are not drawn
                 applied[j] = np.where(during, float(value), applied[j])
     if not applied.any():
@@ -314,7 +315,7 @@ def plot_comparison(results: Sequence, path: Path, atomic: Callable | None = Non
         ax.text(0, level, text, va="bottom", fontsize="small", color="grey")
     runs, windows, lowest = [], [], []
     norms = [(r, norm) for r in results if (norm := state_norm(r)) is not None]
-    for (r, norm), marker in zip(norms, _MARKERS * len(results)):
+    for (r, norm), marker in zip(norms, _MARKERS * len(results), strict=False):
         t = r.rows["time"]
         settled = _settled(r, t, norm, 1e-2)
         label = r.name + (f": 1 % at t = {settled:.3g}" if np.isfinite(settled) else ": not settled to 1 %")
@@ -405,7 +406,7 @@ def plot_study_map(rows: list[dict], x: str, y: str, value: str, path: Path, fac
     finite = [r[value] for r in rows if _is_number(r.get(value))]
     vmin, vmax = (min(finite), max(finite)) if finite else (0.0, 1.0)
     scatter = None
-    for ax, group in zip(axes[0], groups):
+    for ax, group in zip(axes[0], groups, strict=True):
         mine = [r for r in rows if facet is None or r.get(facet) == group]
         good = [r for r in mine if _is_number(r.get(value))]
         bad = [r for r in mine if not _is_number(r.get(value))]
@@ -466,7 +467,7 @@ def plot_csv(rows: np.ndarray, variables: Sequence[str], path: Path, title: str,
         panels = {p: n for p, n in panels.items() if p not in constant} or panels
     fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.2 + 1.8 * len(panels)), sharex=True, squeeze=False,
                              constrained_layout=True)
-    for ax, (panel, names) in zip(axes[:, 0], panels.items()):
+    for ax, (panel, names) in zip(axes[:, 0], panels.items(), strict=True):
         for name in names:
             ax.plot(rows["time"], rows[name].astype(float), lw=1.0, label=name)
         ax.set_title(panel, loc="left", fontsize="small")  # a title, not a y-label: long names fit

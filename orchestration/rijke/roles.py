@@ -3,7 +3,8 @@ the plant's modal state ``eta`` (the divergence guard's and the figures' quantit
 heat-release variant, the controller's outputs that the summary reads."""
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 

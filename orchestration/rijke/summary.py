@@ -75,7 +75,7 @@ def summarize(result: RunResult) -> dict[str, Any]:
     }
     if result.figures is not None:
         return summary | result.figures
-    fields = [n for n in rows.dtype.names if n != "time"]
+    fields = [n for n in rows.dtype.names or () if n != "time"]
     figures = RunFigures(result.roles, fields)
     if len(rows):
         figures.update(rows["time"], np.column_stack([rows[n].astype(float) for n in fields]) if fields
@@ -91,7 +91,9 @@ def summary_line(result: RunResult) -> str:
         end = summary["time_reached"]
         for label, key in (("1 %", "settling_time_1pct"), ("0.1 %", "settling_time_0.1pct")):
             t = summary.get(key)
-            line += f", settles to {label} at t = {t:.2f}" if t is not None else f", not settled to {label} by t = {end:g}"
+            line += (
+                f", settles to {label} at t = {t:.2f}" if t is not None else f", not settled to {label} by t = {end:g}"
+            )
     if "peak_abs_actuator" in summary:
         line += f", peak |u| = {summary['peak_abs_actuator']:.4g}"
     if "final_k1" in summary:
