@@ -15,8 +15,9 @@ and one version's glue:
   completes FMI 2.0's: units, flags, an honest ModelStructure); nothing above names a version;
 - :mod:`fmi_adapter.build_config`: the build options an FMU carries;
 - :mod:`fmi_adapter.names`: array element names ``x[i]``;
-- :mod:`fmi_adapter.binary`: the FMU's C binary (``fmu_binary.c``, ``fmu_binary3.c``,
-  both on ``fmu_runtime.c``) in front of the library's: it starts Python in hosts without
+- :mod:`fmi_adapter.binary`: the FMU's C binary (one version-neutral core, ``fmu_core.c``
+  on ``fmu_runtime.c``, under ``fmi2_entry.c`` or ``fmi3_entry.c``) in front of the
+  library's: it starts Python in hosts without
   one, checks the FMI calling sequence, reports errors as fmi2Error / fmi3Error and
   serves port values from memory (build time only).
 """

@@ -1,9 +1,10 @@
 """Compile the project's FMU binary for one FMU and put it into the FMU as its Linux x86_64
-binary: ``fmu_binary.c`` in front of pythonfmu's for FMI 2.0 (``binaries/linux64``),
-``fmu_binary3.c`` in front of pythonfmu3's for FMI 3.0 (``binaries/x86_64-linux``),
-each compiled with ``fmu_runtime.c``.
+binary, in front of the library's own: the version-neutral core (``fmu_core.c``) and the
+Python runtime (``fmu_runtime.c``) under one version's entry points, ``fmi2_entry.c``
+for FMI 2.0 (pythonfmu, ``binaries/linux64``) or ``fmi3_entry.c`` for FMI 3.0
+(pythonfmu3, ``binaries/x86_64-linux``), built with ``FMI_VERSION`` 2 or 3.
 
-See fmu_binary.c for what the binary adds to pythonfmu's. Needs a C compiler (``cc``)
+See fmu_core.h for what the binary adds to the libraries'. Needs a C compiler (``cc``)
 and the building interpreter's C headers at build time. The FMU records that
 interpreter's shared library and environment in ``resources/python_environment.txt``
 so that hosts which run no Python of their own can start it.
@@ -25,9 +26,9 @@ from fmpy import read_model_description
 from .declarations import KIND_OF_TYPE
 from .port_block import FIRST_PORT, STATUS, block_size, port_positions
 
-BINARY_SOURCES = {"2.0": Path(__file__).with_name("fmu_binary.c"), "3.0": Path(__file__).with_name("fmu_binary3.c")}
-"""The FMI front of each version; both are compiled with RUNTIME_SOURCE."""
-RUNTIME_SOURCE = Path(__file__).with_name("fmu_runtime.c")
+ENTRY_SOURCES = {"2.0": Path(__file__).with_name("fmi2_entry.c"), "3.0": Path(__file__).with_name("fmi3_entry.c")}
+"""The entry points of each version; each is compiled with CORE_SOURCES."""
+CORE_SOURCES = (Path(__file__).with_name("fmu_core.c"), Path(__file__).with_name("fmu_runtime.c"))
 REAL_LIBRARY = "pythonfmu-export.so"
 """The library's own binary, kept beside ours under this name (both versions)."""
 BINARY_FOLDERS = {"2.0": "linux64", "3.0": "x86_64-linux"}
@@ -126,12 +127,13 @@ def compile_binary(output: Path, table: str, fmi_version: str = "2.0") -> Path:
     if not (Path(include) / "Python.h").is_file():
         raise BinaryBuildError(f"no Python.h in {include}: install the Python development headers")
     (output.parent / "model_table.h").write_text(table)
-    source = BINARY_SOURCES[fmi_version]
+    source = ENTRY_SOURCES[fmi_version]
     cmd = [
         compiler, "-shared", "-fPIC", "-O2", "-Wall", "-Wextra", "-Wno-unused-parameter",
         "-Wno-format-truncation",  # long paths in messages are cut on purpose
+        f"-DFMI_VERSION={fmi_version[0]}",
         f"-I{output.parent}", f"-I{source.parent}", f"-I{Path(fmpy.__file__).parent / 'c-code'}", f"-I{include}",
-        str(source), str(RUNTIME_SOURCE), "-o", str(output), "-ldl", "-lpthread", "-lm",
+        str(source), *map(str, CORE_SOURCES), "-o", str(output), "-ldl", "-lpthread", "-lm",
     ]
     result = subprocess.run(cmd, capture_output=True, text=True)
     if result.returncode != 0 or result.stderr.strip():

@@ -43,7 +43,7 @@ CAPABILITIES = {
     "hasEventMode": "false",
     "providesEvaluateDiscreteStates": "false",
 }
-"""The CoSimulation element's attributes: what the FMU's binary (fmu_binary3.c) offers."""
+"""The CoSimulation element's attributes: what the FMU's binary (fmi3_entry.c) offers."""
 
 
 def _values_of(self, vrs, *rest) -> list:

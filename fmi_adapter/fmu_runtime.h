@@ -1,7 +1,7 @@
 /*
- * What the FMI 2.0 and FMI 3.0 binaries of the project's FMUs share (fmu_binary.c,
- * fmu_binary3.c), none of it FMI: Python for hosts that run none, the FMU's resource
- * path, the files beside the binary, and the CRC-32 of serialised states.
+ * What the FMU binaries need that is not FMI (fmu_core.c builds on it): Python for hosts
+ * that run none, the FMU's resource path, the files beside the binary, and the CRC-32 of
+ * serialised states.
  *
  * Python: pythonfmu's and pythonfmu3's binaries do not link libpython. When no
  * interpreter runs in the process, ensure_python() loads the libpython recorded in
@@ -68,7 +68,7 @@ uint32_t crc32_update(uint32_t crc, const unsigned char *data, size_t n);
 
 /* dlopen the library's own binary ``name`` from this binary's folder (RTLD_LOCAL), and
  * have its interpreter state released once, early at exit (before the library's own two
- * releases: see fmu_binary.c, 2.). NULL with a message in ``error`` if it cannot be. */
+ * releases: see fmu_core.h, 2.). NULL with a message in ``error`` if it cannot be. */
 void *open_library_beside(const char *name, char *error, size_t size);
 
 /* ---- the block shared with the Python slave (port_block.py) ------------------------- */

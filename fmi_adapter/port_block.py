@@ -1,4 +1,4 @@
-"""The block of memory a slave shares with the FMU's binary (``fmu_binary.c``): its
+"""The block of memory a slave shares with the FMU's binary (``fmu_core.c``): its
 layout, defined here once, and the slave's side of it.
 
 Layout: ``block[STATUS]`` is the status of the slave's last call (the binary returns

@@ -10,7 +10,6 @@ import zlib
 
 import numpy as np
 import pytest
-
 from fmi_probe import run_probe
 
 ERROR = 3
@@ -163,7 +162,7 @@ def test_foreign_and_damaged_states_are_refused_whole(plant_fmu, controller_fmu,
           "fmi2DeSerializeFMUstate: the serialised state is damaged (size or checksum do not match)")
 
 
-HEADER = struct.Struct("<I64sIdQI")  # magic, GUID, mode, time, payload size, CRC-32 (fmu_binary.c)
+HEADER = struct.Struct("<I64sIdQI")  # magic, GUID, mode, time, payload size, CRC-32 (fmu_runtime.h)
 FIELDS = struct.Struct("<I64sIdQ")  # what the CRC-32 covers, with the payload: the header but itself
 
 

@@ -8,8 +8,8 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
-
 from fmu_helpers import LoadedFMU
+
 from rijke_cosim.plant import DuctSimulation, default_initial_eta, duct_parameters
 
 ERROR = "status 3 (error)"
@@ -186,7 +186,7 @@ def test_fmpy_simulate_standalone(plant_fmu, tmp_path):
                           capture_output=True, text=True)
     from fmpy.util import read_csv
 
-    assert proc.returncode == 0, proc.stderr  # and no abort at exit (fmu_binary.c releases pythonfmu once)
+    assert proc.returncode == 0, proc.stderr  # and no abort at exit (the binary releases pythonfmu once: fmu_core.h, 2.)
     grow = read_csv(str(out))
     assert grow["acoustic_energy"][-1] > 1e6 * grow["acoustic_energy"][0]
 
