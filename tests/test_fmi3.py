@@ -122,6 +122,42 @@ def test_unknown_value_references_and_wrong_counts_are_refused(fmi3, model):
     assert result["usable"] == 0
 
 
+def test_a_reused_value_reference_array_is_served_for_what_it_names_now(fmi3):
+    """As in FMI 2.0 (test_fmi_calling_sequence.py): the binary keeps the reference lists
+    it served from its block, here with arrays (a list runs over each array's values). A
+    host that writes other references into a kept array, or gives another count, gets
+    the values of what it names now (checked against a fresh array), in its order, and
+    a refusal for what it may not do."""
+    result = run_probe3("""
+        probe.initialize()
+        assert probe.step(0.0, 0.01)[0] == 0
+        assert probe.step(0.01, 0.01)[0] == 0
+        names = [("pressure", "velocity"), ("eta", "eta_dot"), ("eta_dot", "pressure"), ("acoustic_energy", "eta")]
+        vr, served, statuses = probe.refs(*names[0]), [], []
+        for pair in names + names:  # each list twice: checked, then found kept
+            vr[0], vr[1] = probe.vr[pair[0]], probe.vr[pair[1]]
+            n = probe.size[pair[0]] + probe.size[pair[1]]
+            values = (fmi3Float64 * n)()
+            assert probe.raw("fmi3GetFloat64", vr, 2, values, n) == 0
+            served.append(list(values) == probe.floats(*pair)[1])  # fmpy's fresh array: checked anew
+        # the same kept array with one value too few: refused, not served
+        statuses.append(probe.raw("fmi3GetFloat64", vr, 2, (fmi3Float64 * 8)(), n - 1))
+        inputs = probe.refs("actuator", "disturbance")
+        k, n_modes = probe.size["actuator"], probe.size["disturbance"]
+        for _ in range(2):
+            values = (fmi3Float64 * (k + n_modes))(*range(1, k + n_modes + 1))
+            assert probe.raw("fmi3SetFloat64", inputs, 2, values, k + n_modes) == 0
+        set_back = probe.floats("actuator", "disturbance")[1] == list(map(float, range(1, k + n_modes + 1)))
+        before = probe.state_bytes()
+        inputs[1] = probe.vr["eta"]  # an output now
+        statuses.append(probe.raw("fmi3SetFloat64", inputs, 2, (fmi3Float64 * (k + n_modes))(), k + n_modes))
+        report(statuses=statuses, unchanged=before == probe.state_bytes(), served=served, set_back=set_back)
+    """, fmi3["RijkePlant"])
+    check(result, [3, 3], "values given for 2 value references that hold",
+          "fmi3SetFloat64: cannot set eta (output Float64): its causality forbids setting it")
+    assert result["served"] == [True] * 8 and result["set_back"]
+
+
 def test_calls_the_state_machine_forbids_are_refused(fmi3):
     result = run_probe3("""
         statuses = [probe.floats("pressure")[0],                                  # a get before initialisation
