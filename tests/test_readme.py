@@ -1,6 +1,8 @@
-"""The README's examples work as printed: its Python blocks run, in order, in a fresh
-folder (after the `rijke-cosim build` and `export-ssp` they rely on), and so do its fmpy,
-export-fmu and fmusim command lines, with `.venv/bin/` standing for this environment."""
+"""The examples of the README and of the documentation's pages work as printed: their
+Python blocks run, in order (the README, then the pages in the site's order), in a fresh
+folder (after the `rijke-cosim build` and `export-ssp` they rely on), and so do their
+fmpy, export-fmu, fmusim and OMSimulator command lines, with `.venv/bin/` standing for
+this environment."""
 from __future__ import annotations
 
 import re
@@ -12,12 +14,29 @@ import pytest
 from fmpy.util import read_csv
 from fmu_helpers import read_fmpy_csv
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 
 
+def pages() -> list[Path]:
+    """The README, then every page of the site in the order of mkdocs.yml's nav."""
+    nav = re.findall(r"^\s*-\s*[^:\n]+:\s*(\S+\.md)\s*$", (ROOT / "mkdocs.yml").read_text(), re.M)
+    return [ROOT / "README.md", *(ROOT / "docs" / page for page in nav)]
+
+
 def blocks(language: str) -> list[str]:
-    return re.findall(rf"```{language}\n(.*?)```", README.read_text(), re.S)
+    return [block for page in pages() for block in re.findall(rf"```{language}\n(.*?)```", page.read_text(), re.S)]
+
+
+def the_block(text: str, start: bool = False) -> str:
+    """The one shell block that has (or, with ``start``, begins with) ``text``."""
+    found = [b for b in blocks("sh") if (b.startswith(text) if start else text in b)]
+    assert len(found) == 1, f"{len(found)} shell blocks with {text!r} in the README and the pages"
+    return found[0]
+
+
+def test_every_page_of_the_site_is_read():
+    assert len(pages()) >= 12 and all(page.is_file() for page in pages())
 
 
 def commands(block: str) -> list[str]:
@@ -47,7 +66,7 @@ def test_the_python_blocks_run_as_printed(folder, monkeypatch, capsys):
 
 
 def test_the_fmpy_command_lines_write_what_they_say(folder):
-    [block] = [b for b in blocks("sh") if "fmpy simulate fmus/RijkePlant.fmu" in b]
+    block = the_block("--start-values heat_release expanded")
     for command in commands(block):
         subprocess.run(command.replace(".venv/bin/", f"{BIN}/"), shell=True, cwd=folder, check=True,
                        capture_output=True)
@@ -58,7 +77,7 @@ def test_the_fmpy_command_lines_write_what_they_say(folder):
 
 
 def test_the_closed_loop_fmu_runs_from_fmpys_command_line(folder):
-    [block] = [b for b in blocks("sh") if "export-fmu" in b]
+    block = the_block("export-fmu case1 -o case1.fmu")
     for command in commands(block):
         subprocess.run(command.replace(".venv/bin/", f"{BIN}/"), shell=True, cwd=folder, check=True,
                        capture_output=True)
@@ -68,15 +87,18 @@ def test_the_closed_loop_fmu_runs_from_fmpys_command_line(folder):
 
 
 def test_the_fmusim_command_line_runs_in_an_empty_environment(folder, fmusim):
-    [block] = [b for b in blocks("sh") if "fmusim" in b]
-    for command in commands(block):
-        subprocess.run(command.replace(" fmusim ", f" {fmusim} "), shell=True, cwd=folder, check=True,
-                       capture_output=True)
-    assert len(read_csv(str(folder / "plant.csv"))) == 5001
+    fmusim_blocks = [b for b in blocks("sh") if " fmusim " in b]  # the README's and the page's
+    assert len(fmusim_blocks) >= 2
+    for block in fmusim_blocks:
+        for command in commands(block):
+            subprocess.run(command.replace(".venv/bin/", f"{BIN}/").replace(" fmusim ", f" {fmusim} "),
+                           shell=True, cwd=folder, check=True, capture_output=True)
+        assert len(read_csv(str(folder / "plant.csv"))) == 5001  # fmusim's, the block's last command
+        (folder / "plant.csv").unlink()
 
 
 def test_the_event_alignment_example_warns_as_printed(folder):
-    [block] = [b for b in blocks("sh") if "--step 0.03" in b]
+    block = the_block("--step 0.03")
     [command] = commands(block)
     [printed] = [line.removeprefix("# ") for line in block.splitlines() if line.startswith("# rijke-cosim:")]
     done = subprocess.run(command.replace(".venv/bin/", f"{BIN}/"), shell=True, cwd=folder, capture_output=True,
@@ -88,7 +110,7 @@ def test_the_event_alignment_example_warns_as_printed(folder):
 
 
 def test_the_omsimulator_command_line_runs_the_exported_ssp(folder, omsimulator):
-    [block] = [b for b in blocks("sh") if b.startswith("OMSimulator ")]
+    block = the_block("OMSimulator ", start=True)
     [command] = commands(block)
     done = subprocess.run(command.replace("OMSimulator ", f"{omsimulator} ", 1), shell=True, cwd=folder,
                           capture_output=True, text=True, env={"PATH": "/usr/bin:/bin"}, timeout=600)
