@@ -22,7 +22,7 @@ from pathlib import Path
 from cosim_speed import floor_fmus, floor_scenario
 
 import rijke_cosim.orchestration.cosim.call_lists as call_lists
-import rijke_cosim.orchestration.cosim.component as components
+import rijke_cosim.orchestration.cosim.fmu.base as components
 from rijke_cosim.orchestration.config.scenario import load_scenario
 from rijke_cosim.orchestration.run import run_cosimulation
 

@@ -14,7 +14,7 @@ from pythonfmu.variables import Boolean
 
 from . import model_description
 from .declarations import VariableSpec
-from .guard import default_values, guarded
+from .guard import default_values, guarded, library_entry
 
 _VARIABLES = {"real": Real, "integer": Integer, "boolean": Boolean, "string": String}
 _CAUSALITY = {c.name: c for c in Fmi2Causality}
@@ -54,31 +54,12 @@ class Fmi2Glue(Fmi2Slave):
         if not self._set_reals(vrs, values):
             super().set_real(vrs, values)
 
-    @guarded("getInteger", default_values(0))
-    def get_integer(self, vrs):
-        self._refresh_initial_outputs(vrs)
-        return super().get_integer(vrs)
-
-    @guarded("getBoolean", default_values(False))
-    def get_boolean(self, vrs):
-        self._refresh_initial_outputs(vrs)
-        return super().get_boolean(vrs)
-
-    @guarded("getString", default_values(""))
-    def get_string(self, vrs):
-        return super().get_string(vrs)
-
-    @guarded("setInteger")
-    def set_integer(self, vrs, values):
-        return super().set_integer(vrs, values)
-
-    @guarded("setBoolean")
-    def set_boolean(self, vrs, values):
-        return super().set_boolean(vrs, values)
-
-    @guarded("setString")
-    def set_string(self, vrs, values):
-        return super().set_string(vrs, values)
+    get_integer = library_entry(Fmi2Slave, "get_integer", "getInteger", default_values(0), refresh=True)
+    get_boolean = library_entry(Fmi2Slave, "get_boolean", "getBoolean", default_values(False), refresh=True)
+    get_string = library_entry(Fmi2Slave, "get_string", "getString", default_values(""))
+    set_integer = library_entry(Fmi2Slave, "set_integer", "setInteger")
+    set_boolean = library_entry(Fmi2Slave, "set_boolean", "setBoolean")
+    set_string = library_entry(Fmi2Slave, "set_string", "setString")
 
     def to_xml(self, model_options: dict[str, str] = dict()) -> Element:  # noqa: B006 - pythonfmu's signature
         """pythonfmu's model description, completed (model_description.py)."""

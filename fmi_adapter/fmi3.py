@@ -17,7 +17,7 @@ from pythonfmu3.default_experiment import DefaultExperiment
 from pythonfmu3.enums import Fmi3Initial
 
 from .declarations import SI_UNITS, VariableSpec
-from .guard import guarded
+from .guard import default_values, guarded, library_entry
 from .model_description import child
 
 _VARIABLES = {"real": Float64, "integer": Int32, "boolean": Boolean, "string": String}
@@ -99,31 +99,12 @@ class Fmi3Glue(Fmi3Slave):
         if not self._set_reals(vrs, values):
             super().set_float64(vrs, values)
 
-    @guarded("getInt32", _values_of)
-    def get_int32(self, vrs):
-        self._refresh_initial_outputs(vrs)
-        return super().get_int32(vrs)
-
-    @guarded("getBoolean", _values_of)
-    def get_boolean(self, vrs):
-        self._refresh_initial_outputs(vrs)
-        return super().get_boolean(vrs)
-
-    @guarded("getString", lambda self, vrs: [""] * len(vrs))
-    def get_string(self, vrs):
-        return super().get_string(vrs)
-
-    @guarded("setInt32")
-    def set_int32(self, vrs, values):
-        return super().set_int32(vrs, values)
-
-    @guarded("setBoolean")
-    def set_boolean(self, vrs, values):
-        return super().set_boolean(vrs, values)
-
-    @guarded("setString")
-    def set_string(self, vrs, values):
-        return super().set_string(vrs, values)
+    get_int32 = library_entry(Fmi3Slave, "get_int32", "getInt32", _values_of, refresh=True)
+    get_boolean = library_entry(Fmi3Slave, "get_boolean", "getBoolean", _values_of, refresh=True)
+    get_string = library_entry(Fmi3Slave, "get_string", "getString", default_values(""))
+    set_int32 = library_entry(Fmi3Slave, "set_int32", "setInt32")
+    set_boolean = library_entry(Fmi3Slave, "set_boolean", "setBoolean")
+    set_string = library_entry(Fmi3Slave, "set_string", "setString")
 
     def to_xml(self, model_options: dict[str, str] = dict()) -> Element:  # noqa: B006 - pythonfmu3's signature
         """pythonfmu3's model description, completed (see the module docstring)."""

@@ -107,6 +107,21 @@ def default_values(value: Any) -> Callable[..., list]:
     return lambda self, vrs, *rest: [value] * len(vrs)
 
 
+def library_entry(library: type, method: str, call: str, on_failure: Callable[..., Any] = lambda self, *args: None,
+                  refresh: bool = False) -> Callable:
+    """The library's own get/set entry point ``method`` (of its slave class ``library``),
+    guarded as :func:`guarded` does; with ``refresh`` the model's outputs are brought up
+    to date first, as they are in initialisation mode (variables.py)."""
+    inherited = getattr(library, method)
+
+    @guarded(call, on_failure)
+    def entry(self, vrs, *rest):
+        if refresh:
+            self._refresh_initial_outputs(vrs)
+        return inherited(self, vrs, *rest)
+
+    entry.__name__ = entry.__qualname__ = method
+    return entry
 
 
 def failure_message(where: str, exc: BaseException) -> str:

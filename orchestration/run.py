@@ -17,14 +17,13 @@ from pathlib import Path
 from .build import fmu_paths
 from .config.scenario import RunSpec, Scenario
 from .config.system import System, resolve
-from .cosim.component import FMUComponent
 from .cosim.errors import ComponentError, RunError, StructureError
 from .cosim.execution import COMPLETE, INTERRUPTED, Execution, run_to_end
+from .cosim.fmu import FMUComponent, open_component
 from .cosim.interrupts import deferred_interrupt
 from .cosim.manipulators import EventSchedule
 from .cosim.master import Master
 from .cosim.observers import STREAM_BLOCK, DivergenceGuard, Progress, Recorder
-from .cosim.opening import open_component
 from .cosim.pool import InstancePool
 from .cosim.result import RunResult
 from .figure_workers import FigureWorkers

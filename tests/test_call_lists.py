@@ -14,7 +14,7 @@ from recording import recorded_steps
 
 from rijke_cosim.orchestration.config.scenario import Event, load_scenario
 from rijke_cosim.orchestration.cosim import call_lists
-from rijke_cosim.orchestration.cosim.component import FMUComponent
+from rijke_cosim.orchestration.cosim.fmu import open_component
 from rijke_cosim.orchestration.cosim.master import Master
 from rijke_cosim.orchestration.cosim.structure import SystemStructure, connect
 from rijke_cosim.orchestration.run import run_cosimulation
@@ -94,7 +94,7 @@ def third_party_rows(third_party, algorithm: str) -> tuple[np.ndarray, bool]:
     """A sine through a live gain (its output follows its input at once) into an
     integrator, and a counter of Integer and Boolean outputs, recorded every step."""
     comps = {
-        name: FMUComponent(name, third_party[model])
+        name: open_component(name, third_party[model])
         for name, model in (("src", "Sine"), ("gain", "LiveGain"), ("integ", "Integrator"), ("counter", "Counter"))
     }
     conns = connect("src.y", "gain.u", comps) + connect("gain.y", "integ.u", comps)

@@ -12,7 +12,7 @@ from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssd
 from lxml import etree
 
 from rijke_cosim.orchestration.config.scenario import load_scenario
-from rijke_cosim.orchestration.cosim.component import FMUComponent
+from rijke_cosim.orchestration.cosim.fmu import open_component
 from rijke_cosim.orchestration.cosim.master import Master
 from rijke_cosim.orchestration.cosim.structure import SystemStructure, connect_by_name
 from rijke_cosim.orchestration.run import run
@@ -138,8 +138,8 @@ def test_master_rollback_is_bit_identical_for_both_fmus(plant_fmu, build, serial
     """Through the master, with sensor noise (a function of the sample count) and the
     controller holding commands on bad feedback (a count it outputs): restoring a saved
     state gives every output back at once, and the same future, to the bit."""
-    comps = {"plant": FMUComponent("plant", plant_fmu),
-             "controller": FMUComponent("controller", build("LearningController"))}
+    comps = {"plant": open_component("plant", plant_fmu),
+             "controller": open_component("controller", build("LearningController"))}
     master = Master(comps, SystemStructure(comps, connect_by_name("plant", "controller", comps)))
     master.initialize(0.0, 10.0, {"plant": {"heat_release": "kings_law", "noise_std": 0.01, "noise_seed": 7},
                                   "controller": {"on_bad_input": "hold"}})
@@ -183,7 +183,7 @@ def test_two_hundred_load_cycles_leak_no_memory(build, model):
     path = build(model)
 
     def cycle():
-        comp = FMUComponent("x", path)
+        comp = open_component("x", path)
         comp.setup(0.0, 1.0)
         comp.enter_initialization()
         comp.exit_initialization()
@@ -209,8 +209,8 @@ def test_two_hundred_load_cycles_leak_no_memory(build, model):
 def test_plants_of_two_sizes_run_side_by_side(build):
     from rijke_cosim.plant import DuctSimulation, default_initial_eta, duct_parameters
 
-    small = FMUComponent("small", build("RijkePlant", 2))
-    large = FMUComponent("large", build("RijkePlant", 3))
+    small = open_component("small", build("RijkePlant", 2))
+    large = open_component("large", build("RijkePlant", 3))
     for comp in (small, large):
         comp.setup(0.0, 1.0)
         comp.enter_initialization()

@@ -102,6 +102,18 @@ def test_the_core_names_no_variable_of_this_projects_models():
     assert not found, "\n".join(found)
 
 
+def test_no_module_imports_another_modules_private_names():
+    # a name with a leading underscore is its module's own; code generated for an FMU's
+    # entry script (build.py's templates, strings) is not an import of this tree
+    found = []
+    for path in modules().values():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module != "__future__":
+                found += [f"{path.relative_to(ROOT)}:{node.lineno}: {a.name}" for a in node.names
+                          if a.name.startswith("_") and not a.name.startswith("__")]
+    assert not found, "\n".join(found)
+
+
 def test_no_import_cycle(graph):
     try:
         tuple(TopologicalSorter(graph).static_order())
@@ -146,3 +158,11 @@ def test_functions_and_classes_are_short_enough_to_read_at_once():
                 long.append(f"{path.relative_to(ROOT)}:{node.lineno} {node.name}: "
                             f"{node.end_lineno - node.lineno + 1} lines (at most {limit})")
     assert not long, "\n".join(long)
+
+
+def test_the_design_page_shows_every_module_and_no_other():
+    # docs/design.md renders each module's docstring (mkdocstrings): a new module must
+    # be added there, a removed one taken out (mkdocs build --strict fails on the latter)
+    shown = set(re.findall(r"^::: rijke_cosim\.?(\S*)$", (ROOT / "docs" / "design.md").read_text(), re.M))
+    assert shown == set(modules()) | {""}
+

@@ -6,8 +6,8 @@ import pytest
 from pythonfmu.builder import FmuBuilder
 from recording import recorded_steps
 
-from rijke_cosim.orchestration.cosim.component import ComponentError, FMUComponent
-from rijke_cosim.orchestration.cosim.errors import StructureError
+from rijke_cosim.orchestration.cosim.errors import ComponentError, StructureError
+from rijke_cosim.orchestration.cosim.fmu import open_component
 from rijke_cosim.orchestration.cosim.master import Master
 from rijke_cosim.orchestration.cosim.structure import SystemStructure, connect, connect_by_name
 
@@ -24,7 +24,7 @@ def third_party(tmp_path_factory):
 
 
 def make(third_party, **names):
-    return {instance: FMUComponent(instance, third_party[model]) for instance, model in names.items()}
+    return {instance: open_component(instance, third_party[model]) for instance, model in names.items()}
 
 
 def master_of(comps, connections, algorithm="gauss-seidel", order=None):
@@ -135,13 +135,13 @@ def test_unloadable_fmu_is_a_clear_error(tmp_path):
     bad = tmp_path / "Broken.fmu"
     bad.write_bytes(b"not a zip file")
     with pytest.raises(ComponentError, match="cannot read"):
-        FMUComponent("broken", bad)
+        open_component("broken", bad)
     with pytest.raises(ComponentError, match="does not exist"):
-        FMUComponent("missing", tmp_path / "Missing.fmu")
+        open_component("missing", tmp_path / "Missing.fmu")
 
 
 def test_fmu_messages_reach_the_master(plant_fmu):
-    comp = FMUComponent("plant", plant_fmu)
+    comp = open_component("plant", plant_fmu)
     comp.setup(0.0, 1.0)
     comp.enter_initialization()
     comp.set_value("x_f", 2.0)
@@ -154,8 +154,8 @@ def test_fmu_messages_reach_the_master(plant_fmu):
 def test_connections_in_any_order_carry_the_right_values(build, algorithm):
     # in order and contiguous (pressure), reversed (velocity) and scattered (eta): the
     # first goes straight from the plant's buffer, the others are gathered first
-    comps = {"plant": FMUComponent("plant", build("RijkePlant")),
-             "controller": FMUComponent("controller", build("LearningController"))}
+    comps = {"plant": open_component("plant", build("RijkePlant")),
+             "controller": open_component("controller", build("LearningController"))}
     conns = (
         connect("plant.pressure", "controller.pressure", comps)
         + [c for i in range(4) for c in connect(f"plant.velocity[{4 - i}]", f"controller.velocity[{i + 1}]", comps)]

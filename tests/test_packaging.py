@@ -37,7 +37,8 @@ def files_the_binary_build_reads() -> set[str]:
 
 def test_the_include_closure_is_found():
     # the closure is computed, not listed: check it finds what it must
-    assert {"fmi2_entry.c", "fmi3_entry.c", "fmu_core.c", "fmu_core.h", "fmu_runtime.c", "fmu_runtime.h"} <= files_the_binary_build_reads()
+    expected = {"fmi2_entry.c", "fmi3_entry.c", "fmu_core.c", "fmu_core.h", "fmu_runtime.c", "fmu_runtime.h"}
+    assert expected <= files_the_binary_build_reads()
 
 
 @pytest.fixture(scope="module")

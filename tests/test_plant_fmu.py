@@ -186,7 +186,7 @@ def test_fmpy_simulate_standalone(plant_fmu, tmp_path):
                           capture_output=True, text=True)
     from fmpy.util import read_csv
 
-    assert proc.returncode == 0, proc.stderr  # and no abort at exit (the binary releases pythonfmu once: fmu_core.h, 2.)
+    assert proc.returncode == 0, proc.stderr  # and no abort at exit (fmu_core.h, 2.: pythonfmu released once)
     grow = read_csv(str(out))
     assert grow["acoustic_energy"][-1] > 1e6 * grow["acoustic_energy"][0]
 

@@ -4,9 +4,10 @@ The layers, from the bottom (each module imports only those above it in this lis
 
 - ``errors``: one base class for every user-facing error, carrying its exit code;
 - ``variables``: a component's variables from its model description (no instance);
-- ``component``, ``component3``, ``opening``: one FMU instance through fmpy (FMI 2.0,
-  FMI 3.0; ``opening`` picks), addressed by variable name, with preallocated channels for
-  the hot loop; ``pool``: instances reset and reused between runs;
+- ``fmu``: one FMU instance through fmpy, addressed by variable name, with preallocated
+  channels for the hot loop: a version-neutral base with the FMI 2.0 and FMI 3.0
+  components as siblings (``open_component`` picks); ``pool``: instances reset and
+  reused between runs;
 - ``structure``: the system structure: connections, their checks, the stepping and
   initialisation orders;
 - ``links``: the exchanges a structure implies, between instantiated components;

@@ -11,7 +11,7 @@ from collections.abc import Mapping
 from typing import Protocol
 
 from .call_lists import gauss_seidel_step, jacobi_step
-from .component import FMUComponent
+from .fmu import FMUComponent
 from .links import Links
 from .structure import SystemStructure
 

@@ -13,7 +13,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from . import call_lists
-from .component import FMUComponent
+from .fmu import FMUComponent
 from .structure import SystemStructure
 
 

@@ -9,8 +9,8 @@ from collections.abc import Mapping
 from typing import Any
 
 from .algorithms import ALGORITHMS, Algorithm
-from .component import FMUComponent
 from .errors import StructureError
+from .fmu import FMUComponent
 from .structure import SystemStructure
 
 

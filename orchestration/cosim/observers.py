@@ -14,9 +14,9 @@ from typing import Any, Protocol
 import numpy as np
 from tqdm import tqdm
 
-from .component import FMUComponent, contiguous_run
 from .errors import StopRun
 from .execution import DIVERGED
+from .fmu import FMUComponent, contiguous_run
 
 RECORDED_TYPES = {"Real": np.float64, "Integer": np.int32, "Boolean": np.bool_}
 

@@ -7,9 +7,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .component import FMUComponent
 from .errors import ComponentError
-from .opening import open_component
+from .fmu import FMUComponent, open_component
 from .variables import ModelVariables
 
 

@@ -1,38 +1,27 @@
-"""One FMI 2.0 co-simulation FMU instance, through fmpy's FMU2Slave (component3.py: the
-same for FMI 3.0; opening.py picks by the FMU). FMI only: no physics.
+"""The version-neutral part of an FMU instance in the master: what an FMI 2.0 component
+(fmi2.py) and an FMI 3.0 one (fmi3.py) share, as FMPy's ``_FMU`` under ``_FMU2`` and
+``_FMU3``. FMI only: no physics.
 
 Instances are created with logging on and a logger callback of their own, so the FMU's
-messages (including the reason for an fmi2Error) reach the user and the error messages
-here. The hot loop reads and writes through :class:`Channel` objects that the component
-makes and calls: preallocated value references and buffers, no per-call conversion.
+messages (including the reason for an error status) reach the user and the error
+messages here. The hot loop reads and writes through channels that the component makes
+and calls: preallocated value references and buffers, no per-call conversion.
 """
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import functools
 import logging
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
-from fmpy import calloc, free
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (
-    FMU2Slave,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-    fmi2Integer,
-    fmi2Real,
-    fmi2True,
-    fmi2ValueReference,
-)
 
-from . import call_lists
-from .errors import ComponentError
-from .variables import ModelVariables, Variable, extracted
+from ..errors import ComponentError
+from ..variables import ModelVariables, Variable
 
 log = logging.getLogger("rijke_cosim.fmu")
 
@@ -40,6 +29,41 @@ STATUS_NAMES = ("ok", "warning", "discard", "error", "fatal", "pending")
 
 _VALUE_TYPES = {"Real": (int, float), "Integer": (int,), "Enumeration": (int,), "Boolean": (bool,), "String": (str,)}
 _VALUE_KINDS = {"Real": "a number", "Integer": "an integer", "Enumeration": "an integer", "Boolean": "true or false"}
+_CONVERSIONS: dict[str, Callable[[Any], Any]] = {"Real": float, "Integer": int, "Enumeration": int, "Boolean": bool}
+
+
+class Channel(Protocol):
+    """Preallocated value references and values for reading (or, for Reals, writing) the
+    same variables of one instance every step. Made by :meth:`FMUComponent.channel` and
+    used through :meth:`FMUComponent.read` and :meth:`FMUComponent.write`, which check
+    the status and keep the component's output cache right. A channel holds Reals, or
+    Integers and Booleans together (one int buffer).
+
+    Attributes:
+        names: the variables, in the order of ``values``
+        kind: "Real" or "Integer" (Integers and Booleans)
+        values: the ctypes array the FMU reads from / writes to
+        array: a numpy view of ``values``, shape (len(names),)
+        gets: (FMI type, call) per FMI get that fills ``values``; each call returns the status
+        set: for Reals, the set call that takes the values (a ctypes array of this size, or,
+            if ``takes_pointer``, a pointer to as many doubles) and returns the status
+        takes_pointer: set takes a pointer too (an FMI 3.0 channel may take only ``values``)
+    """
+
+    names: list[str]
+    kind: str
+    values: Any
+    array: np.ndarray
+    gets: list[tuple[str, Callable[[], int]]]
+    set: Callable[[Any], int]
+    takes_pointer: bool
+
+    def get_calls(self) -> list[tuple[tuple, str]] | None:
+        """The gets that fill ``values`` as call-list entries (call_lists.py) with their
+        names (getReal, getInteger, getBoolean); None if they cannot be entries."""
+
+    def set_call(self, address: int) -> tuple | None:
+        """The set of these Reals from the doubles at ``address`` as a call-list entry."""
 
 
 def contiguous_run(indices: Sequence[int]) -> slice | None:
@@ -51,9 +75,17 @@ def contiguous_run(indices: Sequence[int]) -> slice | None:
     return None
 
 
-def _unchecked(function) -> Callable[..., int]:
+def function_address(function) -> int:
+    """The address of a C function of a loaded library (a ctypes function)."""
+    address = ctypes.cast(function, ctypes.c_void_p).value
+    if address is None:
+        raise ComponentError("a C function of the FMU's binary has no address")
+    return address
+
+
+def unchecked(function) -> Callable[..., int]:
     """The same C function without fmpy's argument types: it takes ctypes objects as they
-    are, with no per-call conversion (0.3 us a call instead of 0.7 us)."""
+    are, with no conversion at each call."""
     return ctypes.CFUNCTYPE(ctypes.c_int)(function_address(function))
 
 
@@ -69,111 +101,26 @@ def channel_runs(variables: list[Variable]) -> tuple[str, dict[str, list[Variabl
     return kind, {k: [v for v in variables if v.type == k] for k in ("Integer", "Boolean")}
 
 
-class Channel:
-    """Preallocated value references and values for reading (or, for Reals, writing) the
-    same variables of one instance every step. Made by :meth:`FMUComponent.channel` and
-    used through :meth:`FMUComponent.read` and :meth:`FMUComponent.write`, which check
-    the status and keep the component's output cache right.
-
-    A channel holds Reals, or Integers and Booleans together: both are C ints in FMI 2,
-    so they share one buffer, filled by one fmi2GetInteger and one fmi2GetBoolean call.
-
-    Attributes:
-        names: the variables, in the order of ``values``
-        kind: "Real" or "Integer" (Integers and Booleans)
-        values: the ctypes array the FMU reads from / writes to
-        array: a numpy view of ``values``, shape (len(names),)
-        gets: (FMI type, call) per FMI get that fills ``values``; each call returns the status
-        set: for Reals, the fmi2SetReal call that takes the values (a ctypes array of
-            this size, or a pointer to as many doubles) and returns the status
-        takes_pointer: set takes a pointer too (an FMI 3.0 channel may take only ``values``)
-    """
-
-    def __init__(self, variables: list[Variable], dll: Any, handle: ctypes.c_void_p):
-        self.kind, runs = channel_runs(variables)  # one run of the buffer per FMI call
-        self.names = [v.name for run in runs.values() for v in run]
-        c_type = fmi2Real if self.kind == "Real" else fmi2Integer  # fmi2Boolean is an int too
-        self.values = (c_type * len(variables))()
-        self.array = np.frombuffer(self.values, dtype=np.float64 if self.kind == "Real" else np.intc)
-        self.gets: list[tuple[str, Callable[[], int]]] = []
-        self._get_runs: list[tuple[str, Any, tuple, int]] = []  # (kind, function, arguments, address) per get
-        start = 0
-        for kind, run in runs.items():
-            if run:
-                offset = start * ctypes.sizeof(c_type)
-                get, arguments = getattr(dll, f"fmi2Get{kind}"), _arguments(handle, run)
-                self.gets.append((kind, functools.partial(_unchecked(get), *arguments,
-                                                          ctypes.byref(self.values, offset))))
-                self._get_runs.append((kind, get, arguments, ctypes.addressof(self.values) + offset))
-                start += len(run)
-        self._set_arguments = _arguments(handle, variables)
-        self._raw_set = dll.fmi2SetReal
-        self.set: Callable[[Any], int] = (
-            functools.partial(_unchecked(self._raw_set), *self._set_arguments) if self.kind == "Real" else cannot_set)
-        self.takes_pointer = True  # set may take a pointer into another component's buffer
-
-    def get_calls(self) -> list[tuple[tuple, str]]:
-        """The gets that fill ``values``, as a call list's entries (call_lists.py), each
-        with its name (getReal, getInteger, getBoolean)."""
-        return [
-            (_values_call(get, arguments, address), f"get{kind}") for kind, get, arguments, address in self._get_runs
-        ]
-
-    def set_call(self, address: int) -> tuple:
-        """The set of these Reals from the doubles at ``address``, as a call list's entry."""
-        return _values_call(self._raw_set, self._set_arguments, address)
-
-
-def _arguments(handle: ctypes.c_void_p, variables: list[Variable]) -> tuple:
-    """(instance, value references, count) of an FMI get or set of ``variables``."""
-    references = (fmi2ValueReference * len(variables))(*(v.value_reference for v in variables))
-    return handle, references, ctypes.c_size_t(len(variables))
-
-
-def _values_call(function, arguments: tuple, address: int) -> tuple:
-    """An FMI 2.0 get or set of (instance, references, count) at ``address`` as a call
-    list's entry (call_lists.py)."""
-    handle, references, count = arguments
-    return (call_lists.VALUES2, function_address(function), handle.value, ctypes.addressof(references),
-            count.value, address)
-
-
-def logging_callbacks(log_message: Callable) -> fmi2CallbackFunctions:
-    """FMI 2.0 callbacks whose logger is ``log_message`` (an instance's own: not fmpy's
-    addLoggerProxy, which keeps one logger per process, so every FMU's messages would
-    reach the last component created)."""
-    callbacks = fmi2CallbackFunctions()
-    callbacks.logger = fmi2CallbackLoggerTYPE(log_message)
-    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    return callbacks
-
-
 def cannot_set(values: Any) -> int:
     """The ``set`` of a channel of Integers and Booleans: the master sets only Reals."""
     raise ComponentError("only Real variables are set through a channel")
 
 
-def function_address(function) -> int:
-    """The address of a C function of a loaded library (a ctypes function)."""
-    address = ctypes.cast(function, ctypes.c_void_p).value
-    if address is None:
-        raise ComponentError("a C function of the FMU's binary has no address")
-    return address
-
-
-_FMI2_ACCESSORS = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean"}
-"""fmpy's get/set method of each variable type (the rest: String)."""
-
-
 class FMUComponent:
-    """An instantiated co-simulation FMU, addressed by variable name.
+    """An instantiated co-simulation FMU, addressed by variable name; made by
+    :func:`~.open_component`, which picks the version's class.
 
     Args:
         name: the instance name (used in messages and result columns).
         path: the .fmu file.
         model: its variables, if already read (else read from ``path``).
+
+    A version's class makes the instance (``fmu``, fmpy's slave, ``_handle``, ``_step``:
+    doStep(t, h) -> status), its channels, its call-list entries and its life cycle.
     """
+
+    STATE_CALLS: dict[str, str] = {}
+    """The version's names of fmpy's get, set, serialize and deserialize state calls."""
 
     def __init__(self, name: str, path: Path, model: ModelVariables | None = None):
         self.name = name
@@ -196,20 +143,36 @@ class FMUComponent:
         self._changes = 0
         self._outputs_read_at = self._discrete_read_at = -1
 
-    def _instantiate(self) -> None:
-        """The FMU instance (``fmu``, fmpy's), as a ctypes object (``_handle``) and the raw
-        doStep for the hot loop (see Channel)."""
-        md = self.model_description
-        self._callbacks = logging_callbacks(self._log_message)
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=extracted(self.path),
-                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=self.name)
-        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
-        self._handle = ctypes.c_void_p(self.fmu.component)
-        self._raw_do_step = self.fmu.dll.fmi2DoStep
+    # --- what a version's class provides ---------------------------------------------------
 
-    def _log_message(self, env, instance_name, status, category, message) -> None:
-        text = message.decode("utf-8", errors="replace") if isinstance(message, bytes) else str(message)
-        text = text.replace("%%", "%")  # a printf format without arguments (FMUs escape '%' in plain text)
+    fmu: Any  # fmpy's slave, its instance and doStep(t, h) -> status
+    _handle: ctypes.c_void_p
+    _step: Callable[[float, float], int]
+
+    def _instantiate(self) -> None:
+        raise NotImplementedError
+
+    def channel(self, names: list[str]) -> Channel:
+        """A channel for these variables: Reals, or Integers and Booleans."""
+        raise NotImplementedError
+
+    def step_call(self) -> tuple:
+        """doStep(t, h) as a call list's entry."""
+        raise NotImplementedError
+
+    def _accessor(self, verb: str, kind: str) -> Callable:
+        """fmpy's get or set method for variables of this (the master's) type."""
+        raise NotImplementedError
+
+    def setup(self, start_time: float, stop_time: float) -> None:
+        raise NotImplementedError
+
+    def enter_initialization(self) -> None:
+        raise NotImplementedError
+
+    # --- messages and status ---------------------------------------------------------------
+
+    def _record_message(self, status: int, text: str) -> None:
         self.messages.append((int(status), text))
         # an error's text travels in the ComponentError of the failed call: debug level only
         level = logging.DEBUG if status >= 3 else logging.WARNING if status >= 1 else logging.INFO
@@ -238,13 +201,6 @@ class FMUComponent:
 
     # --- the hot loop: channels and outputs ------------------------------------------
 
-    def channel(self, names: list[str]) -> Channel:
-        """A :class:`Channel` for these variables: Reals, or Integers and Booleans."""
-        try:
-            return Channel([self.variable(n) for n in names], self.fmu.dll, self._handle)
-        except ComponentError as exc:
-            raise ComponentError(f"{self.name}: {exc}") from None
-
     def read(self, channel: Channel) -> np.ndarray:
         """Get the channel's variables from the FMU; returns its numpy view (reused)."""
         for kind, get in channel.gets:
@@ -265,7 +221,7 @@ class FMUComponent:
         """Every Real output, in the order of ``real_outputs``, shape (len(real_outputs),).
 
         Read from the FMU at most once between two changes (a step, a set, a state
-        restore), so the master's connections and the recorder share one getReal per
+        restore), so the master's connections and the recorder share one get per
         component and step. The array is reused: copy what must be kept."""
         if self._outputs_read_at != self._changes:
             self.read(self._outputs)
@@ -291,10 +247,9 @@ class FMUComponent:
         run = contiguous_run(self.output_indices(names).tolist())
         if run is None:
             return None
-        return ctypes.byref(self._outputs.values, run.start * ctypes.sizeof(fmi2Real))
+        return ctypes.byref(self._outputs.values, run.start * ctypes.sizeof(ctypes.c_double))
 
-    def outputs_address(self) -> int:
-        """The address of output_values()' buffer (doubles, as ``real_outputs``)."""
+    def outputs_address(self) -> int:  # of output_values()' buffer (doubles, as real_outputs)
         return ctypes.addressof(self._outputs.values)
 
     def reader(self, names: list[str]) -> Callable[[], np.ndarray]:
@@ -315,15 +270,11 @@ class FMUComponent:
 
     def do_step(self, t: float, h: float) -> None:
         self._changes += 1
-        status = self._raw_do_step(self._handle, t, h, fmi2True)
+        status = self._step(t, h)
         if status > 1:
             self.raise_status(f"doStep at t = {t:g}", status)
 
     # --- the hot loop as a call list (call_lists.py) -------------------------------------
-
-    def step_call(self) -> tuple:
-        """doStep(t, h) as a call list's entry."""
-        return call_lists.DO_STEP2, function_address(self._raw_do_step), self._handle.value
 
     def output_calls(self) -> list[tuple[tuple, str]] | None:
         """output_values()' and discrete_values()' gets as call-list entries with their names;
@@ -356,63 +307,52 @@ class FMUComponent:
         """Set one variable; a value of another type (a string for a Real, a number for
         a String, ...) is refused with ComponentError, never converted."""
         var = self.variable(name)
-        vr = [var.value_reference]
         allowed = _VALUE_TYPES.get(var.type, (str,))
         if not isinstance(value, allowed) or (isinstance(value, bool) and bool not in allowed):
             kind = _VALUE_KINDS.get(var.type, "a string")
             raise ComponentError(f"{self.name}.{name} ({var.type} {var.causality}) takes {kind}, not {value!r}")
-        converted = {"Real": float, "Integer": int, "Enumeration": int, "Boolean": bool}.get(var.type, str)(value)
-        self._call(f"setting {name}", self._accessor("set", var.type), vr, [converted])
+        converted = _CONVERSIONS.get(var.type, str)(value)
+        self._call(f"setting {name}", self._accessor("set", var.type), [var.value_reference], [converted])
 
     def get_value(self, name: str):
         var = self.variable(name)
         value = self._call(f"getting {name}", self._accessor("get", var.type), [var.value_reference])[0]
         return bool(value) if var.type == "Boolean" else value.decode() if isinstance(value, bytes) else value
 
-    def _accessor(self, verb: str, kind: str):
-        """fmpy's get or set method for variables of this FMI 2.0 type."""
-        return getattr(self.fmu, f"{verb}{_FMI2_ACCESSORS.get(kind, 'String')}")
-
     def get_many(self, kind: str, value_references: list[int]) -> list:
         """Values of one type (Real, Integer or Boolean) in one FMI call."""
         return self._call(f"get{kind}", self._accessor("get", kind), value_references)
 
-    # --- life cycle --------------------------------------------------------------------
-
-    def setup(self, start_time: float, stop_time: float) -> None:
-        self._call("setupExperiment", self.fmu.setupExperiment, None, start_time, stop_time)
-
-    def enter_initialization(self) -> None:
-        self._call("enterInitializationMode", self.fmu.enterInitializationMode)
+    # --- life cycle and state ------------------------------------------------------------
 
     def exit_initialization(self) -> None:
         self._call("exitInitializationMode", self.fmu.exitInitializationMode)
 
     def get_state(self):
-        return self._call("getFMUstate", self.fmu.getFMUstate)
+        name = self.STATE_CALLS["get"]
+        return self._call(name, getattr(self.fmu, name))
 
     def set_state(self, state) -> None:
-        self._call("setFMUstate", self.fmu.setFMUstate, state)
+        name = self.STATE_CALLS["set"]
+        self._call(name, getattr(self.fmu, name), state)
 
     def serialize_state(self, state) -> bytes:
-        return bytes(self._call("serializeFMUstate", self.fmu.serializeFMUstate, state))
+        name = self.STATE_CALLS["serialize"]
+        return bytes(self._call(name, getattr(self.fmu, name), state))
 
     def deserialize_state(self, data: bytes):
-        return self._call("deSerializeFMUstate", self.fmu.deSerializeFMUstate, data)
+        name = self.STATE_CALLS["deserialize"]
+        return self._call(name, getattr(self.fmu, name), data)
 
     def reset(self) -> None:
-        """Back to the state right after instantiation (fmi2Reset), so that another run
-        can use the instance (pool.py); ComponentError if the FMU refuses."""
+        """Back to the state right after instantiation, so that another run can use the
+        instance (pool.py); ComponentError if the FMU refuses."""
         self._call("reset", self.fmu.reset)
         self.messages.clear()
 
     def free(self) -> None:
-        """Terminate (if possible) and free the instance; never raises."""
-        try:
+        """Terminate (if possible: an instance in error cannot) and free the instance; never raises."""
+        with contextlib.suppress(Exception):
             self.fmu.terminate()
-        except Exception:  # noqa: BLE001 - an instance in error cannot terminate
-            pass
-        try:
+        with contextlib.suppress(Exception):
             self.fmu.freeInstance()
-        except Exception:  # noqa: BLE001
-            pass

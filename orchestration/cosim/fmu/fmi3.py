@@ -1,6 +1,6 @@
-"""One FMI 3.0 co-simulation FMU instance, through fmpy's FMU3Slave: the same component
-as :class:`~.component.FMUComponent` (same names, channels, life cycle and errors) for the
-other version. FMI only: no physics.
+"""One FMI 3.0 co-simulation FMU instance, through fmpy's FMU3Slave: the version's side
+of :class:`~.base.FMUComponent` (same names, channels, life cycle and errors as the FMI 2.0
+one). FMI only: no physics.
 
 FMI 3.0 gets and sets whole variables, where the master (variables.py) knows an array
 ``x`` by its elements ``x[i]``: a channel reads and writes the whole arrays its elements
@@ -17,13 +17,15 @@ from typing import Any
 import numpy as np
 from fmpy.fmi3 import FMU3Slave, fmi3Boolean, fmi3Float64, fmi3Int32, fmi3ValueReference
 
-from . import call_lists
-from .component import FMUComponent, _unchecked, cannot_set, channel_runs, function_address
-from .errors import ComponentError
-from .variables import Variable, extracted
+from .. import call_lists
+from ..errors import ComponentError
+from ..variables import Variable, extracted
+from .base import FMUComponent, cannot_set, channel_runs, function_address, unchecked
 
 _C_TYPES = {"Real": fmi3Float64, "Integer": fmi3Int32, "Boolean": fmi3Boolean}
 _FUNCTIONS = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
+_ACCESSORS = {"Real": "Float64", "Integer": "Int32", "Enumeration": "Int64", "Boolean": "Boolean"}
+"""fmpy's get/set method of each of the master's variable types (the rest: String)."""
 
 
 class _WholeVariables:
@@ -47,25 +49,29 @@ class _WholeVariables:
         arguments = (handle, references, ctypes.c_size_t(len(self.vrs)))
         n_values = ctypes.c_size_t(self.size)
         get = getattr(dll, f"fmi3Get{_FUNCTIONS[kind]}")
-        self.get = functools.partial(_unchecked(get), *arguments, self.buffer, n_values)
+        self.get = functools.partial(unchecked(get), *arguments, self.buffer, n_values)
         # the same calls as a call list's entries (call_lists.py), from any address
         entry = (handle.value, ctypes.addressof(references), len(self.vrs))
         self.get_call = (call_lists.VALUES3, function_address(get), *entry, ctypes.addressof(self.buffer), self.size)
         if kind == "Real":
-            raw_set = _unchecked(dll.fmi3SetFloat64)
+            raw_set = unchecked(dll.fmi3SetFloat64)
             self.set_from = lambda values: raw_set(*arguments, values, n_values)  # noqa: E731
             self.set_call = lambda address: (call_lists.VALUES3, function_address(dll.fmi3SetFloat64), *entry,
                                              address, self.size)
 
 
 class Channel3:
-    """:class:`~.component.Channel` for an FMI 3.0 instance (the same attributes): Reals,
-    or Integers and Booleans (Int32 and Boolean, read into one int buffer).
+    """A :class:`~.base.Channel` of an FMI 3.0 instance: Reals, or Integers and Booleans
+    (Int32 and Boolean, read into one int buffer).
 
     A channel whose elements are whole variables, in order (the usual case: every output,
     an array port connected element by element) reads into and writes from ``values``
     directly; otherwise the values are gathered from, or scattered into, the variables'
     own buffer, and a set writes the other elements as ``mirror`` holds them."""
+
+    gets: list[tuple[str, Callable[[], int]]]
+    values: Any
+    array: np.ndarray
 
     def __init__(self, variables: list[Variable], dll, handle: ctypes.c_void_p, mirror: Callable):
         self.kind, runs = channel_runs(variables)
@@ -82,14 +88,15 @@ class Channel3:
         c_type = fmi3Float64 if self.kind == "Real" else ctypes.c_int
         self.values = (c_type * len(self.names))()
         self.array = np.ctypeslib.as_array(self.values)
-        self.gets, start = [], 0
+        self.gets = []
+        start = 0
         for kind, group in groups:
             self.gets.append((kind, functools.partial(self._gather, group, slice(start, start + len(group.positions)))))
             start += len(group.positions)
         real = self.kind == "Real"
         self.set = functools.partial(self._scatter, groups[0][1], mirror, variables) if real else cannot_set
 
-    def get_calls(self) -> list[tuple] | None:
+    def get_calls(self) -> list[tuple[tuple, str]] | None:
         """The get that fills ``values`` as a call list's entry (call_lists.py); None
         unless the channel's elements are whole variables, in order (else the values are
         gathered in Python)."""
@@ -125,7 +132,10 @@ class Channel3:
 
 class FMU3Component(FMUComponent):
     """An instantiated FMI 3.0 co-simulation FMU, addressed by element names (see the
-    module docstring); everything else as :class:`~.component.FMUComponent`."""
+    module docstring and :class:`~.base.FMUComponent`)."""
+
+    STATE_CALLS = {"get": "getFMUState", "set": "setFMUState", "serialize": "serializeFMUState",
+                   "deserialize": "deserializeFMUState"}
 
     def _instantiate(self) -> None:
         md = self.model_description
@@ -134,37 +144,26 @@ class FMU3Component(FMUComponent):
         self._stop_time: float | None = None
         self.fmu = FMU3Slave(guid=md.guid, unzipDirectory=extracted(self.path),
                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName=self.name)
-        self.fmu.instantiate(loggingOn=True, logMessage=self._log_message3)
+        self.fmu.instantiate(loggingOn=True, logMessage=self._log_message)
         self._handle = ctypes.c_void_p(self.fmu.component)
         self._step_flags = [fmi3Boolean(), fmi3Boolean(), fmi3Boolean(), fmi3Float64()]
-        raw = _unchecked(self.fmu.dll.fmi3DoStep)
+        raw, handle = unchecked(self.fmu.dll.fmi3DoStep), self._handle
         flags = [ctypes.byref(f) for f in self._step_flags]
-        self._raw_do_step3 = lambda t, h: raw(self._handle, fmi3Float64(t), fmi3Float64(h), fmi3Boolean(True), *flags)
+        self._step = lambda t, h: raw(handle, fmi3Float64(t), fmi3Float64(h), fmi3Boolean(True), *flags)
 
-    def step_call(self) -> tuple:
-        return (call_lists.DO_STEP3, function_address(self.fmu.dll.fmi3DoStep), self._handle.value,
-                *(ctypes.addressof(f) for f in self._step_flags))
-
-    def reset(self) -> None:
-        super().reset()
-        self._mirrors.clear()
-        self._start_time, self._stop_time = 0.0, None
-
-    def _log_message3(self, env, status, category, message) -> None:
+    def _log_message(self, env, status, category, message) -> None:
         # FMI 3.0 passes the message as text, not a printf format
-        self._log_message(env, b"", status, category, message.replace(b"%", b"%%") if message else b"")
+        self._record_message(status, message.decode("utf-8", errors="replace") if message else "")
 
-    def channel(self, names: list[str]) -> Channel3:  # type: ignore[override]  # a sibling of Channel, same attributes
+    def channel(self, names: list[str]) -> Channel3:
         try:
             return Channel3([self.variable(n) for n in names], self.fmu.dll, self._handle, self._mirror)
         except ComponentError as exc:
             raise ComponentError(f"{self.name}: {exc}") from None
 
-    def do_step(self, t: float, h: float) -> None:
-        self._changes += 1
-        status = self._raw_do_step3(t, h)
-        if status > 1:
-            self.raise_status(f"doStep at t = {t:g}", status)
+    def step_call(self) -> tuple:
+        return (call_lists.DO_STEP3, function_address(self.fmu.dll.fmi3DoStep), self._handle.value,
+                *(ctypes.addressof(f) for f in self._step_flags))
 
     # --- values by element ---------------------------------------------------------------
 
@@ -173,7 +172,8 @@ class FMU3Component(FMUComponent):
         ``vr``: what a set of some of its elements writes to the others."""
         if vr not in self._mirrors:
             elements = sorted((v for v in self.variables.values() if v.value_reference == vr), key=lambda v: v.element)
-            self._mirrors[vr] = np.array([0.0 if v.start is None else float(v.start) for v in elements])  # type: ignore[arg-type]  # a Real's start
+            starts = [v.start for v in elements]  # a Real's start: a number (variables.py)
+            self._mirrors[vr] = np.array([0.0 if start is None else float(start) for start in starts])  # type: ignore[arg-type]
         return self._mirrors[vr]
 
     def set_value(self, name: str, value) -> None:
@@ -193,12 +193,10 @@ class FMU3Component(FMUComponent):
             return self._call(f"getting {name}", self.fmu.getFloat64, [var.value_reference], var.size)[var.element]
         return super().get_value(name)
 
-    def _accessor(self, verb: str, kind: str):
-        """fmpy's get or set method for variables of this (master's) type."""
-        name = {"Real": "Float64", "Integer": "Int32", "Enumeration": "Int64", "Boolean": "Boolean"}.get(kind, "String")
-        return getattr(self.fmu, f"{verb}{name}")
+    def _accessor(self, verb: str, kind: str) -> Callable:
+        return getattr(self.fmu, f"{verb}{_ACCESSORS.get(kind, 'String')}")
 
-    # --- life cycle --------------------------------------------------------------------
+    # --- life cycle and state ------------------------------------------------------------
 
     def setup(self, start_time: float, stop_time: float) -> None:
         self._start_time, self._stop_time = start_time, stop_time  # FMI 3.0: given at enterInitializationMode
@@ -207,16 +205,12 @@ class FMU3Component(FMUComponent):
         self._call("enterInitializationMode", self.fmu.enterInitializationMode, None, self._start_time,
                    self._stop_time)
 
-    def get_state(self):
-        return self._call("getFMUState", self.fmu.getFMUState)
-
     def set_state(self, state) -> None:
-        self._call("setFMUState", self.fmu.setFMUState, state)
+        super().set_state(state)
         for vr, values in self._mirrors.items():  # the restored inputs and parameters
             values[:] = self._call("getFloat64", self.fmu.getFloat64, [vr], values.size)
 
-    def serialize_state(self, state) -> bytes:
-        return bytes(self._call("serializeFMUState", self.fmu.serializeFMUState, state))
-
-    def deserialize_state(self, data: bytes):
-        return self._call("deserializeFMUState", self.fmu.deserializeFMUState, data)
+    def reset(self) -> None:
+        super().reset()
+        self._mirrors.clear()
+        self._start_time, self._stop_time = 0.0, None
