@@ -68,3 +68,23 @@ def test_the_sdist_carries_every_file_the_fmu_build_reads(dist):
         names = {name.split("/", 1)[1] for name in archive.getnames() if "/" in name}
     missing = sorted(f for f in files_the_binary_build_reads() if f"fmi_adapter/{f}" not in names)
     assert missing == []
+
+
+def package_files() -> set[str]:
+    """Every file of the import package that a user needs: its modules, type stubs and
+    marker, the FMU build's C sources and headers, the shipped scenarios and studies."""
+    wanted = {"py.typed"}
+    for package in ("plant", "controller", "fmi_adapter", "orchestration"):
+        for path in (ROOT / package).rglob("*"):
+            sources = (".c", ".h") if package == "fmi_adapter" else ()  # the extension's C is compiled in
+            if "__pycache__" not in path.parts and path.suffix in (".py", ".pyi", ".toml", *sources):
+                wanted.add(path.relative_to(ROOT).as_posix())
+    wanted |= {p.name for p in ROOT.glob("*.py")}  # the package's __init__.py
+    return wanted
+
+
+def test_the_wheel_carries_every_module_and_data_file_of_the_package(dist):
+    [wheel] = dist.glob("*.whl")
+    names = {name.removeprefix("rijke_cosim/") for name in zipfile.ZipFile(wheel).namelist()}
+    assert sorted(package_files() - names) == []
+
