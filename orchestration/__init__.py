@@ -1,4 +1,4 @@
-"""Orchestration in four layers, each importing only the ones before it (tests/test_layers.py):
+"""Orchestration in four layers, each importing only the ones before it (tests/unit/test_layers.py):
 
 - ``cosim``: a generic FMI 2.0 and 3.0 co-simulation core that names nothing of this project;
 - ``config``: scenario and study files, resolved against FMU files into a system;

@@ -14,6 +14,7 @@ from types import SimpleNamespace
 
 import pytest
 from fmpy.validation import validate_fmu
+from helpers import paths
 from hypothesis import settings
 from hypothesis.configuration import set_hypothesis_home_dir
 
@@ -75,7 +76,12 @@ def plant_fmu(build):
     return build("RijkePlant")
 
 
-SHARED_TOOLS = Path(__file__).resolve().parents[1].parent / "shared" / "tools"
+@pytest.fixture(scope="session")
+def controller_fmu(build):
+    return build("LearningController")
+
+
+SHARED_TOOLS = paths.SHARED_TOOLS
 """Build scripts of third-party FMI tools, beside the repository in CI (not in a user's clone)."""
 
 
@@ -141,7 +147,7 @@ def threaded_host(tmp_path_factory) -> Path:
     exe = tmp_path_factory.mktemp("threaded") / "threaded_host"
     headers = Path(fmpy.__file__).parent / "c-code"
     subprocess.run([compiler, "-O1", "-g", "-Wall", "-Werror", "-pthread", f"-I{headers}",
-                    str(Path(__file__).parent / "native_host" / "threaded_host.c"), "-o", str(exe), "-ldl"],
+                    str(paths.NATIVE_HOST / "threaded_host.c"), "-o", str(exe), "-ldl"],
                    check=True)
     return exe
 
@@ -158,3 +164,16 @@ def cosim():
     log_output_level(CosimLogLevel.ERROR)  # libcosim logs every step otherwise
     return SimpleNamespace(CosimExecution=CosimExecution, CosimObserver=CosimObserver,
                            CosimLocalSlave=CosimLocalSlave)
+
+
+INTEROP_FIXTURES = {"fmusim", "fmucheck", "omsimulator", "threaded_host"}
+"""Fixtures that bring an FMI tool this project did not write."""
+
+
+def pytest_collection_modifyitems(items):
+    """Every test in tests/interop/, and every test anywhere that uses another tool, is
+    marked ``interop`` (CONTRIBUTING.md: the fast subset leaves them out)."""
+    for item in items:
+        if "interop" in item.path.parts or INTEROP_FIXTURES & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.interop)
+

@@ -7,12 +7,14 @@ import sys
 
 import numpy as np
 import pytest
+from helpers.results import closed_loop
 from matplotlib.image import imread
-from test_figures import closed_loop
 
 from rijke_cosim.orchestration.figure_workers import FigureWorkerError, FigureWorkers, worker_count
 from rijke_cosim.orchestration.files import atomic_write
 from rijke_cosim.orchestration.rijke import plots
+
+pytestmark = pytest.mark.slow  # worker processes and the command line
 
 
 @pytest.fixture

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow  # the command line in subprocesses
+
 EXE = Path(sys.executable).with_name("rijke-cosim")
 
 

@@ -1,6 +1,6 @@
 """Every misuse of the FMI calling sequence is answered with fmi2Error and a logged
 message naming the call and the reason; the FMU is unchanged and the host alive.
-Each case runs raw fmi2* calls in a subprocess (tests/fmi_probe.py), so a crash would
+Each case runs raw fmi2* calls in a subprocess (tests/helpers/fmi_probe.py), so a crash would
 show as a signal, not as a silently dead test process."""
 from __future__ import annotations
 
@@ -10,14 +10,9 @@ import zlib
 
 import numpy as np
 import pytest
-from fmi_probe import run_probe
+from helpers.fmi_probe import run_probe
 
 ERROR = 3
-
-
-@pytest.fixture(scope="module")
-def controller_fmu(build):
-    return build("LearningController")
 
 
 @pytest.fixture(params=["plant", "controller"])

@@ -1,7 +1,7 @@
 """The FMI 3.0 FMUs (rijke-cosim build --fmi-version 3.0): the same models as the FMI 2.0
 FMUs, with array ports, checked against the FMI 2.0 FMUs (fmpy and this master), a
 third-party C host (fmusim, empty environment) and raw FMI 3.0 calls for every misuse
-(tests/fmi3_probe.py, in a subprocess, so a crash shows)."""
+(tests/helpers/fmi3_probe.py, in a subprocess, so a crash shows)."""
 from __future__ import annotations
 
 import dataclasses
@@ -10,7 +10,7 @@ import subprocess
 import fmpy
 import numpy as np
 import pytest
-from fmi3_probe import run_probe3
+from helpers.fmi3_probe import run_probe3
 
 from rijke_cosim.orchestration.config.scenario import load_scenario
 from rijke_cosim.orchestration.run import run_cosimulation
@@ -362,6 +362,7 @@ def test_a_moved_fmu_finds_another_python_as_the_fmi2_fmus_do(fmusim, fmi3, tmp_
     assert "/gone/venv/bin/python3" in lost.stdout + lost.stderr and "/nowhere/python" in lost.stdout + lost.stderr
 
 
+@pytest.mark.slow
 def test_the_command_line_runs_a_scenario_with_fmi3_fmus(tmp_path):
     """``run --fmi-version 3.0`` builds and uses the FMI 3.0 FMUs (in the working folder's
     fmus/, beside the FMI 2.0 ones) and writes the CSV an FMI 2.0 run writes."""

@@ -5,12 +5,12 @@ and malformed lists refused."""
 from __future__ import annotations
 
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import paths
+from helpers.recording import recorded_steps
 from pythonfmu.builder import FmuBuilder
-from recording import recorded_steps
 
 from rijke_cosim.orchestration.config.scenario import Event, load_scenario
 from rijke_cosim.orchestration.cosim import call_lists
@@ -19,7 +19,7 @@ from rijke_cosim.orchestration.cosim.master import Master
 from rijke_cosim.orchestration.cosim.structure import SystemStructure, connect
 from rijke_cosim.orchestration.run import run_cosimulation
 
-THIRD_PARTY = Path(__file__).parent / "third_party"
+THIRD_PARTY = paths.THIRD_PARTY
 
 
 @pytest.fixture
@@ -54,6 +54,7 @@ def test_the_extension_is_built():
     assert call_lists.CallList is not None
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 @pytest.mark.parametrize("versions", [("2.0", "2.0"), ("3.0", "3.0"), ("2.0", "3.0")])
 def test_case1_through_a_call_list_equals_the_steps_through_python(fmu_dir, monkeypatch, counted_steps,

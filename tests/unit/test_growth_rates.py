@@ -107,6 +107,7 @@ def limit_cycle(eta_start, t_end=600.0, variant="kings_law"):
     return np.array(energy), np.array(v_f)
 
 
+@pytest.mark.slow
 def test_kings_law_saturates_onto_one_attractor_whatever_the_start():
     """Past its transient (t >= 100) King's law holds the oscillation on one attractor:
     from three initial states, small, the paper's and large, the mean acoustic energy over

@@ -15,6 +15,8 @@ from rijke_cosim.orchestration.rijke.summary import summarize
 from rijke_cosim.orchestration.run import run
 from rijke_cosim.orchestration.sweep import read_table, run_study
 
+pytestmark = pytest.mark.slow  # Dask clusters
+
 SMALL = {
     "name": "small",
     "scenario": "case1",

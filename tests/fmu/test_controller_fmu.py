@@ -5,7 +5,7 @@ import pytest
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
-from fmu_helpers import LoadedFMU
+from helpers.fmu_helpers import LoadedFMU
 
 from rijke_cosim.controller import LearningController, modal_estimator, nominal_model
 from rijke_cosim.plant import duct_parameters
@@ -14,12 +14,9 @@ ERROR = r"status 3 \(error\)"
 S = 4
 
 
-@pytest.fixture(scope="session")
-def controller_fmu(build):
-    return build("LearningController")
-
-
-@pytest.mark.parametrize("modes, actuators, sensors", [(2, 2, 4), (3, 3, 4), (2, 3, 5)])
+# other sizes are other builds: seconds each
+@pytest.mark.parametrize("modes, actuators, sensors", [(2, 2, 4), *(pytest.param(*sizes, marks=pytest.mark.slow)
+                                                                  for sizes in [(3, 3, 4), (2, 3, 5)])])
 def test_fmu_validates(build, modes, actuators, sensors):
     assert validate_fmu(str(build("LearningController", modes, actuators, sensors))) == []
 

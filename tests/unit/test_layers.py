@@ -9,8 +9,9 @@ from graphlib import CycleError, TopologicalSorter
 from pathlib import Path
 
 import pytest
+from helpers import paths
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = paths.ROOT
 PACKAGES = ("plant", "controller", "fmi_adapter", "orchestration")
 
 

@@ -1,17 +1,17 @@
 """The master with FMUs the project did not write: connections, algorithms, order, loops."""
-from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import paths
+from helpers.recording import recorded_steps
 from pythonfmu.builder import FmuBuilder
-from recording import recorded_steps
 
 from rijke_cosim.orchestration.cosim.errors import ComponentError, StructureError
 from rijke_cosim.orchestration.cosim.fmu import open_component
 from rijke_cosim.orchestration.cosim.master import Master
 from rijke_cosim.orchestration.cosim.structure import SystemStructure, connect, connect_by_name
 
-HERE = Path(__file__).parent / "third_party"
+HERE = paths.THIRD_PARTY
 
 
 @pytest.fixture(scope="session")

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fmpy import read_model_description
-from fmu_helpers import LoadedFMU
+from helpers.fmu_helpers import LoadedFMU
 
 from rijke_cosim.orchestration.build import (
     BuildError,
@@ -105,6 +105,7 @@ def build_from_modified_copy(tmp_path: Path) -> Path:
     return fmu
 
 
+@pytest.mark.slow  # builds the FMU again from a copy of the sources
 def test_fmus_from_different_sources_do_not_collide(plant_fmu, tmp_path):
     modified = build_from_modified_copy(tmp_path)
     assert fmu_build_info(modified)["source_hash"] != source_hash()
@@ -129,6 +130,7 @@ def test_fmus_from_different_sources_do_not_collide(plant_fmu, tmp_path):
     assert float(start["zeta[1]"]) == pytest.approx(0.084)
 
 
+@pytest.mark.slow
 def test_runs_started_together_build_the_fmus_once(tmp_path):
     # without the folder's build lock, a run could read the model description of one
     # build and the binary of another (the GUIDs then differ) or a half-copied file

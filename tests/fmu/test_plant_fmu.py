@@ -8,14 +8,16 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
-from fmu_helpers import LoadedFMU
+from helpers.fmu_helpers import LoadedFMU
 
 from rijke_cosim.plant import DuctSimulation, default_initial_eta, duct_parameters
 
 ERROR = "status 3 (error)"
 
 
-@pytest.mark.parametrize("modes, actuators, sensors", [(2, 2, 4), (1, 1, 1), (3, 3, 4), (10, 10, 12)])
+# other sizes are other builds: seconds each
+@pytest.mark.parametrize("modes, actuators, sensors", [(2, 2, 4), *(pytest.param(*sizes, marks=pytest.mark.slow)
+                                                                  for sizes in [(1, 1, 1), (3, 3, 4), (10, 10, 12)])])
 def test_fmu_validates(build, modes, actuators, sensors):
     fmu = build("RijkePlant", modes, actuators, sensors)
     assert validate_fmu(str(fmu)) == []
@@ -199,7 +201,7 @@ def test_a_diverging_step_prints_no_numpy_warning(plant_fmu):
     """The overflow of a diverging step is reported through the FMI logger only: no
     RuntimeWarning from numpy reaches the host's stderr (in a fresh process, where
     Python's default filters would print one)."""
-    from fmi_probe import run_probe
+    from helpers.fmi_probe import run_probe
 
     for variant in ("expanded", "kings_law"):
         result = run_probe(f"""

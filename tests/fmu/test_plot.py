@@ -10,6 +10,9 @@ from pathlib import Path
 import fmpy
 import matplotlib.image
 import numpy as np
+import pytest
+
+pytestmark = pytest.mark.slow  # the command line in subprocesses
 
 EXE = Path(sys.executable).with_name("rijke-cosim")
 
@@ -87,7 +90,7 @@ def reference_settling(scenario: str) -> float:
 def test_run_figures_are_captioned_and_mark_what_a_reader_needs(tmp_path, fmu_dir):
     """case2's figures say scenario, step, variant and algorithm, mark the settling times
     and show the applied disturbance against d_hat; the open loop's show the growth rate
-    fitted to ||eta||, close to the eigenvalue's real part 0.2119 (tests/test_growth_rates.py)."""
+    fitted to ||eta||, close to the eigenvalue's real part 0.2119 (tests/unit/test_growth_rates.py)."""
     exe = str(EXE)
     for scenario in ("case2", "open_loop"):
         proc = subprocess.run([exe, "run", scenario, "--format", "svg", "--out", str(tmp_path / scenario),

@@ -7,12 +7,15 @@ import sys
 from pathlib import Path
 
 import pytest
+from helpers import paths
 
 from rijke_cosim.orchestration.config.scenario import load_scenario
 from rijke_cosim.orchestration.rijke.summary import summarize
 from rijke_cosim.orchestration.run import run
 
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+pytestmark = pytest.mark.slow  # the examples end to end
+
+EXAMPLES = paths.ROOT / "examples"
 
 
 def run_example(script: str, *args: str, cwd: Path) -> subprocess.CompletedProcess:

@@ -5,7 +5,7 @@ are instantiated with logging on; the code ends with ``report(...)``, whose keyw
 arguments come back as a dict (plus ``messages``: every logged text, unescaped as a
 printf-formatting host would show it, and ``returncode``).
 
-Prelude names: ``probes[name]`` (a ``Probe``: tests/fmu_helpers.py's LoadedFMU with raw
+Prelude names: ``probes[name]`` (a ``Probe``: tests/helpers/fmu_helpers.py's LoadedFMU with raw
 calls and FMU-state bytes), ``probe`` (the first), ``report``.
 """
 from __future__ import annotations
@@ -16,11 +16,13 @@ import sys
 import textwrap
 from pathlib import Path
 
+from . import paths
+
 PRELUDE = r'''
 import ctypes, json, sys
 sys.path.insert(0, TESTS)
 from fmpy.fmi2 import fmi2Boolean, fmi2FMUstate, fmi2Integer, fmi2Real, fmi2String, fmi2ValueReference
-from fmu_helpers import LoadedFMU
+from helpers.fmu_helpers import LoadedFMU
 
 class Probe(LoadedFMU):
     def raw(self, function, *args):
@@ -67,7 +69,7 @@ def report(**values):
 def run_probe(code: str, fmus: dict[str, Path], timeout: float = 120) -> dict:
     """Run ``code`` after the prelude in a fresh Python process (see the module docstring)."""
     proc = subprocess.run(
-        [sys.executable, "-c", f"TESTS = {str(Path(__file__).parent)!r}\n" + PRELUDE + textwrap.dedent(code),
+        [sys.executable, "-c", f"TESTS = {str(paths.TESTS)!r}\n" + PRELUDE + textwrap.dedent(code),
          json.dumps({k: str(v) for k, v in fmus.items()})],
         capture_output=True, text=True, timeout=timeout,
     )

@@ -193,7 +193,7 @@ def test_the_default_internal_step_is_the_documented_one():
 
 def test_the_right_hand_side_is_the_state_matrix_the_eigenvalue_tests_check():
     # modal_acceleration (used by RK4 and the delayed variants) against A of z' = A z, whose
-    # eigenvalues tests/test_growth_rates.py checks against the spec's printed numbers
+    # eigenvalues tests/unit/test_growth_rates.py checks against the spec's printed numbers
     model = plant_model(duct_parameters(2, heat_release="expanded"))
     rng = np.random.default_rng(3)
     for _ in range(5):

@@ -169,6 +169,7 @@ def test_only_the_program_freezes_what_its_imports_made(capsys):
 FIGURES = ("modes", "actuators", "gains", "d_hat")
 
 
+@pytest.mark.slow
 def test_ctrl_c_during_a_run_keeps_its_partial_results_every_time(tmp_path):
     """SIGINT while FMUs step: the master finishes the step, writes what it has (marked
     interrupted) and exits with 130; never a crash, in five tries. The signal goes to the
@@ -228,6 +229,7 @@ def test_version_and_a_help_text_for_every_option(capsys):
             assert action.help, f"{name} {action.option_strings or action.dest} has no help text"
 
 
+@pytest.mark.slow
 def test_ctrl_c_while_the_fmus_load_ends_the_run_cleanly(tmp_path):
     """SIGINT before the first step (Python starting, the FMUs loading): exit 130 and one
     line, never an FMU error (a KeyboardInterrupt in an FMU's code would be one)."""
@@ -248,6 +250,7 @@ def test_ctrl_c_while_the_fmus_load_ends_the_run_cleanly(tmp_path):
         assert len(lines) == 1 and lines[0].startswith("rijke-cosim: interrupted"), stderr
 
 
+@pytest.mark.slow
 def test_a_parameter_set_on_one_side_only_is_said_in_one_line(fmu_dir):
     # the controller has x_sensor too (its model of the sensors); shared.x_sensor sets both
     exe = str(Path(sys.executable).with_name("rijke-cosim"))
@@ -272,6 +275,7 @@ def test_a_file_that_is_not_text_is_named(capsys, tmp_path):
     assert_nothing_left(tmp_path)
 
 
+@pytest.mark.slow
 def test_builds_of_other_sizes_sit_beside_the_default_ones_where_runs_find_them(capsys, tmp_path):
     fmus = tmp_path / "fmus"
     code, out, _ = cli(capsys, "build", "--modes", "3", "--out", str(fmus))

@@ -13,8 +13,11 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from helpers import paths
 
-ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.slow  # builds the sdist and the wheel
+
+ROOT = paths.ROOT
 ADAPTER = ROOT / "fmi_adapter"
 GENERATED = {"model_table.h"}  # written by fmi_adapter/binary.py at build time
 FROM_FMPY = {"fmi2Functions.h", "fmi3Functions.h"}  # fmpy's c-code folder, an installed dependency

@@ -1,4 +1,4 @@
-"""The generic co-simulation core with mock slaves (tests/mock_slave.py), no FMU: the
+"""The generic co-simulation core with mock slaves (tests/helpers/mock_slave.py), no FMU: the
 algorithms against sampled solutions written out here, the orders, the loop with its
 observers and manipulators, interrupts, rollback and the error paths."""
 import math
@@ -6,7 +6,7 @@ import signal
 
 import numpy as np
 import pytest
-from mock_slave import MockSlave
+from helpers.mock_slave import MockSlave
 
 from rijke_cosim.orchestration.cosim.errors import (
     EXIT_FAILED,

@@ -3,6 +3,7 @@ applied disturbance against d_hat, a growth rate only for a growing run, a log a
 ends at round-off, the legends beside or below the data, constant columns named."""
 import numpy as np
 import pytest
+from helpers.results import closed_loop
 
 from rijke_cosim.orchestration.cosim.result import RunResult
 from rijke_cosim.orchestration.rijke import plots
@@ -16,18 +17,6 @@ def figures(monkeypatch, tmp_path):
     yield kept
     for fig in kept:
         plots.plt.close(fig)
-
-
-def closed_loop(t, eta, events=(), n=2):
-    columns = {"plant.eta[1]": eta, "plant.eta[2]": 0.5 * eta, "controller.k1": np.ones_like(t),
-               "controller.k2": np.ones_like(t), **{f"controller.d_hat[{j}]": 0 * t for j in range(1, n + 1)},
-               **{f"controller.actuator[{k}]": 0 * t for k in (1, 2)}}
-    rows = np.zeros(len(t), dtype=[("time", float)] + [(c, float) for c in columns])
-    rows["time"] = t
-    for c, v in columns.items():
-        rows[c] = v
-    return RunResult("r", "s", rows, settings={"step": 0.1, "events": list(events)},
-                     roles={"plant": "plant", "controller": "controller"})
 
 
 def lines_by_label(fig):

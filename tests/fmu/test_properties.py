@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from fmi_probe import run_probe
+from helpers.fmi_probe import run_probe
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp

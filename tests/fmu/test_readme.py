@@ -12,9 +12,12 @@ from pathlib import Path
 
 import pytest
 from fmpy.util import read_csv
-from fmu_helpers import read_fmpy_csv
+from helpers import paths
+from helpers.fmu_helpers import read_fmpy_csv
 
-ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.slow  # every example of the README and the pages
+
+ROOT = paths.ROOT
 BIN = Path(sys.executable).parent
 
 

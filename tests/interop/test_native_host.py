@@ -14,12 +14,13 @@ import fmpy
 import numpy as np
 import pytest
 from fmpy import extract
+from helpers import paths
 
 from rijke_cosim.orchestration.config.scenario import load_scenario
 from rijke_cosim.orchestration.run import prepare_system, run
 from rijke_cosim.plant import DuctSimulation, default_initial_eta, duct_parameters
 
-HERE = Path(__file__).parent / "native_host"
+HERE = paths.NATIVE_HOST
 EMPTY_ENVIRONMENT = {"PATH": "/usr/bin:/bin"}
 STEPS = 1000
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
-from fmu_helpers import read_fmpy_csv
+from helpers.fmu_helpers import read_fmpy_csv
 
 from rijke_cosim.orchestration.config.scenario import ScenarioError, load_scenario
 from rijke_cosim.orchestration.container import export_fmu
