@@ -12,9 +12,9 @@ pyproject.toml):
 
 
 def __getattr__(name: str):
-    """``__version__``, looked up when first asked for: importlib.metadata takes some
-    50 ms to import, and the command line imports this package before it can defer
-    Ctrl-C (see orchestration/cli)."""
+    """``__version__``, looked up when first asked for: importlib.metadata is slow to
+    import, and the command line imports this package before it can defer Ctrl-C (see
+    orchestration/cli)."""
     if name != "__version__":
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
     from importlib.metadata import PackageNotFoundError, version

@@ -229,7 +229,7 @@ def _sample_rows(model: NominalModel, settings: LearningSettings, inverse_h: flo
 def sample_matrix_parts(model: NominalModel, settings: LearningSettings) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(A, B, C) such that sample_matrix(model, settings, h) = A + B / h + C h for every
     h > 0, so that the matrix of a new interval costs three array operations instead of
-    4N evaluations of the law (0.3 ms for N = 2, 3 ms for N = 20). A sample's rows are
+    4N evaluations of the law (a variable step makes one at every step). A sample's rows are
     bilinear in the backward difference's p = 1/h and the Euler step's q = h:
     F(p, q) = F00 + p Fp + q Fq + p q Fpq, with p q = 1; the four matrices from F at
     p, q in {0, 1}, where nothing is scaled and so nothing rounds more than F itself."""

@@ -81,8 +81,8 @@ DEFERRED_INTERRUPT = _DeferredInterrupt()
 
 # A model that diverges overflows in numpy, which warns on stderr; the step is refused by
 # the output check and reported through the FMI logger instead. np.errstate around every
-# step would cost 2 us a step, so numpy's RuntimeWarnings are silenced once, for the
-# model code shipped beside this module only.
+# step would add a context manager to every step, so numpy's RuntimeWarnings are
+# silenced once, for the model code shipped beside this module only.
 _MODEL_CODE = re.escape(__name__.rsplit(".", 2)[0]) + r"\.(plant|controller|fmi_adapter)(\.|$)"
 warnings.filterwarnings("ignore", category=RuntimeWarning, module=_MODEL_CODE)
 

@@ -73,7 +73,7 @@ RECIPES = {
     "RijkePlant": ModelRecipe("RijkePlant", "plant", "fmu.py", "plant"),
     "LearningController": ModelRecipe("LearningController", "controller", "fmu.py", "controller"),
 }
-"""The built-in models by name: config/choices.py's MODEL_NAMES (tests/test_layers.py
+"""The built-in models by name: config/choices.py's MODEL_NAMES (tests/unit/test_layers.py
 checks that the two agree)."""
 
 
@@ -166,7 +166,7 @@ def check_relocatable(source: str, filename: str = "<source>") -> None:
 # pythonfmu 0.7 finds the model class by running this script again for every instance
 # (in the module's own globals) and picking the class whose MRO reaches Fmi2Slave
 # deepest. It keeps a reference to everything it inspects (a full adapter script: a new
-# class and its functions, ~30 KiB, per instance) and releases one reference to the
+# class and its functions per instance) and releases one reference to the
 # globals that it never took (the namespace is freed after a few instances, and the
 # process crashes). So the script only fetches the slave class, made once per process
 # by fmi2_slave (no new class per run), and holds one more reference to its globals
@@ -326,8 +326,8 @@ def add_bytecode(fmu: Path) -> None:
     """Add the compiled form of every Python file in the FMU's resources beside it, as
     the interpreter caches it (``__pycache__/<name>.<tag>.pyc``), checked by the
     source's hash, not its time: an FMU is unzipped afresh for every run, so without
-    them each instantiation compiled its 40 modules again (instantiating case1's two
-    FMUs took 124 ms here, 61 ms with them). An interpreter of another version ignores
+    them each instantiation compiled its modules again (half the time of instantiating
+    case1's two FMUs). An interpreter of another version ignores
     them and compiles, as does one that finds a source edited since."""
     with zipfile.ZipFile(fmu) as z:
         sources = {name: z.read(name) for name in z.namelist()

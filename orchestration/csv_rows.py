@@ -2,8 +2,8 @@
 each float as Python's repr, the shortest text that reads back to the same double;
 Integers and Booleans as integers), block by block as the run records them.
 
-Formatting costs some 0.6 us a value here (23 values a row: as much as a third of a
-macro step), so a long run has it done by a writer process beside it
+Formatting a double as its shortest repr costs as much as a good part of a macro step
+for a row of case1's width, so a long run has it done by a writer process beside it
 (:class:`RowWriterProcess`, on another core), fed the raw doubles through a pipe; a short
 one writes in its own process (:class:`RowWriter`). Both append to a file whose header
 the caller wrote.

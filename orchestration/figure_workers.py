@@ -1,7 +1,7 @@
 """A run's figures drawn by worker processes, so that matplotlib's import and the figure
-code's (0.5 s) happen on another core while the command line imports the rest and runs;
-only the drawing (0.5 s for case1's four figures, which need the whole run) follows the
-run (`rijke-cosim run case1`: 1.46 s against 1.77 s drawn in process, README).
+code's happen on another core while the command line imports the rest and runs; only
+the drawing (which needs the whole run) follows the run (benchmarks/end_to_end.py
+measures the difference).
 
 The command line starts the workers as soon as it has parsed a command that draws a
 run's figures, before its own imports (cli/__init__.py); each imports the figure code
@@ -35,7 +35,7 @@ _BOOT = "import sys; sys.path[:0] = {path!r}; from {package}.figure_workers impo
 def worker_count() -> int:
     """One core for the command line, the others for workers, at most two (two figures
     of a run's four each): on 2 cores two workers' imports slow the run more than they
-    speed the drawing (case1: 1.52-1.57 s against 1.37-1.45 s with one)."""
+    speed the drawing (benchmarks/end_to_end.py)."""
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     return min(2, max(1, cores - 1))
 
@@ -151,7 +151,7 @@ def serve() -> None:
         sys.stderr.flush()
         os._exit(1)
     sys.stderr.flush()
-    os._exit(0)  # every file is written and closed: nothing to tear down (matplotlib's takes 0.1 s)
+    os._exit(0)  # every file is written and closed: nothing to tear down (matplotlib's is slow)
 
 
 def _next_job(jobs, answers) -> dict | None:

@@ -116,8 +116,9 @@ def numeric(rows: np.ndarray) -> np.ndarray:
 
 
 KEEP_ALL_ROWS = 50_000
-"""A streamed run keeps every row for its figures up to this many rows (12 MB at 30
-columns); a longer one keeps those of :data:`FIGURE_BUCKETS` time buckets' envelopes."""
+"""A streamed run keeps every row for its figures up to this many rows (a few MB at a
+few tens of columns); a longer one keeps those of :data:`FIGURE_BUCKETS` time buckets'
+envelopes."""
 FIGURE_BUCKETS = 2000
 """Buckets of a long run's figures: in each, the rows where a column or ||eta|| is
 smallest or largest, and its first and last (some 1000 pixels wide: no visible change)."""
@@ -217,7 +218,7 @@ def write_results(result: RunResult, out_dir: Path, plots: bool = True, fmt: str
     if plots and len(result.rows) > 1:
         if workers is not None:
             return files + workers.plot_run(result, out_dir, fmt, dpi)
-        from .rijke.plots import plot_run  # matplotlib (0.4 s to import) only when figures are drawn
+        from .rijke.plots import plot_run  # matplotlib (slow to import) only when figures are drawn
 
         files += plot_run(result, out_dir, atomic_write, fmt, dpi)
     return files

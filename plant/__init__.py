@@ -6,7 +6,7 @@ adapter over this package.
 The names below are imported from their modules when first asked for (PEP 562), so that
 importing one module of the package imports only what that module needs: the command
 line's parser and the figure workers read the variant names (``plant.parameters``,
-numpy only) without the dynamics' scipy (0.13 s to import).
+numpy only) without the dynamics' scipy, which is slow to import.
 """
 from __future__ import annotations
 

@@ -368,8 +368,8 @@ class DuctSimulation:
     def advance(self, h: float, u: np.ndarray, d: np.ndarray) -> None:
         """:meth:`step` without its checks, for a caller that guarantees them: h finite
         and > 0, u and d float arrays of shapes (K,) and (N,) (a plant FMU: its binary
-        checks h, its inputs are such arrays; the checks cost 5,000 instructions, a
-        twentieth of a co-simulated step)."""
+        checks h, its inputs are such arrays, and the checks would be a noticeable part of
+        a co-simulated step)."""
         t_end = self.time + h
         if not (self._forcing or self._rk4_only):  # linear: exact in one step
             self._outputs = outputs = self._matrices.linear(h).dot(np.concatenate((self.z, u, d)))

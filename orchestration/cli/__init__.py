@@ -132,11 +132,11 @@ def program() -> NoReturn:
     process that ends with it.
 
     The objects that numpy, scipy, matplotlib, pydantic and fmpy make when imported
-    (some 95 000) live until the process ends, yet every full collection walks them
-    again, and so does the one at exit: in ``rijke-cosim run case1`` the run's two full
-    collections took 68 ms and the interpreter's end 0.23 s. Frozen (gc.freeze) after
-    the imports and again at the end, the collections walk only what the command made
-    since, and the end takes 0.035 s. What is frozen is never collected: harmless in a
+    (tens of thousands) live until the process ends, yet every full collection walks
+    them again, and so does the one at exit, which made a short run's collections and
+    end a visible part of its time. Frozen (gc.freeze) after the imports and again at
+    the end, the collections walk only what the command made since. What is frozen is
+    never collected: harmless in a
     process about to end, which is why :func:`main` (called by tests and scripts that
     go on) does it only when told."""
     sys.exit(main(ends_process=True))

@@ -7,7 +7,7 @@
    (its index, its status); None when all succeeded. Through ctypes each call had its
    arguments converted and the GIL handed over, with Python around it; here the list costs
    one call from Python and one release of the GIL (an FMU may take it again, as a Python
-   FMU does to run its slave). A case1 step: 151,000 -> 109,000 instructions.
+   FMU does to run its slave).
 
    An entry: (DO_STEP2, doStep, instance); (VALUES2, get or set, instance, references,
    count, values); (DO_STEP3, doStep, instance, its four output flags); (VALUES3, get or

@@ -6,8 +6,9 @@ ctypes with its argument conversion and GIL hand-over, and the Python around it 
 calls a step in case1). When every component is an FMU instance of this master whose calls are plain C
 calls (FMUComponent; FMU3Component whose channels hold whole variables), the algorithm
 instead makes a :class:`CompiledStep`: the same calls, in the same order, as one list
-that the extension call_list.c runs (a case1 step: 151,000 -> 109,000 instructions,
-benchmarks/instructions.py). Anything else (tests/mock_slave.py's components, an
+that the extension call_list.c runs: one call from Python and one release of the GIL
+instead of one of each per FMI call (benchmarks/instructions.py counts the difference).
+Anything else (tests/helpers/mock_slave.py's components, an
 FMI 3.0 channel that gathers elements of arrays) steps through Python, as everything does
 when the extension is not built.
 

@@ -2,8 +2,8 @@
 disturbance estimates per run, and a comparison of runs.
 
 Symbols are Unicode text (η₁, d̂₂, ‖η‖, 10⁻³ on log axes), not matplotlib mathtext: its
-parser took a third of a short run's figure time (0.28 s of pyparsing and 0.17 s of font
-look-ups for case1's four figures, cProfile), and the text reads the same."""
+parser took a third of a short run's figure time (pyparsing and font look-ups, by
+cProfile), and the text reads the same."""
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
@@ -109,8 +109,7 @@ def _lines(ax, t, columns: dict[str, np.ndarray], ylabel: str, title: str) -> No
     ax.set_xlabel("time t [-]")
     ax.set_ylabel(ylabel)
     # at the top (y = 1), where matplotlib's automatic placement puts it above axes with
-    # nothing on top, without its measuring every tick label at each draw (0.03 s of
-    # case1's 0.5 s of figures; the same pixels)
+    # nothing on top, without its measuring every tick label at each draw (the same pixels)
     ax.set_title(title, y=1.0)
     ax.grid(True, alpha=0.3)
     if columns:
@@ -126,7 +125,7 @@ def _event_windows(ax, result) -> None:
 
 
 # A run's figures have fixed margins, the legends in the right one: matplotlib's
-# constrained layout took half of a short run's time (0.8 s of its four figures here).
+# constrained layout measures every artist at each draw, much of a short run's time.
 _RUN_MARGINS = dict(left=0.1, right=0.8, bottom=0.11, top=0.86)
 
 
