@@ -8,16 +8,23 @@ from typing import Any
 log = logging.getLogger("rijke_cosim.events")
 
 
+def _rounding(n: float) -> float:
+    """What summing or scaling steps leaves of a whole step count n: 1e-9 of it."""
+    return 1e-9 * max(1.0, abs(n))
+
+
 def on_grid(t: float, start_time: float, step: float) -> bool:
     """True if t is a communication point start_time + n step (to rounding)."""
     n = (t - start_time) / step
-    return abs(n - round(n)) <= 1e-9 * max(1.0, abs(n))
+    return abs(n - round(n)) <= _rounding(n)
 
 
 def event_step(time: float, start_time: float, step: float) -> int:
     """The communication step from which an event at ``time`` acts: the first
-    communication point at or after it."""
-    return math.ceil((time - start_time) / step - 1e-9)
+    communication point at or after it (to the rounding on_grid allows, so that an event
+    on the grid acts at its point, and one off it at the next)."""
+    n = (time - start_time) / step
+    return math.ceil(n - _rounding(n))
 
 
 def event_timing(events, start_time: float, step: float) -> list[dict[str, Any]]:
