@@ -7,7 +7,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 from helpers.fmu_helpers import LoadedFMU
 
-from rijke_cosim.controller import LearningController, modal_estimator, nominal_model
+from rijke_cosim.controller import LearningController, LearningSettings, modal_estimator, nominal_model
 from rijke_cosim.plant import duct_parameters
 
 ERROR = r"status 3 \(error\)"
@@ -66,6 +66,29 @@ def test_fmu_gives_the_library_commands(controller_fmu, mass_scale):
         u = ctl.sample_feedback(n * 0.01, np.concatenate((p, v)))
         rows.append([*u, ctl.learning.k1, ctl.learning.k2, *ctl.learning.d_hat, ctl.last_cost])
     np.testing.assert_array_equal(got, np.array(rows))
+
+
+def test_every_setting_reaches_the_law_under_its_own_name(controller_fmu):
+    """Each learning setting and start value with a number of its own (the defaults share
+    1.5 and 1.0, so a swapped name would pass with them), the saturation active: the FMU
+    gives the library controller's commands, gains and estimates made with the same
+    numbers passed by keyword."""
+    values = {"k1d": 0.7, "k2d": 1.9, "alpha1": 2.3, "alpha2": 0.45, "alpha_d": 3.1, "u_max": 4.0,
+              "k1_start": 0.8, "k2_start": 1.35, "mass_scale": 1.2}
+    readings = random_readings(120, seed=11)
+    got = fmu_commands(controller_fmu, readings, parameters={**values, "d_hat_start[1]": 0.2,
+                                                             "d_hat_start[2]": -0.1})
+    params = duct_parameters(2, heat_release="expanded")
+    est = modal_estimator(params.x_sensor, 2)
+    settings = LearningSettings(k1d=0.7, k2d=1.9, alpha1=2.3, alpha2=0.45, alpha_d=3.1, u_max=4.0)
+    ctl = LearningController(nominal_model(params, 1.2), settings, k1_start=0.8, k2_start=1.35,
+                             d_hat_start=np.array([0.2, -0.1]), feedback_map=est.readings_map)
+    rows = []
+    for n, (p, v) in enumerate(readings):
+        u = ctl.sample_feedback(n * 0.01, np.concatenate((p, v)))
+        rows.append([*u, ctl.learning.k1, ctl.learning.k2, *ctl.learning.d_hat, ctl.last_cost])
+    np.testing.assert_array_equal(got, np.array(rows))
+    assert np.abs(got[:, :2]).max() == 4.0  # the saturation acted
 
 
 def test_two_fmus_close_the_loop_in_one_process(plant_fmu, controller_fmu):

@@ -101,6 +101,26 @@ def test_bad_step_sizes_and_communication_points(fmu):
           "communication point 0 is not where the last step ended (0.02)")
 
 
+def test_a_communication_point_is_where_the_last_step_ended_to_rounding(plant_fmu):
+    """The binary's tolerance is 1e-9 of the time (at least of 1): a host that sums its
+    steps (t += h, as OMSimulator does) is within it; twice the tolerance is refused."""
+    result = run_probe("""
+        probe.initialize()
+        t = 0.0
+        for _ in range(100):
+            assert probe.step(t, 0.01) == 0
+            t += 0.01                                  # summed: 1.0000000000000007
+        assert t != 1.0
+        statuses = [probe.step(1.0 + 2e-9, 0.01),        # outside the tolerance: refused
+                    probe.step(1.0 - 2e-9, 0.01),
+                    probe.step(1.0 + 0.5e-9, 0.01)]      # inside: accepted
+        report(statuses=statuses)
+    """, {"fmu": plant_fmu})
+    assert result["returncode"] == 0, result["stderr"][-3000:]
+    assert result["statuses"] == [ERROR, ERROR, 0]
+    assert sum("is not where the last step ended" in m for m in result["messages"]) == 2
+
+
 def test_calls_out_of_sequence(fmu):
     result = run_probe("""
         statuses = [probe.step(0.0, 0.01),                                  # instantiated

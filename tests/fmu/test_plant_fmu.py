@@ -85,6 +85,46 @@ def test_fmu_trajectory_equals_library(plant_fmu, variant):
     np.testing.assert_array_equal(got, np.array(rows))
 
 
+DISTINCT = {  # N = 2 modes, K = 3 actuators, S = 5 sensors: no two sizes alike either
+    "x_f": 0.27, "tau": 0.09, "zeta": (0.031, 0.077), "x_actuator": (0.15, 0.52, 0.83),
+    "alpha_actuator": (0.009, 0.011, 0.014), "x_sensor": (0.1, 0.3, 0.45, 0.7, 0.9),
+}
+"""Every array parameter with values of its own per element, every scalar off its default
+(the defaults give all actuators one area, and N = K): a mix-up of names, elements or
+sizes between the FMU and the library would pass with the defaults."""
+
+
+@pytest.mark.parametrize("variant", ["linear_delay", "kings_law"])
+def test_every_parameter_reaches_the_plant_under_its_own_name(build, variant):
+    path = build("RijkePlant", 2, 3, 5)
+    eta_start, eta_dot_start = (0.3, -0.2), (0.05, 0.11)
+    parameters = {"heat_release": variant, **{f"{name}[{i}]": value for name, values in
+                                              [*((n, v) for n, v in DISTINCT.items() if isinstance(v, tuple)),
+                                               ("eta_start", eta_start), ("eta_dot_start", eta_dot_start)]
+                                              for i, value in enumerate(values, start=1)},
+                  **{n: v for n, v in DISTINCT.items() if not isinstance(v, tuple)}}
+    rng = np.random.default_rng(4)
+    inputs = [(rng.standard_normal(3) * 5, rng.standard_normal(2) * 0.5) for _ in range(200)]
+    names = ([f"eta[{j}]" for j in (1, 2)] + [f"eta_dot[{j}]" for j in (1, 2)]
+             + [f"pressure[{i}]" for i in range(1, 6)] + [f"velocity[{i}]" for i in range(1, 6)])
+    fmu = LoadedFMU(path)
+    fmu.initialize(parameters)
+    rows = [fmu.real(*names)]
+    for n, (u, d) in enumerate(inputs):
+        fmu.set({**{f"actuator[{k}]": u[k - 1] for k in (1, 2, 3)}, "disturbance[1]": d[0], "disturbance[2]": d[1]})
+        fmu.fmu.doStep(n * 0.01, 0.01)
+        rows.append(fmu.real(*names))
+    fmu.free()
+
+    sim = DuctSimulation(duct_parameters(2, 3, 5, heat_release=variant, **DISTINCT), np.array(eta_start),
+                         np.array(eta_dot_start))
+    expected = [np.r_[sim.eta, sim.eta_dot, sim.measure()[0], sim.measure()[1]]]
+    for u, d in inputs:
+        sim.step(0.01, u, d)
+        expected.append(np.r_[sim.eta, sim.eta_dot, sim.measure()[0], sim.measure()[1]])
+    np.testing.assert_array_equal(np.array(rows), np.array(expected))
+
+
 @pytest.mark.parametrize("serialize", [False, True])
 def test_rollback_repeats_a_step_bit_for_bit(plant_fmu, serialize):
     fmu = LoadedFMU(plant_fmu)

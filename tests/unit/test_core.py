@@ -154,6 +154,18 @@ def test_a_failing_component_ends_the_run_as_failed_with_its_steps_kept():
         run_to_end(Execution(master, 0.5, H, 1), lambda: 0.0)
 
 
+@pytest.mark.parametrize("p, diverges", [(5.0, False), (np.nextafter(5.0, 6.0), True)])
+def test_the_divergence_guard_at_its_bound(p, diverges):
+    # a norm at the bound is within it; the next double above is not
+    comps = {"a": MockSlave("a", outputs=("p", "q"), step=lambda t, h, u, s: {"p": p, "q": 0.0})}
+    master = master_of(comps, [])
+    master.initialize(0.0, 1.0, {})
+    recorder = Recorder.of_components(comps, [("a.p", "a", "p"), ("a.q", "a", "q")], capacity=11)
+    execution = Execution(master, 0.0, H, 10, [recorder, DivergenceGuard(recorder, ["a.p", "a.q"], 5.0, "a.z")])
+    status, error, _ = run_to_end(execution, lambda: recorder.last_time)
+    assert (status == DIVERGED, execution.steps) == (diverges, 1 if diverges else 10), error
+
+
 def test_the_divergence_guard_stops_at_the_first_norm_over_its_bound_or_nan():
     for value, expected_steps in ((2.0, 3), (math.nan, 1)):
         comps = {"a": MockSlave("a", outputs=("p", "q"),

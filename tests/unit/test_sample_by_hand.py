@@ -36,12 +36,19 @@ SAMPLES = [  # (t, z1 = eta, z2 = eta_dot); intervals 0.01, 0.015, 0.005, 0.01 (
 ]
 
 
+# The defaults share values (k2d = a1 = a_d = 1.5, k1 = k2 = 1 at the start, d_hat = 0 on
+# every mode): a law that took one for another would pass with them. The second set gives
+# every setting and start value its own number.
+DISTINCT = (LearningSettings(k1d=0.7, k2d=1.9, alpha1=2.3, alpha2=0.45, alpha_d=3.1), 0.8, 1.35, [0.2, -0.1])
+
+
+@pytest.mark.parametrize("settings, k1_start, k2_start, d_hat_start",
+                         [(LearningSettings(), 1.0, 1.0, [0.0, 0.0]), DISTINCT], ids=["defaults", "distinct"])
 @pytest.mark.parametrize("mass_scale", [1.0, 1.25])
-def test_the_first_samples_follow_the_spec_by_hand(mass_scale):
-    settings = LearningSettings()  # k1d 1.1, k2d 1.5, a1 1.5, a2 1.2, a_d 1.5
+def test_the_first_samples_follow_the_spec_by_hand(mass_scale, settings, k1_start, k2_start, d_hat_start):
     model = nominal_model(duct_parameters(2, heat_release="expanded"), mass_scale)
-    controller = LearningController(model, settings)
-    k1, k2, d_hat = 1.0, 1.0, [0.0, 0.0]
+    controller = LearningController(model, settings, k1_start, k2_start, np.array(d_hat_start))
+    k1, k2, d_hat = k1_start, k2_start, list(d_hat_start)
     previous = None
     for t, z1, z2 in SAMPLES:
         if previous is not None:
@@ -61,7 +68,7 @@ def test_the_first_samples_follow_the_spec_by_hand(mass_scale):
             assert controller.last_cost == pytest.approx(cost, rel=1e-13)
         previous = (t, z1, z2)
     assert controller.samples == len(SAMPLES)
-    assert k1 != 1.0 and k2 != 1.0 and all(d != 0 for d in d_hat)  # the updates did something to compare
+    assert k1 != k1_start and k2 != k2_start and d_hat != d_hat_start  # the updates did something to compare
 
 
 def test_saturation_clips_each_command_and_the_fixed_gain_controller_learns_nothing():
