@@ -14,6 +14,7 @@ nav:
   - The FMUs: fmus.md
   - Using the FMUs elsewhere: elsewhere.md
   - FMI 3.0: fmi3.md
+  - Platforms: platforms.md
   - The model: model.md
   - Design: design.md
   - Tests: testing.md
