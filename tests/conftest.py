@@ -81,6 +81,15 @@ def controller_fmu(build):
     return build("LearningController")
 
 
+@pytest.fixture(scope="session")
+def third_party(tmp_path_factory) -> dict[str, Path]:
+    """Plain pythonfmu FMUs the project did not write (tests/third_party), by model name."""
+    from pythonfmu.builder import FmuBuilder
+
+    out = tmp_path_factory.mktemp("third_party")
+    return {path.stem: FmuBuilder.build_FMU(path, dest=out) for path in sorted(paths.THIRD_PARTY.glob("*.py"))}
+
+
 SHARED_TOOLS = paths.SHARED_TOOLS
 """Build scripts of third-party FMI tools, beside the repository in CI (not in a user's clone)."""
 

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 from helpers import paths
 from helpers.recording import recorded_steps
-from pythonfmu.builder import FmuBuilder
 
 from rijke_cosim.orchestration.config.scenario import Event, load_scenario
 from rijke_cosim.orchestration.cosim import call_lists
@@ -82,13 +81,6 @@ def test_a_refused_step_is_the_same_error_with_the_same_rows(fmu_dir, monkeypatc
     assert compiled.error == python.error
     assert compiled.error.startswith("plant: doStep: input disturbance[1] = nan at t = 2 is not finite")
     assert_same_rows(compiled.rows, python.rows)
-
-
-@pytest.fixture(scope="module")
-def third_party(tmp_path_factory):
-    out = tmp_path_factory.mktemp("third_party")
-    return {name: FmuBuilder.build_FMU(THIRD_PARTY / f"{name}.py", dest=out)
-            for name in ("Sine", "LiveGain", "Integrator", "Counter")}
 
 
 def third_party_rows(third_party, algorithm: str) -> tuple[np.ndarray, bool]:

@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 from helpers import paths
 from helpers.recording import recorded_steps
-from pythonfmu.builder import FmuBuilder
 
 from rijke_cosim.orchestration.cosim.errors import ComponentError, StructureError
 from rijke_cosim.orchestration.cosim.fmu import open_component
@@ -12,15 +11,6 @@ from rijke_cosim.orchestration.cosim.master import Master
 from rijke_cosim.orchestration.cosim.structure import SystemStructure, connect, connect_by_name
 
 HERE = paths.THIRD_PARTY
-
-
-@pytest.fixture(scope="session")
-def third_party(tmp_path_factory):
-    out = tmp_path_factory.mktemp("third_party")
-    return {
-        name: FmuBuilder.build_FMU(HERE / f"{name}.py", dest=out)
-        for name in ("Sine", "Integrator", "Gain", "LiveGain", "Counter")
-    }
 
 
 def make(third_party, **names):
