@@ -48,9 +48,11 @@ def _q(tag: str) -> str:
     return f"{{{NS[prefix]}}}{name}"
 
 
-def export_ssp(scenario: Scenario, path: Path, run: str | None = None) -> Path:
+def export_ssp(scenario: Scenario, path: Path, run: str | None = None, fmu_dir: Path | None = None) -> Path:
     """Write one run of ``scenario`` (``run``: its name; needed when the scenario has
-    several) as an .ssp at ``path``; return the path."""
+    several) as an .ssp at ``path``; return the path. ``fmu_dir``: where the plain FMUs
+    are built and found (default: a temporary folder); the packaged ones are built again
+    with the values baked in."""
     if scenario.events:
         raise ScenarioError(f"scenario {scenario.name} has timed events, which SSP 1.0 cannot express")
     spec = scenario.one_run(run)
@@ -59,7 +61,7 @@ def export_ssp(scenario: Scenario, path: Path, run: str | None = None) -> Path:
         raise ScenarioError(f"{path} is a folder; give the .ssp file to write")
     with tempfile.TemporaryDirectory(prefix="rijke_ssp_") as tmp:
         # FMUs built plain, to learn their variables
-        system = prepare_system(scenario, spec, fmu_dir=Path(tmp))
+        system = prepare_system(scenario, spec, fmu_dir=fmu_dir if fmu_dir is not None else Path(tmp))
         require_fmi2(system, "export-ssp", "its array variables would need SSP 2.0 connectors, and the SSP "
                      "tools here read FMI 3.0 arrays as scalars (OMSimulator) or run FMI 2.0 only (fmpy)")
         fmus = dict(system.fmus)

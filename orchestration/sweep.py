@@ -131,18 +131,18 @@ def run_study(
     columns = ["run_id", *study.keys, *METRICS]
     fmu_dir = Path(fmu_dir or default_fmu_dir()).resolve()
     base = _prepare(study, fmu_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    done, dropped = _finished(table, columns) if resume else (set(), 0)
-    if not resume and table.exists():
-        table.unlink()
-    todo = [(run_id, values) for run_id, values in study.runs if run_id not in done]
-    if resume:
-        torn = f"; dropped {dropped} torn row{'s' if dropped != 1 else ''}, run again" if dropped else ""
-        log.info("resume: %d of %d runs are in %s, %d to run%s", len(study.runs) - len(todo), len(study.runs),
-                    table, len(todo), torn)
-
+    # the cluster first: a scheduler that is not there leaves the folder and its table as they were
     client, cluster = _client(scheduler, workers)
     try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        done, dropped = _finished(table, columns) if resume else (set(), 0)
+        if not resume and table.exists():
+            table.unlink()
+        todo = [(run_id, values) for run_id, values in study.runs if run_id not in done]
+        if resume:
+            torn = f"; dropped {dropped} torn row{'s' if dropped != 1 else ''}, run again" if dropped else ""
+            log.info("resume: %d of %d runs are in %s, %d to run%s", len(study.runs) - len(todo), len(study.runs),
+                     table, len(todo), torn)
         with open(table, "a", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
             if f.tell() == 0:

@@ -2,9 +2,8 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
-from .common import positive_int
+from .common import add_option, folder_to_write, positive_int
 
 REQUIRES = ("..build",)
 """The modules its handler imports (main imports them first, see __init__.py)."""
@@ -19,7 +18,8 @@ def register(commands) -> None:
     b.add_argument("--sensors", type=positive_int, default=4, help="number of sensors S >= N (default 4)")
     b.add_argument("--fmi-version", choices=FMI_VERSIONS, default="2.0",
                    help="FMI version of the FMUs (default 2.0; 3.0 names them *_fmi3.fmu)")
-    b.add_argument("--out", default="fmus", help="folder for the FMUs (default fmus/)")
+    add_option(b, "fmu-dir")
+    b.add_argument("--out", dest="fmu_dir", help=argparse.SUPPRESS)  # its name before --fmu-dir, as every command has
     b.set_defaults(func=handle, requires=REQUIRES)
 
 
@@ -28,7 +28,7 @@ def handle(args: argparse.Namespace) -> int:
 
     options = BuildOptions(args.modes, args.actuators or args.modes, args.sensors, fmi_version=args.fmi_version)
     options.validate()
-    out = Path(args.out)
+    out = folder_to_write("--fmu-dir", args.fmu_dir or "fmus")
     for model in RECIPES:
         path = build_fmu(model, options, out / fmu_file_name(model, options))  # the name runs look for
         print(

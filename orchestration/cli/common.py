@@ -3,6 +3,7 @@ a command names with its overrides, and the one-line report of a run."""
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -13,6 +14,54 @@ FIGURE_FORMATS = ("png", "pdf", "svg")
 
 class CommandError(CosimError):
     """A user-facing error of the command line itself (a malformed option): one line."""
+
+
+def _existing_ancestor(path: Path) -> Path:
+    """The nearest of ``path`` and its parents that exists (the folder a new path is made in)."""
+    path = path.absolute()
+    while not path.exists() and path != path.parent:
+        path = path.parent
+    return path
+
+
+def _writable_place(option: str, given: Path, folder: Path) -> None:
+    """``folder`` (where ``given``, what the user typed, goes) is there to write in, or
+    may be made: it, or what exists above it, is a folder this process may write in."""
+    ancestor = _existing_ancestor(folder)
+    if not ancestor.is_dir():
+        raise CommandError(f"{option} {given}: {ancestor} is a file, not a folder")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise CommandError(f"{option} {given}: cannot write in {ancestor}")
+
+
+def folder_to_write(option: str, path: Path | str) -> Path:
+    """A folder a command writes into, checked before it starts: an existing folder, or
+    a new one it can make (nothing is made here)."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise CommandError(f"{option} {path}: is a file, not a folder")
+    _writable_place(option, path, path)
+    return path
+
+
+def file_to_write(option: str, path: Path | str) -> Path:
+    """A file a command writes (replacing one that is there), checked before it starts:
+    not a folder, in a folder it can write in or make."""
+    path = Path(path)
+    if path.is_dir():
+        raise CommandError(f"{option} {path}: is a folder, not a file")
+    _writable_place(option, path, path.parent)
+    return path
+
+
+def file_to_read(option: str, path: Path | str) -> Path:
+    """A file a command reads: it exists and is a file."""
+    path = Path(path)
+    if not path.exists():
+        raise CommandError(f"{option} {path}: no such file")
+    if not path.is_file():
+        raise CommandError(f"{option} {path}: is a folder, not a file")
+    return path
 
 
 def positive_int(text: str) -> int:

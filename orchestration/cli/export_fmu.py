@@ -2,9 +2,8 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
-from .common import add_export_options, add_scenario_options, scenario_of
+from .common import add_export_options, add_scenario_options, file_to_write, folder_to_write, scenario_of
 
 REQUIRES = ("..container",)
 """The modules its handler imports (main imports them first, see __init__.py)."""
@@ -23,5 +22,7 @@ def register(commands) -> None:
 def handle(args: argparse.Namespace) -> int:
     from ..container import export_fmu
 
-    print(f"wrote {export_fmu(scenario_of(args), Path(args.output), args.run, fmu_dir=args.fmu_dir)}")
+    output = file_to_write("-o", args.output)
+    fmu_dir = None if args.fmu_dir is None else folder_to_write("--fmu-dir", args.fmu_dir)
+    print(f"wrote {export_fmu(scenario_of(args), output, args.run, fmu_dir=fmu_dir)}")
     return 0

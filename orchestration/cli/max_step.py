@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import argparse
 
-from .common import add_scenario_options, scenario_of
+from .common import add_scenario_options, folder_to_write, scenario_of
 
 REQUIRES = ("..studies",)
 """The modules its handler imports (main imports them first, see __init__.py)."""
@@ -20,7 +20,8 @@ def register(commands) -> None:
 def handle(args: argparse.Namespace) -> int:
     from ..studies import largest_converging_step
 
-    for limit in largest_converging_step(scenario_of(args), fmu_dir=args.fmu_dir):
+    fmu_dir = None if args.fmu_dir is None else folder_to_write("--fmu-dir", args.fmu_dir)
+    for limit in largest_converging_step(scenario_of(args), fmu_dir=fmu_dir):
         if limit.largest_step is None:
             print(f"{limit.run}: does not converge even at the scenario's step")
         else:

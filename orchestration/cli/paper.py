@@ -2,10 +2,9 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from ..cosim.errors import EXIT_FAILED
-from .common import add_figure_options, add_option, print_result, progress_wanted
+from .common import add_figure_options, add_option, folder_to_write, print_result, progress_wanted
 
 REQUIRES = ("..paper",)
 """The modules its handler imports (main imports them first, see __init__.py)."""
@@ -24,8 +23,9 @@ def register(commands) -> None:
 def handle(args: argparse.Namespace) -> int:
     from ..paper import run_paper
 
-    out_dir = Path(args.out)
-    results, files = run_paper(out_dir, fmu_dir=args.fmu_dir, progress=progress_wanted(),
+    out_dir = folder_to_write("--out", args.out)
+    fmu_dir = None if args.fmu_dir is None else folder_to_write("--fmu-dir", args.fmu_dir)
+    results, files = run_paper(out_dir, fmu_dir=fmu_dir, progress=progress_wanted(),
                                figure_format=args.format, dpi=args.dpi)
     for result in results:
         print_result(result, out_dir, args.format)

@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .common import CommandError, add_figure_options
+from .common import CommandError, add_figure_options, file_to_read, file_to_write
 
 REQUIRES = ("..results", "..rijke.plots")
 """The modules its handler imports (main imports them first, see __init__.py)."""
@@ -27,7 +27,8 @@ def handle(args: argparse.Namespace) -> int:
     from ..results import read_result_csv
     from ..rijke.plots import plot_csv
 
-    source = Path(args.csv)
+    source = file_to_read("the result file", args.csv)
+    out = file_to_write("-o", args.output) if args.output else source.with_suffix(f".{args.format}")
     try:
         rows = read_result_csv(source)
     except (OSError, ValueError, UnicodeDecodeError) as exc:
@@ -36,7 +37,6 @@ def handle(args: argparse.Namespace) -> int:
     wanted = []
     for name in args.variables or names:
         wanted += _columns(name, names, source)
-    out = Path(args.output) if args.output else source.with_suffix(f".{args.format}")
     figure = plot_csv(rows, wanted, out, source.name, args.format, args.dpi, atomic_write,
                       skip_constant=not args.variables)  # what was asked for is drawn, constant or not
     print(f"wrote {figure}")

@@ -6,7 +6,15 @@ from contextlib import nullcontext
 from pathlib import Path
 
 from ..cosim.errors import EXIT_FAILED
-from .common import add_figure_options, add_option, add_scenario_options, print_result, progress_wanted, scenario_of
+from .common import (
+    add_figure_options,
+    add_option,
+    add_scenario_options,
+    folder_to_write,
+    print_result,
+    progress_wanted,
+    scenario_of,
+)
 
 REQUIRES = ("..run", "..results", "..rijke.summary")
 """The modules its handler imports (main imports them first, see __init__.py), and
@@ -32,9 +40,10 @@ def handle(args: argparse.Namespace) -> int:
 
     with args.figure_workers or nullcontext() as workers:  # ended whatever happens (main started them)
         scenario = scenario_of(args)
-        out_dir = Path(args.out) if args.out else Path("results") / scenario.name
+        out_dir = folder_to_write("--out", args.out or Path("results") / scenario.name)
+        fmu_dir = None if args.fmu_dir is None else folder_to_write("--fmu-dir", args.fmu_dir)
         results = run(scenario, out_dir, mode="monolithic" if args.monolithic else "cosimulation",
-                      fmu_dir=args.fmu_dir, progress=progress_wanted(), figure_format=args.format, dpi=args.dpi,
+                      fmu_dir=fmu_dir, progress=progress_wanted(), figure_format=args.format, dpi=args.dpi,
                       figure_workers=workers)
     for result in results:
         print_result(result, out_dir, args.format)

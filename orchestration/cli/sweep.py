@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .common import add_option, positive_int, progress_wanted
+from .common import add_option, folder_to_write, positive_int, progress_wanted
 
 REQUIRES = ("..sweep", "..config.study", "..rijke.plots")
 """The modules its handler imports (main imports them first, see __init__.py)."""
@@ -28,9 +28,10 @@ def handle(args: argparse.Namespace) -> int:
     from ..sweep import plot_study, read_table, run_study
 
     study = load_study(args.study)
-    out_dir = Path(args.out) if args.out else Path("results") / study.name
+    out_dir = folder_to_write("--out", args.out or Path("results") / study.name)
+    fmu_dir = None if args.fmu_dir is None else folder_to_write("--fmu-dir", args.fmu_dir)
     table = run_study(study, out_dir, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-                      fmu_dir=args.fmu_dir, progress=progress_wanted())
+                      fmu_dir=fmu_dir, progress=progress_wanted())
     rows = read_table(table)
     converged = sum(1 for r in rows if r.get("converged_0.1pct") is True)
     failed = sum(1 for r in rows if r.get("status") not in ("complete",))

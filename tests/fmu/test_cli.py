@@ -101,6 +101,43 @@ def test_bad_connection_and_unconnected_input(capsys, tmp_path, fmu_dir):
     assert_nothing_left(tmp_path)
 
 
+PATH_OPTIONS = [  # (the command before its path option, the option, what the path must be)
+    (["run", "case1"], "--out", "folder"), (["run", "case1"], "--fmu-dir", "folder"),
+    (["sweep", "max_step_map"], "--out", "folder"), (["sweep", "max_step_map"], "--fmu-dir", "folder"),
+    (["paper"], "--out", "folder"), (["paper"], "--fmu-dir", "folder"),
+    (["build"], "--fmu-dir", "folder"), (["max-step", "case1"], "--fmu-dir", "folder"),
+    (["export-ssp", "case1", "-o", "x.ssp"], "--fmu-dir", "folder"),
+    (["export-fmu", "case1", "-o", "x.fmu"], "--fmu-dir", "folder"),
+    (["export-ssp", "case1"], "-o", "file"), (["export-fmu", "case1"], "-o", "file"),
+    (["plot", "r.csv"], "-o", "file"),
+]
+
+
+@pytest.mark.parametrize("command, option, kind", PATH_OPTIONS)
+def test_every_path_is_checked_before_anything_starts(capsys, tmp_path, command, option, kind):
+    """A path that cannot be what its option needs is one line naming the option, the
+    path and what is wrong, exit 2, before any work: no FMU built, no folder made."""
+    (tmp_path / "a_file").write_text("")
+    (tmp_path / "a_folder").mkdir()
+    (tmp_path / "r.csv").write_text('"time","x"\n0,1\n1,2\n')
+    wrong = {"folder": [("a_file", "a_file: is a file, not a folder")],
+             "file": [("a_folder", "a_folder: is a folder, not a file")]}[kind]
+    wrong.append(("a_file/below", f"a_file/below: {tmp_path / 'a_file'} is a file, not a folder"))
+    for path, message in wrong:
+        code, _, err = cli(capsys, *command, option, path)
+        assert code == 2
+        assert_one_line_error(err, f"{option} {message}")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file", "a_folder", "r.csv"]
+
+
+def test_a_result_file_to_plot_must_be_a_file(capsys, tmp_path):
+    (tmp_path / "a_folder").mkdir()
+    for path, message in (("nope.csv", "nope.csv: no such file"), ("a_folder", "a_folder: is a folder, not a file")):
+        code, _, err = cli(capsys, "plot", path)
+        assert code == 2
+        assert_one_line_error(err, f"the result file {message}")
+
+
 def test_fmu_that_does_not_load(capsys, tmp_path, fmu_dir):
     (tmp_path / "Broken.fmu").write_bytes(b"PK not really")
     path = write_scenario(tmp_path, '[components.x]\nfmu = "Broken.fmu"\n')

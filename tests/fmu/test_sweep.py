@@ -299,3 +299,23 @@ def test_a_sweep_worker_killed_at_the_end_leaves_nothing_behind(tmp_path, fmu_di
     assert done.returncode == 0, done.stderr
     assert done.stdout.split() == ["complete"]
     assert done.stderr == "", done.stderr
+
+
+def test_a_scheduler_that_is_not_there_leaves_the_folder_and_its_table_as_they_were(tmp_path, fmu_dir):
+    import dask
+    import distributed  # noqa: F401 - its configuration defaults, before one is set here
+
+    with socket.socket() as s:  # a loopback port nothing listens on
+        s.bind(("127.0.0.1", 0))
+        address = f"tcp://127.0.0.1:{s.getsockname()[1]}"
+    study = parse_study(SMALL)
+    for out, before in ((tmp_path / "new", None), (tmp_path / "old", "a table of an earlier sweep\n")):
+        if before is not None:
+            out.mkdir()
+            (out / "small.csv").write_text(before)
+        with dask.config.set({"distributed.comm.timeouts.connect": "2s"}), pytest.raises(OSError, match=address):
+            run_study(study, out, scheduler=address, fmu_dir=fmu_dir)
+        if before is None:
+            assert not out.exists()
+        else:
+            assert (out / "small.csv").read_text() == before
