@@ -43,13 +43,14 @@ MEASURE = ("import resource, subprocess, sys, time; t = time.perf_counter(); "
 
 
 class Tree:
-    """A checkout of the project, run with its own sources and its own fmus/ folder."""
+    """A checkout of the project, run with its own sources and its own FMU folder (a cache
+    folder of its own: the two trees' FMUs differ)."""
 
     def __init__(self, label: str, checkout: Path, scratch: Path):
         self.label = label
         self.work = scratch / label
         self.work.mkdir(parents=True)
-        self.env = dict(os.environ)
+        self.env = dict(os.environ, XDG_CACHE_HOME=str(self.work / "cache"))
         if checkout.resolve() != HERE:
             (self.work / "path").mkdir()
             (self.work / "path" / "rijke_cosim").symlink_to(checkout.resolve())

@@ -50,8 +50,16 @@ SHIPPED_PACKAGES = ("plant", "controller", "fmi_adapter")
 
 
 def default_fmu_dir() -> Path:
-    """``fmus/`` in the current directory (the project root when run from a clone)."""
-    return Path.cwd() / "fmus"
+    """Where FMUs are built and found unless a command is told (``--fmu-dir``): the
+    user's cache folder by the platform's convention (``$XDG_CACHE_HOME`` or
+    ``~/.cache/rijke-cosim`` on Linux), one folder per Python environment, since an FMU
+    records the interpreter that built it (``fmus/<tag>-<hash of sys.prefix>``). Never the
+    current folder: a command run from anywhere leaves nothing there but what it was
+    asked to write."""
+    from platformdirs import user_cache_path
+
+    environment = hashlib.sha256(str(Path(sys.prefix).resolve()).encode()).hexdigest()[:10]
+    return user_cache_path("rijke-cosim", appauthor=False) / "fmus" / f"{sys.implementation.cache_tag}-{environment}"
 
 
 def package_dir(package: str) -> Path:
@@ -279,7 +287,7 @@ def is_current(fmu: Path, model: str, options: BuildOptions, digest: str | None 
 def build_fmu(model: str, options: BuildOptions = BuildOptions(), dest: Path | None = None) -> Path:
     """Build one FMU (``model`` is a key of RECIPES) and return its path.
 
-    ``dest`` is the .fmu file to write (default ``fmus/<model>.fmu``). Written to a
+    ``dest`` is the .fmu file to write (default: ``<model>.fmu`` in default_fmu_dir()). Written to a
     temporary file beside it first and renamed into place, so a failed build never
     leaves a half-written FMU and a reader sees the old file or the new one.
     """

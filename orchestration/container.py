@@ -48,7 +48,7 @@ from .run import prepare_system
 def export_fmu(scenario: Scenario, path: Path, run: str | None = None, fmu_dir: Path | None = None) -> Path:
     """Write one run of ``scenario`` (``run``: its name, needed when it has several) as one
     co-simulation FMU at ``path``; return the path. The component FMUs are built into
-    ``fmu_dir`` (default fmus/) when missing or stale."""
+    ``fmu_dir`` (default: build.default_fmu_dir()) when missing or stale."""
     _check_expressible(scenario)
     path = Path(path)
     if path.is_dir():

@@ -37,7 +37,7 @@ MODES = ("cosimulation", "monolithic")
 
 def prepare_system(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: Path | None = None) -> System:
     """The System of one run of ``scenario`` (default: its first), with the built-in
-    models' FMUs built in ``fmu_dir`` (default fmus/) where missing or stale."""
+    models' FMUs built in ``fmu_dir`` (default: build.default_fmu_dir()) where missing or stale."""
     spec = spec or scenario.run_specs()[0]
     return resolve(scenario, fmu_paths(scenario.with_values(spec.sets), fmu_dir), spec)
 

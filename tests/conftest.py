@@ -45,6 +45,20 @@ def fmutool_problems(fmu: Path) -> list[str]:
     return problems
 
 
+@pytest.fixture(scope="session", autouse=True)
+def user_cache(tmp_path_factory):
+    """The user's cache folder (where FMUs are built unless a command is told) is a
+    temporary one for the whole session, subprocesses included: tests write only under
+    their temporary folders."""
+    previous = os.environ.get("XDG_CACHE_HOME")
+    os.environ["XDG_CACHE_HOME"] = str(tmp_path_factory.mktemp("user_cache"))
+    yield Path(os.environ["XDG_CACHE_HOME"])
+    if previous is None:
+        del os.environ["XDG_CACHE_HOME"]
+    else:
+        os.environ["XDG_CACHE_HOME"] = previous
+
+
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory):
     return tmp_path_factory.mktemp("fmus")

@@ -12,7 +12,8 @@ REQUIRES = ("..build",)
 def register(commands) -> None:
     from ..config.choices import FMI_VERSIONS
 
-    b = commands.add_parser("build", help="build the FMUs into fmus/", description="Build both FMUs.")
+    b = commands.add_parser("build", help="build the FMUs (into the cache folder runs use, or --fmu-dir)",
+                            description="Build both FMUs; print where they are.")
     b.add_argument("--modes", type=positive_int, default=2, help="number of acoustic modes N (default 2)")
     b.add_argument("--actuators", type=positive_int, default=None, help="number of actuators K (default N)")
     b.add_argument("--sensors", type=positive_int, default=4, help="number of sensors S >= N (default 4)")
@@ -24,11 +25,11 @@ def register(commands) -> None:
 
 
 def handle(args: argparse.Namespace) -> int:
-    from ..build import RECIPES, BuildOptions, build_fmu, fmu_file_name
+    from ..build import RECIPES, BuildOptions, build_fmu, default_fmu_dir, fmu_file_name
 
     options = BuildOptions(args.modes, args.actuators or args.modes, args.sensors, fmi_version=args.fmi_version)
     options.validate()
-    out = folder_to_write("--fmu-dir", args.fmu_dir or "fmus")
+    out = folder_to_write("--fmu-dir", args.fmu_dir or default_fmu_dir())
     for model in RECIPES:
         path = build_fmu(model, options, out / fmu_file_name(model, options))  # the name runs look for
         print(

@@ -91,7 +91,8 @@ def scenario_options() -> dict[str, dict]:
                               help="heat-release model of the plant role (default: the scenario's)"),
         "set": dict(action="append", default=[], metavar="COMPONENT.NAME=VALUE",
                     help="set a parameter or start value (TOML value; repeatable); shared.NAME for a shared value"),
-        "fmu-dir": dict(default=None, help="where the FMUs are built and found (default fmus/)"),
+        "fmu-dir": dict(default=None, help="where the FMUs are built and found (default: the user's cache "
+                                           "folder; 'rijke-cosim build' prints it)"),
         "fmi-version": dict(choices=list(FMI_VERSIONS),
                             help="FMI version of every built-in model's FMU (default: the scenario's, else 2.0)"),
     }

@@ -122,7 +122,7 @@ def test_export_ssp_refuses_what_it_cannot_write_whole(sandbox):
 
 
 def test_a_second_run_into_the_same_out_is_refused(sandbox):
-    assert cli("build", "--out", "fmus", cwd=sandbox).returncode == 0  # the first run starts stepping at once
+    assert cli("build", cwd=sandbox).returncode == 0  # where runs look: the first run starts stepping at once
     first = subprocess.Popen([str(EXE), "run", "case1", "--stop-time", "20000", "--out", "out"], cwd=sandbox,
                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:

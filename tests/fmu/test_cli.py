@@ -130,6 +130,17 @@ def test_every_path_is_checked_before_anything_starts(capsys, tmp_path, command,
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file", "a_folder", "r.csv"]
 
 
+def test_a_run_leaves_only_its_results_in_the_current_folder(capsys, tmp_path, user_cache):
+    # the FMUs go to the user's cache folder (the session's, conftest), one per environment
+    from rijke_cosim.orchestration.build import default_fmu_dir
+
+    code, _, err = cli(capsys, "run", "case1", "--stop-time", "0.1")
+    assert code == 0, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results"]
+    assert default_fmu_dir().is_relative_to(user_cache)
+    assert sorted(p.name for p in default_fmu_dir().glob("*.fmu")) == ["LearningController.fmu", "RijkePlant.fmu"]
+
+
 def test_a_result_file_to_plot_must_be_a_file(capsys, tmp_path):
     (tmp_path / "a_folder").mkdir()
     for path, message in (("nope.csv", "nope.csv: no such file"), ("a_folder", "a_folder: is a folder, not a file")):

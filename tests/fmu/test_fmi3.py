@@ -364,18 +364,22 @@ def test_a_moved_fmu_finds_another_python_as_the_fmi2_fmus_do(fmusim, fmi3, tmp_
 
 @pytest.mark.slow
 def test_the_command_line_runs_a_scenario_with_fmi3_fmus(tmp_path):
-    """``run --fmi-version 3.0`` builds and uses the FMI 3.0 FMUs (in the working folder's
-    fmus/, beside the FMI 2.0 ones) and writes the CSV an FMI 2.0 run writes."""
+    """``run --fmi-version 3.0`` builds and uses the FMI 3.0 FMUs (in the user's cache
+    folder, beside the FMI 2.0 ones; nothing in the working folder but the results) and
+    writes the CSV an FMI 2.0 run writes."""
     import sys
     from pathlib import Path
+
+    from rijke_cosim.orchestration.build import default_fmu_dir  # the session's cache (conftest)
 
     exe = Path(sys.executable).with_name("rijke-cosim")
     for version in ("2.0", "3.0"):
         proc = subprocess.run([str(exe), "run", "case1", "--stop-time", "1", "--fmi-version", version,
                                "--out", str(tmp_path / version)], cwd=tmp_path, capture_output=True, text=True)
         assert proc.returncode == 0, proc.stderr
-    assert sorted(p.name for p in (tmp_path / "fmus").glob("*.fmu")) == [
+    assert sorted(p.name for p in default_fmu_dir().glob("*.fmu")) == [
         "LearningController.fmu", "LearningController_fmi3.fmu", "RijkePlant.fmu", "RijkePlant_fmi3.fmu"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["2.0", "3.0"]
     assert (tmp_path / "3.0" / "case1.csv").read_text() == (tmp_path / "2.0" / "case1.csv").read_text()
 
 

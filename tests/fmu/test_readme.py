@@ -52,7 +52,7 @@ def commands(block: str) -> list[str]:
 def folder(tmp_path_factory):
     """A fresh working folder with the FMUs built and case1 exported, as the README says."""
     here = tmp_path_factory.mktemp("readme")
-    for args in (["build"], ["export-ssp", "case1", "-o", "case1.ssp"]):
+    for args in (["export-ssp", "case1", "-o", "case1.ssp"],):
         subprocess.run([str(BIN / "rijke-cosim"), *args], cwd=here, check=True, capture_output=True)
     return here
 
