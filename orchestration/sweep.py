@@ -79,6 +79,21 @@ def _finished(table: Path, columns: list[str]) -> tuple[set[str], int]:
     return done, dropped
 
 
+def check_plots(study: Study) -> None:
+    """Each of the study's [[plots]] names columns its table will have: x, y and facet
+    among the study's keys, the value among its keys and metrics. StudyError if not."""
+    where = study.source or study.name
+    for i, plot in enumerate(study.plots, start=1):
+        for axis in ("x", "y", "facet"):
+            name = plot.get(axis)
+            if name is not None and name not in study.keys:
+                raise StudyError(f"{where}: plots[{i}].{axis} = {name!r} is not a key the study varies; "
+                                 f"its keys: {', '.join(study.keys)}")
+        if plot["value"] not in (*study.keys, *METRICS):
+            raise StudyError(f"{where}: plots[{i}].value = {plot['value']!r} is no column of the table; "
+                             f"the metrics: {', '.join(METRICS)}")
+
+
 def _prepare(study: Study, fmu_dir: Path) -> Scenario:
     """The base scenario with the study's fixed values; FMUs built for every size used.
     Every run's values are checked first (a value the scenario refuses, a variable no
@@ -86,8 +101,15 @@ def _prepare(study: Study, fmu_dir: Path) -> Scenario:
     from .run import prepare_system
 
     base = load_scenario(study.scenario)
-    if len(base.run_specs()) > 1:
-        base = replace(base.with_values(base.run_specs()[0].sets), runs=())
+    specs = base.run_specs()
+    if len(specs) > 1:  # one scenario a row: the study must say every value its runs differ in
+        uncovered = sorted({key for spec in specs for key in spec.sets} - set(study.keys) - set(study.overrides))
+        if uncovered:
+            raise StudyError(
+                f"{study.source or study.name}: scenario {base.name} has {len(specs)} runs "
+                f"({', '.join(spec.name for spec in specs)}), which differ in {', '.join(uncovered)}; a study "
+                f"runs one scenario a row: give {', '.join(uncovered)} in its grid, monte_carlo or set")
+        base = replace(base.with_values(specs[0].sets), runs=())
     base = apply(base, study.overrides) if study.overrides else base
     checked: dict[tuple, Scenario] = {}
     for run_id, values in study.runs:
@@ -126,6 +148,7 @@ def run_study(
 
     if workers < 1:
         raise StudyError(f"--workers must be >= 1, got {workers}")
+    check_plots(study)
     out_dir = Path(out_dir)
     table = out_dir / f"{study.name}.csv"
     columns = ["run_id", *study.keys, *METRICS]

@@ -105,6 +105,14 @@ class Scenario:
     source: Path | None = None
 
     @property
+    def where(self) -> str:
+        """How a message names the scenario: the file the user gave, or ``scenario NAME``
+        for a shipped one (or one made in Python)."""
+        if self.source is None or Path(self.source).resolve().parent == scenario_dir().resolve():
+            return f"scenario {self.name}"
+        return str(self.source)
+
+    @property
     def build_options(self) -> BuildSizes:
         n = int(self.shared.get("modes", 2))
         return {
@@ -378,11 +386,31 @@ def _read(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
         return data
     if not isinstance(base, str):
         raise ScenarioError(f"{path}: extends must be a scenario name or a .toml path, got {base!r}")
-    base_path = _locate(base, path.parent)
+    if "name" not in data:  # else it would take its base's name, and its results folder
+        raise ScenarioError(f"{path}: name is required: a scenario that extends {base} needs a name of its own")
+    try:
+        base_path = _locate(base, path.parent)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{path}: extends: {exc}") from None
     base_data = _read(base_path, seen + (path,))
     base_data.pop("runs", None)  # runs and events belong to the scenario that names them
     base_data.pop("events", None)
-    return _merge(base_data, data)
+    return _merge(_without_replaced_sources(base_data, data), data)
+
+
+def _without_replaced_sources(base: dict, override: dict) -> dict:
+    """``base`` without what a component of ``override`` replaces: its ``fmu`` replaces
+    an inherited ``model`` (and its ``fmi_version``), its ``model`` an inherited ``fmu``."""
+    base = dict(base)
+    components = dict(base.get("components") or {})
+    for name, spec in (override.get("components") or {}).items():
+        inherited = components.get(name)
+        if isinstance(spec, dict) and isinstance(inherited, dict):
+            drop = {"model", "fmi_version"} if "fmu" in spec else {"fmu"} if "model" in spec else set()
+            components[name] = {k: v for k, v in inherited.items() if k not in drop}
+    if components:
+        base["components"] = components
+    return base
 
 
 def _locate(name_or_path: str | Path, relative_to: Path | None = None) -> Path:

@@ -68,7 +68,7 @@ def resolve(scenario: Scenario, fmus: Mapping[str, Path], spec: RunSpec | None =
         _check_inputs(scenario, models, structure.connections, values, actions)
         recorded = recorded_outputs(scenario, models)
     except (ComponentError, StructureError, ScenarioError) as exc:
-        raise RunError(str(exc)) from exc
+        raise RunError(f"{scenario.where}: {exc}") from exc
     timing = event_timing(scenario.events, e.start_time, e.step)
     return System(scenario, dict(fmus), models, structure, values, actions, recorded, timing)
 

@@ -181,6 +181,15 @@ def test_set_overrides_of_the_wrong_type_are_named(sandbox, setting, expected):
         ),
         ('name = "../s"\nscenario = "case1"\n[grid]\nstep = [0.01]', ["name must be a name matching"]),
         ('name = "s"\nscenario = "case1"\n[grid]\nstep = [0.01, -1.0]', ["step must be finite and > 0"]),
+        # checked whole before a run: a plot of a key the study does not vary, of no column
+        ('name = "s"\nscenario = "case1"\n[grid]\nstep = [0.01]\n[[plots]]\nkind = "map"\nx = "step"\n'
+         'y = "controller.mass_scale"\nvalue = "final_k1"',
+         ["study.toml: plots[1].y = 'controller.mass_scale' is not a key the study varies; its keys: step"]),
+        ('name = "s"\nscenario = "case1"\n[grid]\nstep = [0.01]\n[[plots]]\nkind = "histogram"\nvalue = "k9"',
+         ["plots[1].value = 'k9' is no column of the table; the metrics: status"]),
+        # a scenario of several runs: the study must give what they differ in
+        ('name = "s"\nscenario = "case3"\n[grid]\nstep = [0.01]',
+         ["scenario case3 has 2 runs", "which differ in controller.mass_scale", "give controller.mass_scale in"]),
     ],
 )
 def test_bad_studies_do_not_start(sandbox, text, expected):

@@ -149,6 +149,37 @@ def test_a_result_file_to_plot_must_be_a_file(capsys, tmp_path):
         assert_one_line_error(err, f"the result file {message}")
 
 
+def test_a_scenario_that_extends_another_needs_a_name_and_a_base_that_is_there(capsys, tmp_path):
+    (tmp_path / "nameless.toml").write_text('extends = "case1"\n')
+    code, _, err = cli(capsys, "run", str(tmp_path / "nameless.toml"))
+    assert code == 2
+    assert_one_line_error(err, f"{tmp_path / 'nameless.toml'}: name is required: a scenario that extends case1")
+    (tmp_path / "lost.toml").write_text('name = "lost"\nextends = "nope"\n')
+    code, _, err = cli(capsys, "run", str(tmp_path / "lost.toml"))
+    assert code == 2
+    assert_one_line_error(err, f"{tmp_path / 'lost.toml'}: extends: unknown scenario 'nope'")
+    assert_nothing_left(tmp_path)
+
+
+def test_an_fmu_file_replaces_an_inherited_model(capsys, tmp_path, build):
+    plant = build("RijkePlant")
+    path = write_scenario(tmp_path, f'extends = "case1"\n[components.plant]\nfmu = "{plant}"\n', "own_plant")
+    code, out, err = cli(capsys, "run", path, "--stop-time", "0.5", "--fmu-dir", str(tmp_path / "fmus"))
+    assert code == 0, err
+    assert "own_plant: complete" in out
+    code, out, _ = cli(capsys, "run", "case1", "--stop-time", "0.5", "--fmu-dir", str(tmp_path / "fmus"))
+    own = json.loads((tmp_path / "results" / "own_plant" / "own_plant.json").read_text())
+    built = json.loads((tmp_path / "results" / "case1" / "case1.json").read_text())
+    assert own["final_k1"] == built["final_k1"]  # the same plant, from the file
+
+
+def test_a_run_error_names_the_scenario_file(capsys, tmp_path, fmu_dir):
+    path = write_scenario(tmp_path, BASE + '[[events]]\ntime = 1.0\nset = "plant.nope"\nvalue = 1.0\n', "evented")
+    code, _, err = cli(capsys, "run", path, "--fmu-dir", str(fmu_dir))
+    assert code == 2
+    assert_one_line_error(err, f"{path}: event plant.nope: plant has no variable 'nope'")
+
+
 def test_fmu_that_does_not_load(capsys, tmp_path, fmu_dir):
     (tmp_path / "Broken.fmu").write_bytes(b"PK not really")
     path = write_scenario(tmp_path, '[components.x]\nfmu = "Broken.fmu"\n')
