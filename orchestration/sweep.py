@@ -15,6 +15,7 @@ import math
 import os
 import signal
 from collections.abc import Iterable
+from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -34,6 +35,30 @@ _POOL = None
 """The instances a worker keeps between its runs (cosim/pool.py), made at its first run."""
 
 
+class _OnPurpose(logging.Filter):
+    """Drops the warnings about values given to one component only (config/system.py)
+    that a study sets on purpose: its keys and its set (``keys``), or all of them."""
+
+    def __init__(self, keys: set[str] | None = None):
+        super().__init__()
+        self.keys = keys
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        one_sided = getattr(record, "one_sided", None)
+        return one_sided is None or (self.keys is not None and one_sided not in self.keys)
+
+
+@contextmanager
+def _quiet_about(keys: set[str] | None):
+    config_log = logging.getLogger("rijke_cosim.config")
+    on_purpose = _OnPurpose(keys)
+    config_log.addFilter(on_purpose)
+    try:
+        yield
+    finally:
+        config_log.removeFilter(on_purpose)
+
+
 def run_one(scenario: Scenario, run_id: str, values: dict[str, Any], fmu_dir: Path | str | None) -> dict[str, Any]:
     """One run of a study (a Dask task): its row, whatever happens. A worker's runs reuse
     its FMU instances (reset between runs; a reset costs far less than instantiating)."""
@@ -45,8 +70,9 @@ def run_one(scenario: Scenario, run_id: str, values: dict[str, Any], fmu_dir: Pa
     _POOL = _POOL or InstancePool()
     row: dict[str, Any] = {"run_id": run_id, **values}
     try:
-        result = run_cosimulation(apply(scenario, values), fmu_dir=None if fmu_dir is None else Path(fmu_dir),
-                                  pool=_POOL)
+        with _quiet_about(None):  # said once, for the whole study, by _prepare
+            result = run_cosimulation(apply(scenario, values), fmu_dir=None if fmu_dir is None else Path(fmu_dir),
+                                      pool=_POOL)
         summary = summarize(result)
         row.update({k: summary.get(k) for k in METRICS})
     except Exception as exc:  # noqa: BLE001 - a failed run is a row, not the end of the sweep
@@ -120,7 +146,8 @@ def _prepare(study: Study, fmu_dir: Path) -> Scenario:
         size = tuple(scenario.build_options.values())
         if size not in checked:  # FMUs built once per size, here, not in every worker at once
             try:
-                prepare_system(scenario, fmu_dir=fmu_dir)
+                with _quiet_about(set(study.keys) | set(study.overrides)):  # warned once, not what it sets
+                    prepare_system(scenario, fmu_dir=fmu_dir)
             except RunError as exc:
                 raise StudyError(f"{study.source or study.name}: run {run_id} ({_describe(values)}): {exc}") from None
             checked[size] = scenario

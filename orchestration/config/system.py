@@ -111,9 +111,9 @@ def _warn_one_sided(scenario: Scenario, models: dict[str, ModelVariables]) -> No
             others = [other for other, model in models.items()
                       if other != name and model.has(key) and key not in scenario.components[other].parameters
                       and all(model.variable(v).causality == "parameter" for v in model.expand(key))]
-            for other in others:
+            for other in others:  # ``one_sided``: what a study that sets it on purpose filters out
                 log.warning("%s.%s = %r is given to %s only; %s keeps its own %s (shared.%s sets both)",
-                            name, key, value, name, other, key, key)
+                            name, key, value, name, other, key, key, extra={"one_sided": f"{name}.{key}"})
 
 
 def scenario_connections(scenario: Scenario, models: dict[str, ModelVariables]) -> list[Connection]:

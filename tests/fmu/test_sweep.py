@@ -319,3 +319,20 @@ def test_a_scheduler_that_is_not_there_leaves_the_folder_and_its_table_as_they_w
             assert not out.exists()
         else:
             assert (out / "small.csv").read_text() == before
+
+
+def test_a_study_warns_once_and_only_about_what_it_did_not_set(tmp_path, fmu_dir):
+    """The study draws plant.tau on purpose: no warning about it, in any run. Its scenario
+    gives plant.zeta to the plant only, which the study did not ask for: said once."""
+    (tmp_path / "base.toml").write_text('name = "base"\nextends = "case1"\n[experiment]\nstop_time = 1.0\n'
+                                        '[components.plant.parameters]\nzeta = [0.05, 0.1]\n')
+    (tmp_path / "study.toml").write_text(
+        'name = "drawn"\nscenario = "base.toml"\n[monte_carlo]\nsamples = 3\nseed = 1\n'
+        '[monte_carlo.parameters]\n"plant.tau" = { uniform = [0.08, 0.15] }\n')
+    proc = subprocess.run([str(Path(sys.executable).with_name("rijke-cosim")), "sweep", "study.toml", "--workers",
+                           "1", "--fmu-dir", str(fmu_dir), "--out", "out"], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    warnings = [line for line in proc.stderr.splitlines() if "is given to" in line]
+    assert warnings == ["rijke-cosim: WARNING: plant.zeta = [0.05, 0.1] is given to plant only; controller keeps "
+                        "its own zeta (shared.zeta sets both)"]
