@@ -207,7 +207,7 @@ def write_results(result: RunResult, out_dir: Path, plots: bool = True, fmt: str
     else in this process; return the paths."""
     out_dir = Path(out_dir)
     check_run_name(result.name, out_dir)
-    summary = summarize(result)
+    summary = result.summary if result.summary is not None else summarize(result)
     csv_path = out_dir / f"{result.name}.csv"
     files = [
         csv_path if result.csv == csv_path else

@@ -29,6 +29,7 @@ from .cosim.result import RunResult
 from .figure_workers import FigureWorkers
 from .results import OutputBusy, ResultStream, check_run_name, output_lock, write_results
 from .rijke.roles import plant_variant, state_columns
+from .rijke.summary import summarize
 
 __all__ = ["RunError", "prepare_system", "run", "run_cosimulation"]
 
@@ -158,6 +159,7 @@ def _runs(scenario: Scenario, out_dir: Path | None, mode: str, fmu_dir: Path | N
             result = run_monolithic(scenario, spec, progress, stream)
         else:
             result = run_cosimulation(scenario, spec, fmu_dir, progress, stream_to)
+        result.summary = summarize(result)
         if out_dir is not None:
             write_results(result, out_dir, **figures)
         results.append(result)

@@ -29,6 +29,8 @@ class RunResult:
             ``rows`` is not every row (a long run streamed to its CSV keeps only the rows
             its figures need: results.py), else None (the summary computes them from rows)
         csv: the CSV the rows were streamed to as they were recorded, or None
+        summary: the application's summary of the run (status, settings, figures of
+            merit: rijke/summary.py), once made; the ``run`` of the Python API makes it
     """
 
     name: str
@@ -42,6 +44,7 @@ class RunResult:
     roles: dict[str, str] = field(default_factory=dict)
     figures: dict[str, Any] | None = None
     csv: Any = None
+    summary: dict[str, Any] | None = None
 
     @property
     def complete(self) -> bool:

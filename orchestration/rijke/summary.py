@@ -57,6 +57,15 @@ class RunFigures:
         return figures | (self._controller.figures() if self._controller is not None else {})
 
 
+TIMES = ("time_reached", "settling_time_1pct", "settling_time_0.1pct")
+"""The summary's times: sample times t_n = t_0 + n h, shown to 12 significant digits
+(20.08, not the 20.080000000000002 that n h computes)."""
+
+
+def _shown(summary: dict[str, Any]) -> dict[str, Any]:
+    return {k: float(f"{v:.12g}") if k in TIMES and isinstance(v, float) else v for k, v in summary.items()}
+
+
 def summarize(result: RunResult) -> dict[str, Any]:
     """The JSON summary of ``result`` (see the module docstring). Its figures of merit are
     the ones computed on the way (``result.figures``, a streamed run), else from its rows."""
@@ -74,13 +83,13 @@ def summarize(result: RunResult) -> dict[str, Any]:
         "steps_per_second": result.steps / result.wall_time if result.wall_time > 0 else None,
     }
     if result.figures is not None:
-        return summary | result.figures
+        return _shown(summary | result.figures)
     fields = [n for n in rows.dtype.names or () if n != "time"]
     figures = RunFigures(result.roles, fields)
     if len(rows):
         figures.update(rows["time"], np.column_stack([rows[n].astype(float) for n in fields]) if fields
                        else np.empty((len(rows), 0)))
-    return summary | figures.figures(result.complete)
+    return _shown(summary | figures.figures(result.complete))
 
 
 def summary_line(result: RunResult) -> str:

@@ -4,6 +4,7 @@ the application and the command line import only downward; the FMU glue imports 
 physics; physics imports no FMI; and no two modules import each other, directly or
 round a longer cycle."""
 import ast
+import importlib
 import re
 from graphlib import CycleError, TopologicalSorter
 from pathlib import Path
@@ -167,3 +168,13 @@ def test_the_design_page_shows_every_module_and_no_other():
     shown = set(re.findall(r"^::: rijke_cosim\.?(\S*)$", (ROOT / "docs" / "design.md").read_text(), re.M))
     assert shown == set(modules()) | {""}
 
+
+
+def test_the_python_api_is_importable_from_the_package_and_is_the_modules_own():
+    import rijke_cosim
+
+    assert sorted(rijke_cosim.API) == sorted(set(rijke_cosim.__all__) - {"__version__"})
+    for name, module in rijke_cosim.API.items():
+        assert getattr(rijke_cosim, name) is getattr(importlib.import_module(f"rijke_cosim.{module}"), name)
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        _ = rijke_cosim.nope
