@@ -30,6 +30,7 @@ from .figure_workers import FigureWorkers
 from .results import OutputBusy, ResultStream, check_run_name, output_lock, write_results
 from .rijke.roles import plant_variant, state_columns
 from .rijke.summary import summarize
+from .run_size import DEFAULT_MAX_ROWS, check_size
 
 __all__ = ["RunError", "prepare_system", "run", "run_cosimulation"]
 
@@ -69,7 +70,8 @@ def _start(system: System, pool: InstancePool | None = None) -> Master:
 def _settings(system: System, master: Master) -> dict:
     scenario, e = system.scenario, system.scenario.experiment
     return {
-        "step": e.step, "stop_time": e.stop_time, "algorithm": e.algorithm, "order": master.order,
+        "step": e.step, "output_interval": e.output_interval or e.step, "stop_time": e.stop_time,
+        "algorithm": e.algorithm, "order": master.order,
         "mode": "cosimulation",
         "plant_variant": plant_variant(scenario.roles, master.components),
         "parameters": {n: dict(s.parameters) for n, s in scenario.components.items()},
@@ -126,13 +128,15 @@ def run_cosimulation(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: P
 
 def run(scenario: Scenario, out_dir: Path | None = None, mode: str = "cosimulation", fmu_dir: Path | None = None,
         progress: bool = False, plots: bool = True, figure_format: str = "png", dpi: int = 120,
-        figure_workers: FigureWorkers | None = None) -> list[RunResult]:
+        figure_workers: FigureWorkers | None = None, max_rows: int = DEFAULT_MAX_ROWS) -> list[RunResult]:
     """Every run of ``scenario`` (one, or the scenario's [[runs]]); with ``out_dir``, write
     each run's CSV, JSON and PNGs there (the figures drawn by ``figure_workers`` if given,
     else in this process). ``mode`` is "cosimulation" (FMI) or "monolithic" (the same
-    library code in one loop, no FMI)."""
+    library code in one loop, no FMI). A run that would record more than ``max_rows``
+    rows is refused before any starts (RunError, saying how many)."""
     if mode not in MODES:
         raise ValueError(f"mode must be cosimulation or monolithic, got {mode!r}")
+    check_size(scenario, max_rows)
     figures = {"plots": plots, "fmt": figure_format, "dpi": dpi, "workers": figure_workers}  # for write_results
     if out_dir is None:
         return _runs(scenario, None, mode, fmu_dir, progress, figures)

@@ -91,6 +91,8 @@ def scenario_options() -> dict[str, dict]:
                               help="heat-release model of the plant role (default: the scenario's)"),
         "set": dict(action="append", default=[], metavar="COMPONENT.NAME=VALUE",
                     help="set a parameter or start value (TOML value; repeatable); shared.NAME for a shared value"),
+        "output-interval": dict(type=float, help="record every k-th communication point: a whole multiple of "
+                                                   "the step (default: the scenario's, else every step)"),
         "fmu-dir": dict(default=None, help="where the FMUs are built and found (default: the user's cache "
                                            "folder; 'rijke-cosim build' prints it)"),
         "fmi-version": dict(choices=list(FMI_VERSIONS),
@@ -136,7 +138,8 @@ def scenario_of(args):
     return load_scenario(args.scenario).with_overrides(
         step=getattr(args, "step", None), stop_time=getattr(args, "stop_time", None),
         algorithm=getattr(args, "algorithm", None), plant_variant=getattr(args, "plant_variant", None),
-        sets=parse_sets(getattr(args, "set", [])), fmi_version=getattr(args, "fmi_version", None))
+        sets=parse_sets(getattr(args, "set", [])), fmi_version=getattr(args, "fmi_version", None),
+        output_interval=getattr(args, "output_interval", None))
 
 
 def print_result(result, out_dir: Path, figure_format: str = "png") -> None:

@@ -6,11 +6,13 @@ from contextlib import nullcontext
 from pathlib import Path
 
 from ..cosim.errors import EXIT_FAILED
+from ..run_size import DEFAULT_MAX_ROWS
 from .common import (
     add_figure_options,
     add_option,
     add_scenario_options,
     folder_to_write,
+    positive_int,
     print_result,
     progress_wanted,
     scenario_of,
@@ -26,7 +28,10 @@ DRAWS = "..rijke.plots"
 def register(commands) -> None:
     r = commands.add_parser("run", help="co-simulate a scenario; write CSV, JSON and PNG results",
                             description="Co-simulate every run of a scenario; write CSV, JSON and PNG results.")
-    add_scenario_options(r, "step", "stop-time", "algorithm", "plant-variant", "set", "fmi-version")
+    add_scenario_options(r, "step", "stop-time", "output-interval", "algorithm", "plant-variant", "set",
+                         "fmi-version")
+    r.add_argument("--max-rows", type=positive_int, default=DEFAULT_MAX_ROWS,
+                   help=f"refuse a run that would record more rows (default {DEFAULT_MAX_ROWS:,})")
     r.add_argument("--out", help="output folder (default results/<scenario>)")
     add_figure_options(r)
     r.add_argument("--monolithic", action="store_true",
@@ -44,7 +49,7 @@ def handle(args: argparse.Namespace) -> int:
         fmu_dir = None if args.fmu_dir is None else folder_to_write("--fmu-dir", args.fmu_dir)
         results = run(scenario, out_dir, mode="monolithic" if args.monolithic else "cosimulation",
                       fmu_dir=fmu_dir, progress=progress_wanted(), figure_format=args.format, dpi=args.dpi,
-                      figure_workers=workers)
+                      figure_workers=workers, max_rows=args.max_rows)
     for result in results:
         print_result(result, out_dir, args.format)
     return 0 if all(r.complete for r in results) else EXIT_FAILED

@@ -132,11 +132,13 @@ class Scenario:
         plant_variant: str | None = None,
         sets: dict[str, Any] | None = None,
         fmi_version: str | None = None,
+        output_interval: float | None = None,
     ) -> Scenario:
         """A copy with command-line overrides applied and validated.
 
         ``sets`` maps 'component.variable' (or 'shared.name') to a value; ``fmi_version``
-        is given to every built-in model's component.
+        is given to every built-in model's component; ``output_interval`` records every
+        k-th communication point (a whole multiple of the step).
         """
         experiment = self.experiment
         if step is not None:
@@ -149,6 +151,8 @@ class Scenario:
             experiment = replace(experiment, stop_time=float(stop_time))
         if algorithm is not None:
             experiment = replace(experiment, algorithm=algorithm)
+        if output_interval is not None:
+            experiment = replace(experiment, output_interval=float(output_interval))
         scenario = replace(self, experiment=experiment)
         if fmi_version is not None:
             scenario = replace(scenario, components={

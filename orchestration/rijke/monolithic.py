@@ -128,7 +128,8 @@ def run_monolithic(scenario: Scenario, spec: RunSpec | None = None, progress: bo
     finally:
         bar.close()
         rows, figures, csv = recorder.finish(status == COMPLETE)
-    settings = {"step": e.step, "stop_time": e.stop_time, "algorithm": e.algorithm, "mode": "monolithic",
+    settings = {"step": e.step, "output_interval": e.output_interval or e.step, "stop_time": e.stop_time,
+                "algorithm": e.algorithm, "mode": "monolithic",
                 "plant_variant": plant.params.heat_release,
                 "events": event_timing(scenario.events, e.start_time, e.step)}
     return RunResult(spec.name, scenario.name, rows, status, error, wall, execution.steps, settings,

@@ -141,6 +141,28 @@ def test_a_run_leaves_only_its_results_in_the_current_folder(capsys, tmp_path, u
     assert sorted(p.name for p in default_fmu_dir().glob("*.fmu")) == ["LearningController.fmu", "RijkePlant.fmu"]
 
 
+def test_a_run_too_large_is_refused_up_front_saying_how_large(capsys, tmp_path, user_cache):
+    code, _, err = cli(capsys, "run", "case1", "--stop-time", "1e9", "--step", "1e-9")
+    assert code == 2
+    assert_one_line_error(err, "scenario case1: a run would record 1,000,000,000,000,000,001 rows "
+                               "(1,000,000,000,000,000,000 steps of 1e-09, a row every 1 step), more than the "
+                               "10,000,000 allowed")
+    code, _, err = cli(capsys, "run", "case1", "--output-interval", "0.1", "--max-rows", "500")
+    assert code == 2 and "would record 501 rows" in err and "a row every 10 steps" in err
+    assert list(tmp_path.iterdir()) == [] and not list(user_cache.rglob("*.fmu"))  # refused before any build
+
+
+def test_the_output_interval_records_every_kth_point_in_the_csv_and_the_summary(capsys, tmp_path):
+    code, _, err = cli(capsys, "run", "case1", "--stop-time", "10", "--output-interval", "0.05", "--max-rows", "201",
+                       "--out", "k5")
+    assert code == 0, err
+    rows = read_csv(str(tmp_path / "k5" / "case1.csv"))
+    np.testing.assert_allclose(rows["time"], 0.05 * np.arange(201), rtol=0, atol=1e-12)
+    summary = json.loads((tmp_path / "k5" / "case1.json").read_text())
+    assert summary["time_reached"] == 10.0 and summary["output_interval"] == 0.05
+    assert round(summary["settling_time_1pct"] / 0.05, 9).is_integer()  # a recorded time
+
+
 def test_a_result_file_to_plot_must_be_a_file(capsys, tmp_path):
     (tmp_path / "a_folder").mkdir()
     for path, message in (("nope.csv", "nope.csv: no such file"), ("a_folder", "a_folder: is a folder, not a file")):
