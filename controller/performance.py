@@ -57,6 +57,43 @@ def _finite_or_none(x: float | None) -> float | None:
     return float(x) if x is not None and math.isfinite(x) else None
 
 
+class GrowthFit:
+    """The exponential fit ||eta|| ~ exp(offset + rate t), by least squares on log ||eta||
+    over the samples where ||eta|| is finite and > 0, fed in blocks (its sums, the times
+    counted from the first sample's, so that they stay small)."""
+
+    EXPONENTIAL = 0.8
+    """The share of log ||eta||'s variance a line must explain for the run to grow (or
+    decay) exponentially; below it the run is bounded (a limit cycle, say)."""
+
+    def __init__(self):
+        self._t0: float | None = None
+        self._sums = np.zeros(6)  # n, sum t, sum t^2, sum y, sum t y, sum y^2
+
+    def update(self, time: np.ndarray, norm: np.ndarray) -> GrowthFit:
+        keep = np.isfinite(norm) & (norm > 0)
+        if keep.any():
+            if self._t0 is None:
+                self._t0 = float(time[keep][0])
+            t, y = time[keep] - self._t0, np.log(norm[keep])
+            self._sums += [t.size, t.sum(), t.dot(t), y.sum(), t.dot(y), y.dot(y)]
+        return self
+
+    def fit(self) -> tuple[float, float, float] | None:
+        """(rate, offset, explained share of the variance), the offset for the times as
+        given; None with fewer than three samples or no spread in time."""
+        n, st, stt, sy, sty, syy = self._sums
+        denominator = n * stt - st * st
+        if n < 3 or denominator <= 0 or self._t0 is None:
+            return None
+        rate = (n * sty - st * sy) / denominator
+        offset = (sy - rate * st) / n
+        spread = syy - sy * sy / n
+        residual = syy - offset * sy - rate * sty
+        explained = 1.0 - residual / spread if spread > 0 else 0.0
+        return float(rate), float(offset - rate * self._t0), float(explained)
+
+
 class ModalFigures:
     """:func:`modal_figures`, fed blocks of (time, eta) in time order."""
 
@@ -66,6 +103,7 @@ class ModalFigures:
         self._settling = {key: Settling(fraction) for key, fraction in self.KEYS.items()}
         self._initial: float | None = None
         self._final: float | None = None
+        self.growth = GrowthFit()
 
     def update(self, time: np.ndarray, eta: np.ndarray) -> ModalFigures:
         if len(time):
@@ -74,7 +112,17 @@ class ModalFigures:
             self._final = float(norm[-1])
             for settling in self._settling.values():
                 settling.update(time, norm)
+            self.growth.update(time, norm)
         return self
+
+    def growth_figures(self) -> dict[str, Any]:
+        """Without a controller: the growth rate sigma of ||eta|| ~ exp(sigma t) where a
+        line explains log ||eta|| (else None: bounded) and the share it explains."""
+        fit = self.growth.fit()
+        if fit is None:
+            return {"growth_rate": None, "growth_fit_r2": None}
+        rate, _, explained = fit
+        return {"growth_rate": rate if explained >= GrowthFit.EXPONENTIAL else None, "growth_fit_r2": explained}
 
     def figures(self, complete: bool) -> dict[str, Any]:
         return {

@@ -115,9 +115,8 @@ def main(argv: list[str] | None = None, *, ends_process: bool = False) -> int:
     except (ValueError, OSError) as exc:
         print(f"rijke-cosim: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt as exc:
-        detail = f" ({exc}); partial results were written" if str(exc) else ""
-        print(f"rijke-cosim: interrupted{detail}", file=sys.stderr)
+    except KeyboardInterrupt as exc:  # a command says what it kept and where (run, sweep)
+        print(f"rijke-cosim: interrupted{f': {exc}' if str(exc) else ''}", file=sys.stderr)
         return 130
     except Exception as exc:  # noqa: BLE001 - one line, never a traceback
         print(f"rijke-cosim: failed: {exc}", file=sys.stderr)

@@ -47,9 +47,13 @@ def handle(args: argparse.Namespace) -> int:
         scenario = scenario_of(args)
         out_dir = folder_to_write("--out", args.out or Path("results") / scenario.name)
         fmu_dir = None if args.fmu_dir is None else folder_to_write("--fmu-dir", args.fmu_dir)
-        results = run(scenario, out_dir, mode="monolithic" if args.monolithic else "cosimulation",
-                      fmu_dir=fmu_dir, progress=progress_wanted(), figure_format=args.format, dpi=args.dpi,
-                      figure_workers=workers, max_rows=args.max_rows)
+        try:
+            results = run(scenario, out_dir, mode="monolithic" if args.monolithic else "cosimulation",
+                          fmu_dir=fmu_dir, progress=progress_wanted(), figure_format=args.format, dpi=args.dpi,
+                          figure_workers=workers, max_rows=args.max_rows)
+        except KeyboardInterrupt as exc:  # the run wrote what it reached, marked interrupted
+            detail = f"{exc}; " if str(exc) else ""
+            raise KeyboardInterrupt(f"{detail}partial results in {out_dir}") from None
     for result in results:
         print_result(result, out_dir, args.format)
     return 0 if all(r.complete for r in results) else EXIT_FAILED

@@ -23,6 +23,14 @@ def register(commands) -> None:
     w.set_defaults(func=handle, requires=REQUIRES)
 
 
+def outcome_counts(rows: list[dict]) -> str:
+    """How the runs of a study's table ended, every run counted once."""
+    complete = [r for r in rows if r.get("status") == "complete"]
+    converged = sum(1 for r in complete if r.get("converged_0.1pct") is True)
+    return (f"{len(rows)} runs: {converged} converged to 0.1 %, {len(complete) - converged} complete but not "
+            f"settled to 0.1 % by the horizon, {len(rows) - len(complete)} failed or diverged")
+
+
 def handle(args: argparse.Namespace) -> int:
     from ..config.study import load_study
     from ..sweep import plot_study, read_table, run_study
@@ -30,12 +38,14 @@ def handle(args: argparse.Namespace) -> int:
     study = load_study(args.study)
     out_dir = folder_to_write("--out", args.out or Path("results") / study.name)
     fmu_dir = None if args.fmu_dir is None else folder_to_write("--fmu-dir", args.fmu_dir)
-    table = run_study(study, out_dir, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-                      fmu_dir=fmu_dir, progress=progress_wanted())
+    try:
+        table = run_study(study, out_dir, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                          fmu_dir=fmu_dir, progress=progress_wanted())
+    except KeyboardInterrupt:
+        raise KeyboardInterrupt(f"the finished runs are in {out_dir / (study.name + '.csv')}; the same command "
+                                "with --resume runs the rest") from None
     rows = read_table(table)
-    converged = sum(1 for r in rows if r.get("converged_0.1pct") is True)
-    failed = sum(1 for r in rows if r.get("status") not in ("complete",))
-    print(f"{study.name}: {len(rows)} runs, {converged} converged to 0.1 %, {failed} failed or diverged")
+    print(f"{study.name}: {outcome_counts(rows)}")
     print(f"  table: {table}")
     for f in plot_study(study, table):
         print(f"  figure: {f}")

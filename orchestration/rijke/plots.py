@@ -17,6 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.ticker import LogFormatterSciNotation  # noqa: E402
 
+from ...controller.performance import GrowthFit  # noqa: E402
 from .roles import state_norm  # noqa: E402
 
 
@@ -195,11 +196,9 @@ def _growth_or_bound(ax, t: np.ndarray, norm: np.ndarray) -> None:
     """Without a controller: the growth rate fitted to ||eta|| where it grows (or decays)
     exponentially, i.e. where a line explains log ||eta|| (R^2 >= 0.8); else the run is
     bounded (a limit cycle) and its largest ||eta|| over the second half is marked."""
-    log_norm = np.log(norm)
-    rate, offset = np.polyfit(t, log_norm, 1)
-    spread = float(np.sum((log_norm - log_norm.mean()) ** 2))
-    explained = 1.0 - float(np.sum((log_norm - (offset + rate * t)) ** 2)) / spread if spread > 0 else 0.0
-    if explained >= 0.8:
+    fit = GrowthFit().update(t, norm).fit()  # the summary's fit (its growth_rate)
+    rate, offset, explained = fit if fit is not None else (0.0, 0.0, 0.0)
+    if explained >= GrowthFit.EXPONENTIAL:
         ax.semilogy(t, np.exp(offset + rate * t), color="tab:orange", lw=0.8, ls="--",
                     label=f"fit exp(σt), σ = {rate:.3f}")
         return

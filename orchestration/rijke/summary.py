@@ -54,6 +54,8 @@ class RunFigures:
         if not self.rows:
             return {}
         figures = self._modal.figures(complete) if self._modal is not None else {}
+        if self._modal is not None and self._controller is None:  # the open loop: how it grows
+            figures |= self._modal.growth_figures()
         return figures | (self._controller.figures() if self._controller is not None else {})
 
 
@@ -103,6 +105,10 @@ def summary_line(result: RunResult) -> str:
             line += (
                 f", settles to {label} at t = {t:.2f}" if t is not None else f", not settled to {label} by t = {end:g}"
             )
+    if "growth_fit_r2" in summary:
+        rate = summary.get("growth_rate")
+        line += (f", ||eta|| ~ exp({rate:.3g} t)" if rate is not None else
+                 ", bounded (no exponential fits ||eta||)" if summary["growth_fit_r2"] is not None else "")
     if "peak_abs_actuator" in summary:
         line += f", peak |u| = {summary['peak_abs_actuator']:.4g}"
     if "final_k1" in summary:

@@ -301,6 +301,7 @@ def test_ctrl_c_during_a_run_keeps_its_partial_results_every_time(tmp_path):
         stdout, stderr = proc.communicate(timeout=120)
         assert proc.returncode == 130, f"try {attempt}: exit {proc.returncode}\n{stderr[-2000:]}"
         assert "Traceback" not in stderr and stderr.strip().startswith("rijke-cosim: interrupted")
+        assert f"partial results in {out}" in stderr  # where they are
         summary = json.loads((out / "case1.json").read_text())
         assert summary["complete"] is False and summary["status"] == "interrupted"
         assert {p.name for p in out.glob("case1_*.png")} == {f"case1_{f}.png" for f in FIGURES}  # by the workers

@@ -263,7 +263,8 @@ def test_ctrl_c_ends_a_sweep_with_one_line_and_the_table_intact(tmp_path, fmu_di
     proc.send_signal(signals.SIGINT)
     _, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 130, stderr
-    assert stderr.strip().splitlines() == ["rijke-cosim: interrupted"], stderr
+    assert stderr.strip().splitlines() == [f"rijke-cosim: interrupted: the finished runs are in {table}; the same "
+                                           "command with --resume runs the rest"], stderr
     rows = read_table(table)
     assert 1 <= len(rows) < 8 and all(r["status"] == "complete" for r in rows)
     assert table.read_text().endswith("\n")

@@ -122,3 +122,44 @@ def test_a_step_divides_the_horizon_to_rounding_only(steps, divides):
     else:
         with pytest.raises(ScenarioError, match="does not divide the horizon"):
             load_scenario("case1").with_overrides(step=step)
+
+
+def test_a_studys_line_counts_every_run_once_by_how_it_ended():
+    from rijke_cosim.orchestration.cli.sweep import outcome_counts
+
+    rows = [{"status": "complete", "converged_0.1pct": True}, {"status": "complete", "converged_0.1pct": False},
+            {"status": "diverged", "converged_0.1pct": False}, {"status": "error", "converged_0.1pct": None}]
+    assert outcome_counts(rows) == ("4 runs: 1 converged to 0.1 %, 1 complete but not settled to 0.1 % by the "
+                                    "horizon, 2 failed or diverged")
+
+
+def test_the_growth_fit_in_blocks_is_the_least_squares_line_of_log_norm():
+    from rijke_cosim.controller.performance import GrowthFit
+
+    t = np.linspace(3.0, 53.0, 501)
+    norm = 0.4 * np.exp(0.21 * t) * (1.3 + np.sin(2.9 * t))
+    norm[[7, 100]] = [0.0, np.nan]  # not fitted: no logarithm
+    keep = np.isfinite(norm) & (norm > 0)
+    rate, offset = np.polyfit(t[keep], np.log(norm[keep]), 1)  # numpy's fit, all at once
+    for size in (1, 7, 100, 501):
+        fit = GrowthFit()
+        for start in range(0, len(t), size):
+            fit.update(t[start:start + size], norm[start:start + size])
+        got_rate, got_offset, _ = fit.fit()
+        assert got_rate == pytest.approx(rate, rel=1e-10) and got_offset == pytest.approx(offset, rel=1e-10)
+
+
+def test_a_run_grows_exponentially_where_a_line_explains_four_fifths_of_log_norm():
+    # each side of the criterion, with the share explained computed here by numpy
+    t = np.linspace(0.0, 50.0, 501)
+    wiggle = np.sin(1.7 * t)
+    sides = set()
+    for amplitude in np.linspace(0.5, 4.0, 36):
+        log_norm = 0.05 * t + amplitude * wiggle
+        residual = log_norm - np.polyval(np.polyfit(t, log_norm, 1), t)
+        explained = 1 - residual.dot(residual) / np.sum((log_norm - log_norm.mean()) ** 2)
+        figures = ModalFigures().update(t, np.column_stack([np.exp(log_norm), 0 * t])).growth_figures()
+        assert figures["growth_fit_r2"] == pytest.approx(explained, abs=1e-9)
+        assert (figures["growth_rate"] is not None) is bool(explained >= 0.8)
+        sides.add(bool(explained >= 0.8))
+    assert sides == {True, False}
