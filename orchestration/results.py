@@ -86,23 +86,32 @@ class OutputBusy(CosimError, RuntimeError):
 def read_result_csv(path: Path) -> np.ndarray:
     """A result CSV of any FMI tool (FMI cross-check format: a quoted header, a time column,
     one number per cell) as a structured float array. Unlike fmpy's read_csv it also takes
-    the True/False that fmpy's own writer puts for Booleans. ValueError names the line."""
+    the True/False that fmpy's own writer puts for Booleans, and the FMI 3.0 arrays it
+    writes in one cell, values apart by spaces (a column ``x`` of n values becomes
+    ``x[1]`` ... ``x[n]``, as the master names elements). ValueError names the line."""
     with open(path, newline="") as f:
         reader = csv.reader(f)
         names = next(reader, None)
         if not names or names[0] != "time":
             raise ValueError("the first column must be time")
-        rows = []
+        rows, widths = [], None
         for number, row in enumerate(reader, start=2):
             if len(row) != len(names):
                 raise ValueError(f"line {number} has {len(row)} values for {len(names)} columns")
+            cells = [cell.split() for cell in row]
+            if widths is None:
+                widths = [len(cell) for cell in cells]
+            elif [len(cell) for cell in cells] != widths:
+                raise ValueError(f"line {number}: an array has another number of values than on line 2")
             try:
-                rows.append(tuple(_BOOLEAN_TEXT[cell] if cell in _BOOLEAN_TEXT else float(cell) for cell in row))
+                rows.append(tuple(_BOOLEAN_TEXT[v] if v in _BOOLEAN_TEXT else float(v) for cell in cells for v in cell))
             except ValueError:
                 raise ValueError(f"line {number}: a value is not a number") from None
-    if not rows:
+    if not rows or widths is None:
         raise ValueError("no rows after the header")
-    return np.array(rows, dtype=[(name, np.float64) for name in names])
+    columns = [name if width == 1 else f"{name}[{i}]" for name, width in zip(names, widths, strict=True)
+               for i in range(1, width + 1)]
+    return np.array(rows, dtype=[(name, np.float64) for name in columns])
 
 
 _BOOLEAN_TEXT = {"True": 1.0, "False": 0.0, "true": 1.0, "false": 0.0}

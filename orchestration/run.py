@@ -71,7 +71,7 @@ def _settings(system: System, master: Master) -> dict:
     scenario, e = system.scenario, system.scenario.experiment
     return {
         "step": e.step, "output_interval": e.output_interval or e.step, "stop_time": e.stop_time,
-        "algorithm": e.algorithm, "order": master.order,
+        "algorithm": e.algorithm, "max_state_norm": e.max_state_norm, "order": master.order,
         "mode": "cosimulation",
         "plant_variant": plant_variant(scenario.roles, master.components),
         "parameters": {n: dict(s.parameters) for n, s in scenario.components.items()},

@@ -129,7 +129,7 @@ def run_monolithic(scenario: Scenario, spec: RunSpec | None = None, progress: bo
         bar.close()
         rows, figures, csv = recorder.finish(status == COMPLETE)
     settings = {"step": e.step, "output_interval": e.output_interval or e.step, "stop_time": e.stop_time,
-                "algorithm": e.algorithm, "mode": "monolithic",
+                "algorithm": e.algorithm, "max_state_norm": e.max_state_norm, "mode": "monolithic",
                 "plant_variant": plant.params.heat_release,
                 "events": event_timing(scenario.events, e.start_time, e.step)}
     return RunResult(spec.name, scenario.name, rows, status, error, wall, execution.steps, settings,

@@ -104,11 +104,15 @@ def _legend(ax) -> None:
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False)
 
 
-def _lines(ax, t, columns: dict[str, np.ndarray], ylabel: str, title: str) -> None:
+def _lines(ax, t, columns: dict[str, np.ndarray], ylabel: str, title: str, drawstyle: str = "default") -> None:
+    """``drawstyle`` "steps-pre" for values held over each step: the row at t_n holds what
+    applied over [t_(n-1), t_n) (a sampled controller's outputs)."""
     for i, (label, values) in enumerate(columns.items()):  # the first on top: a larger later one hides nothing
-        ax.plot(t, values, label=math_label(label), lw=1.0, zorder=3 - i / max(1, len(columns)), alpha=0.9)
+        ax.plot(t, values, label=math_label(label), lw=1.0, zorder=3 - i / max(1, len(columns)), alpha=0.9,
+                drawstyle=drawstyle)
     ax.set_xlabel("time t [-]")
     ax.set_ylabel(ylabel)
+    ax.ticklabel_format(axis="y", useOffset=False)  # values as they are, not as a difference from an offset
     # at the top (y = 1), where matplotlib's automatic placement puts it above axes with
     # nothing on top, without its measuring every tick label at each draw (the same pixels)
     ax.set_title(title, y=1.0)
@@ -117,12 +121,13 @@ def _lines(ax, t, columns: dict[str, np.ndarray], ylabel: str, title: str) -> No
         _legend(ax)
 
 
-def _event_windows(ax, result) -> None:
-    """Shade the intervals on which the scenario's timed events act."""
+def _event_windows(ax, result, labelled: bool = True) -> None:
+    """Shade the intervals on which the scenario's timed events act (in the legend once a
+    figure: ``labelled``)."""
     for i, ev in enumerate(result.settings.get("events") or []):
         end = ev["ends_at"] if ev.get("ends_at") is not None else result.rows["time"][-1]
         ax.axvspan(ev["acts_at"], end, color="tab:red", alpha=0.12, lw=0,
-                   label=f"event on {ev['set']}" if i == 0 else None)
+                   label=f"event on {ev['set']}" if i == 0 and labelled else None)
 
 
 # A run's figures have fixed margins, the legends in the right one: matplotlib's
@@ -165,15 +170,18 @@ def _modes(result, plant: str, out_dir: Path, atomic, fmt: str, dpi: int) -> Pat
     norm = state_norm(result)
     assert norm is not None  # the modes figure is drawn only where the modes were recorded
     axn.semilogy(t, norm, color="k", lw=1.0, label="‖η‖")
+    _event_windows(axn, result, labelled=False)
     _log_ticks(axn.yaxis)
     _log_floor(axn, norm)
+    if result.status == "diverged" and result.settings.get("max_state_norm") is not None:
+        axn.axhline(result.settings["max_state_norm"], color="tab:red", lw=0.8,
+                    label=f"max_state_norm = {result.settings['max_state_norm']:g}: diverged")
     if result.roles.get("controller") is not None:
         for fraction, text, style in ((1e-2, "1 %", "--"), (1e-3, "0.1 %", ":")):
             settled = _settled(result, t, norm, fraction)
-            axn.axhline(fraction * norm[0], color="0.5", lw=0.6, ls=style)
-            if np.isfinite(settled):
-                axn.axvline(settled, color="tab:blue", lw=0.8, ls=style,
-                            label=f"settled to {text} at t = {settled:.2f}")
+            axn.axhline(fraction * norm[0], color="0.5", lw=0.6, ls=style, label=f"{text} of ‖η(0)‖")
+            if np.isfinite(settled):  # a colour of no mode's line
+                axn.axvline(settled, color="0.2", lw=0.8, ls=style, label=f"settled to {text} at t = {settled:.2f}")
     elif len(t) > 2 and np.all(norm > 0):
         _growth_or_bound(axn, t, norm)
     axn.set_xlabel("time t [-]")
@@ -251,7 +259,7 @@ def _controller_panels(result, controller: str) -> tuple[tuple[str, dict, str, s
 def _controller_figure(result, suffix: str, columns: dict, ylabel: str, what: str, out_dir: Path, atomic,
                        fmt: str, dpi: int) -> Path:
     fig, ax = _figure(result)
-    _lines(ax, result.rows["time"], columns, ylabel, what)
+    _lines(ax, result.rows["time"], columns, ylabel, what, drawstyle="steps-pre")  # sampled, held over each step
     _event_windows(ax, result)
     if suffix == "d_hat":
         _true_disturbance(ax, result, result.rows["time"])

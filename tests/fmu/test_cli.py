@@ -142,6 +142,7 @@ def test_a_run_leaves_only_its_results_in_the_current_folder(capsys, tmp_path, u
 
 
 def test_a_run_too_large_is_refused_up_front_saying_how_large(capsys, tmp_path, user_cache):
+    built = {p: p.stat().st_mtime_ns for p in user_cache.rglob("*.fmu")}  # by other tests of the session
     code, _, err = cli(capsys, "run", "case1", "--stop-time", "1e9", "--step", "1e-9")
     assert code == 2
     assert_one_line_error(err, "scenario case1: a run would record 1,000,000,000,000,000,001 rows "
@@ -149,7 +150,8 @@ def test_a_run_too_large_is_refused_up_front_saying_how_large(capsys, tmp_path, 
                                "10,000,000 allowed")
     code, _, err = cli(capsys, "run", "case1", "--output-interval", "0.1", "--max-rows", "500")
     assert code == 2 and "would record 501 rows" in err and "a row every 10 steps" in err
-    assert list(tmp_path.iterdir()) == [] and not list(user_cache.rglob("*.fmu"))  # refused before any build
+    assert list(tmp_path.iterdir()) == []
+    assert {p: p.stat().st_mtime_ns for p in user_cache.rglob("*.fmu")} == built  # refused before any build
 
 
 def test_the_output_interval_records_every_kth_point_in_the_csv_and_the_summary(capsys, tmp_path):

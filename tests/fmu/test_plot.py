@@ -35,6 +35,22 @@ def test_plot_of_an_fmpy_result_in_each_format(plant_fmu, tmp_path):
         assert (tmp_path / f"figure.{fmt}").read_bytes().startswith(magic)
 
 
+def test_plot_reads_fmpys_csv_of_an_fmi3_fmu_whose_arrays_share_a_cell(build, tmp_path):
+    from rijke_cosim.orchestration.results import read_result_csv
+
+    result = fmpy.simulate_fmu(str(build("RijkePlant", fmi_version="3.0")), stop_time=1.0, output_interval=0.01)
+    fmpy.util.write_csv(str(tmp_path / "plant3.csv"), result)
+    assert '"pressure"' in (tmp_path / "plant3.csv").read_text().splitlines()[0]  # one column, four values a cell
+    rows = read_result_csv(tmp_path / "plant3.csv")
+    for j in range(4):
+        np.testing.assert_allclose(rows[f"pressure[{j + 1}]"], result["pressure"][:, j], rtol=1e-15)
+    proc = plot("plant3.csv", "--variables", "pressure", "eta", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    (tmp_path / "torn.csv").write_text('"time","x"\n0,1 2\n1,3\n')
+    proc = plot("torn.csv", cwd=tmp_path)
+    assert proc.returncode == 2 and "line 3: an array has another number of values than on line 2" in proc.stderr
+
+
 def test_plot_reads_the_booleans_fmpys_writer_puts_as_true_false(tmp_path):
     rows = np.array([(0.0, 1.5, True), (0.5, -2.0, False), (1.0, 0.25, True)],
                     dtype=[("time", float), ("x", float), ("held", bool)])

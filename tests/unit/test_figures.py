@@ -1,6 +1,7 @@
 """What the figures show, read from the matplotlib objects before they are saved: the
 applied disturbance against d_hat, a growth rate only for a growing run, a log axis that
 ends at round-off, the legends beside or below the data, constant columns named."""
+import matplotlib.colors
 import numpy as np
 import pytest
 from helpers.results import closed_loop
@@ -124,3 +125,50 @@ def test_the_default_plot_names_constant_columns_instead_of_drawing_them(figures
     assert "constant: a.flag = 1" in fig._suptitle.get_text()
     plots.plot_csv(rows, ["a.x", "a.flag"], tmp_path / "p.png", "r.csv")  # asked for: drawn
     assert len(figures[-1].axes) == 2
+
+
+def figure_named(figures, title: str):
+    [fig] = [f for f in figures if any(ax.get_title() == title for ax in f.axes)]
+    return fig
+
+
+def test_a_sampled_controllers_outputs_are_drawn_as_held_over_each_step(figures, tmp_path):
+    t = np.arange(0, 5, 0.1)
+    plots.plot_run(closed_loop(t, np.exp(-t)), tmp_path)
+    for title in ("actuator commands (held over each step)", "learnt gains", "disturbance estimates"):
+        estimates = [line for ax in figure_named(figures, title).axes for line in ax.get_lines()
+                     if "applied" not in line.get_label()]
+        assert estimates and all(line.get_drawstyle() == "steps-pre" for line in estimates), title
+    modes = figure_named(figures, "modes")
+    assert all(line.get_drawstyle() == "default" for line in modes.axes[0].get_lines())  # a continuous state
+
+
+def test_the_norm_panel_names_its_thresholds_marks_settling_apart_from_the_modes_and_shades_events(figures,
+                                                                                                   tmp_path):
+    t = np.arange(0, 20, 0.1)
+    pulse = {"set": "plant.disturbance", "value": 10.0, "acts_at": 10.0, "ends_at": 11.0}
+    plots.plot_run(closed_loop(t, np.exp(-t), [pulse]), tmp_path)
+    top, bottom = figure_named(figures, "modes").axes
+    labels = bottom.get_legend_handles_labels()[1]
+    assert "1 % of ‖η(0)‖" in labels and "0.1 % of ‖η(0)‖" in labels
+    colour = matplotlib.colors.to_hex
+    mode_colours = {colour(line.get_color()) for line in top.get_lines()}
+    marks = [line for line in bottom.get_lines() if line.get_label().startswith("settled to")]
+    assert len(marks) == 2 and not {colour(m.get_color()) for m in marks} & mode_colours
+    for ax in (top, bottom):  # the event's window shaded in both panels, in the legend once
+        assert [p for p in ax.patches if p.get_x() == 10.0 and p.get_width() == pytest.approx(1.0)]
+    assert sum("event on" in label for ax in (top, bottom) for label in ax.get_legend_handles_labels()[1]) == 1
+
+
+def test_a_diverged_run_draws_its_limit_and_no_offset_on_its_axes(figures, tmp_path):
+    t = np.arange(0, 10, 0.1)
+    result = closed_loop(t, 1e6 + np.exp(2 * t))
+    result.status, result.settings["max_state_norm"] = "diverged", 1e6
+    plots.plot_run(result, tmp_path)
+    bottom = figure_named(figures, "modes").axes[1]
+    [limit] = [line for line in bottom.get_lines() if "max_state_norm" in line.get_label()]
+    assert limit.get_ydata()[0] == 1e6
+    for fig in figures:
+        for ax in fig.axes:
+            if ax.get_yscale() == "linear":
+                assert ax.yaxis.get_major_formatter().get_useOffset() is False
