@@ -272,22 +272,31 @@ def iter_numbers(rows: Iterable[dict[str, Any]], key: str) -> list[float]:
     return [float(r[key]) for r in rows if isinstance(r.get(key), float) and math.isfinite(r[key])]
 
 
+def study_caption(study: Study, rows: int) -> str:
+    """What a reader needs to place a study's figure: the study, its scenario, its design
+    (the keys a grid varies; a Monte Carlo sample's size and seed), what it fixes."""
+    design = ("a Monte Carlo sample" if study.runs and study.runs[0][0].startswith("mc-") else "a grid") + \
+        f" over {', '.join(study.keys)}"
+    fixed = f"; fixed: {', '.join(f'{k} = {v}' for k, v in study.overrides.items())}" if study.overrides else ""
+    return f"study {study.name}: {rows} runs of scenario {study.scenario}, {design}{fixed}"
+
+
 def plot_study(study: Study, table: Path) -> list[Path]:
     """The figures the study asks for ([[plots]]), next to its table."""
     from .files import atomic_write
     from .rijke.plots import plot_study_histogram, plot_study_map
 
     rows = read_table(table)
+    caption = study_caption(study, len(rows))
     files = []
     for i, plot in enumerate(study.plots):
         kind = plot.get("kind")
         path = table.with_name(f"{study.name}_{kind}{i + 1}.png")
         if kind == "map":
-            files.append(
-                plot_study_map(rows, plot["x"], plot["y"], plot["value"], path, plot.get("facet"), atomic_write)
-            )
+            files.append(plot_study_map(rows, plot["x"], plot["y"], plot["value"], path, plot.get("facet"),
+                                        atomic_write, caption))
         elif kind == "histogram":
-            files.append(plot_study_histogram(rows, plot["value"], path, atomic_write))
+            files.append(plot_study_histogram(rows, plot["value"], path, atomic_write, caption))
         else:
             raise StudyError(f"plots: unknown kind {kind!r} (map, histogram)")
     return files

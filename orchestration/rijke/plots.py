@@ -6,6 +6,7 @@ parser took a third of a short run's figure time (pyparsing and font look-ups, b
 cProfile), and the text reads the same."""
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -96,7 +97,36 @@ def _caption(result) -> str:
     if s.get("algorithm"):
         parts.append(f"{s['algorithm']}" + (" (monolithic, no FMI)" if s.get("mode") == "monolithic" else ""))
     status = "" if result.complete else f"; {result.status} at t = {result.rows['time'][-1]:g}"
-    return ", ".join(parts) + status
+    second = [part for part in (_controller_settings(result), _start_and_disturbance(result)) if part]
+    return ", ".join(parts) + status + ("\n" + "; ".join(second) if second else "")
+
+
+def _controller_settings(result) -> str | None:
+    """The learning controller's settings as the run had them: its parameters of the
+    scenario (or shared), else the defaults (controller/learning.py)."""
+    from ...controller.learning import LearningSettings
+
+    controller = result.roles.get("controller")
+    if controller is None:
+        return None
+    given = {**(result.settings.get("shared") or {}), **(result.settings.get("parameters") or {}).get(controller, {})}
+    defaults = {**vars(LearningSettings()), "k1_start": 1.0, "k2_start": 1.0, "mass_scale": 1.0}
+    v = {name: given.get(name, default) for name, default in defaults.items()}
+    text = (f"controller: k1d = {v['k1d']:g}, k2d = {v['k2d']:g}, α₁ = {v['alpha1']:g}, α₂ = {v['alpha2']:g}, "
+            f"α_d = {v['alpha_d']:g}, s = {v['mass_scale']:g}, k(0) = ({v['k1_start']:g}, {v['k2_start']:g})")
+    return text + (f", |u| ≤ {v['u_max']:g}" if v["u_max"] else "")
+
+
+def _start_and_disturbance(result) -> str | None:
+    """η(0) as recorded, and the disturbance the scenario's events apply."""
+    plant = result.roles.get("plant")
+    columns = result.columns(f"{plant}.eta") if plant is not None and len(result.rows) else []
+    parts = ["η(0) = (" + ", ".join(f"{result.rows[c][0]:.3g}" for c in columns) + ")"] if columns else []
+    for ev in result.settings.get("events") or []:
+        start, end = ev["acts_at"], ev.get("ends_at")
+        window = f"[{start:g}, {end:g})" if end is not None else f"t ≥ {start:g}"
+        parts.append(f"{ev['set'].split('.', 1)[-1]} = {ev['value']} on {window}")
+    return ", ".join(parts) or None
 
 
 def _legend(ax) -> None:
@@ -135,10 +165,17 @@ def _event_windows(ax, result, labelled: bool = True) -> None:
 _RUN_MARGINS = dict(left=0.1, right=0.8, bottom=0.11, top=0.86)
 
 
+def _suptitle(fig, caption: str) -> None:
+    """The caption above the panels, each of its lines wrapped to the figure's width."""
+    width = int(fig.get_figwidth() * 14)  # characters of the small font an inch holds
+    text = "\n".join(textwrap.fill(line, width) for line in caption.splitlines())
+    fig.suptitle(text, fontsize="small", color="0.3")
+
+
 def _figure(result):
     fig, ax = plt.subplots(figsize=(8, 4.5))
     fig.subplots_adjust(**_RUN_MARGINS)
-    fig.suptitle(_caption(result), fontsize="small", color="0.3")
+    _suptitle(fig, _caption(result))
     return fig, ax
 
 
@@ -161,7 +198,7 @@ def _modes(result, plant: str, out_dir: Path, atomic, fmt: str, dpi: int) -> Pat
     rows, t = result.rows, result.rows["time"]
     fig, (ax, axn) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True, gridspec_kw={"height_ratios": [3, 2]})
     fig.subplots_adjust(**{**_RUN_MARGINS, "bottom": 0.08, "top": 0.9, "hspace": 0.12})
-    fig.suptitle(_caption(result), fontsize="small", color="0.3")
+    _suptitle(fig, _caption(result))
     _lines(ax, t, {c.split(".", 1)[1]: rows[c] for c in result.columns(f"{plant}.eta")},
            "modal amplitude ηⱼ [-]", "modes")
     ax.set_xlabel("")
@@ -403,9 +440,10 @@ def study_label(key: str) -> str:
 
 
 def plot_study_map(rows: list[dict], x: str, y: str, value: str, path: Path, facet: str | None = None,
-                   atomic: Callable | None = None) -> Path:
+                   atomic: Callable | None = None, caption: str = "") -> Path:
     """A stability map: one marker per run at (x, y), coloured by ``value`` (e.g. the
-    settling time), crossed where the run did not converge; one panel per ``facet``."""
+    settling time), crossed where the run did not converge; one panel per ``facet``.
+    ``caption``: what the study is (sweep.study_caption)."""
     groups = sorted({r.get(facet) for r in rows}, key=str) if facet else [None]
     fig, axes = plt.subplots(1, len(groups), figsize=(5.5 * len(groups), 4.5), constrained_layout=True,
                              squeeze=False)
@@ -435,11 +473,19 @@ def plot_study_map(rows: list[dict], x: str, y: str, value: str, path: Path, fac
     legend = next((a.get_legend_handles_labels() for a in axes[0] if a.get_legend_handles_labels()[0]), None)
     if legend:  # below the panels, where it covers no point
         fig.legend(*legend, loc="outside lower center", fontsize="small", frameon=False)
+    _study_caption(fig, caption)
     return _save(fig, path, atomic)
 
 
-def plot_study_histogram(rows: list[dict], value: str, path: Path, atomic: Callable | None = None) -> Path:
-    """The distribution of ``value`` over the runs (e.g. Monte Carlo settling times)."""
+def _study_caption(fig, caption: str) -> None:
+    if caption:
+        _suptitle(fig, caption)
+
+
+def plot_study_histogram(rows: list[dict], value: str, path: Path, atomic: Callable | None = None,
+                         caption: str = "") -> Path:
+    """The distribution of ``value`` over the runs (e.g. Monte Carlo settling times);
+    ``caption``: what the study is."""
     values = [r[value] for r in rows if _is_number(r.get(value))]
     failed = len(rows) - len(values)
     fig, ax = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
@@ -449,6 +495,7 @@ def plot_study_histogram(rows: list[dict], value: str, path: Path, atomic: Calla
     ax.set_ylabel("runs")
     ax.set_title(f"{len(values)} runs" + (f"; {failed} did not converge or failed" if failed else ""))
     ax.grid(True, alpha=0.3)
+    _study_caption(fig, caption)
     return _save(fig, path, atomic)
 
 

@@ -172,3 +172,44 @@ def test_a_diverged_run_draws_its_limit_and_no_offset_on_its_axes(figures, tmp_p
         for ax in fig.axes:
             if ax.get_yscale() == "linear":
                 assert ax.yaxis.get_major_formatter().get_useOffset() is False
+
+
+def inside_the_canvas(fig, artist) -> bool:
+    fig.canvas.draw()
+    box = artist.get_window_extent()
+    return box.x0 >= 0 and box.x1 <= fig.bbox.x1 and box.y1 <= fig.bbox.y1
+
+
+def test_a_runs_captions_say_the_controllers_settings_its_start_and_its_disturbance(figures, tmp_path):
+    t = np.arange(0, 20, 0.1)
+    pulse = {"set": "plant.disturbance", "value": 10.0, "acts_at": 10.0, "ends_at": 11.0}
+    result = closed_loop(t, np.exp(-t), [pulse])
+    result.settings["parameters"] = {"controller": {"alpha1": 2.3, "mass_scale": 1.25, "u_max": 40.0}}
+    result.settings["shared"] = {"k2d": 1.9}
+    plots.plot_run(result, tmp_path)
+    assert len(figures) == 4
+    for fig in figures:
+        caption = fig._suptitle.get_text()
+        for part in ("k1d = 1.1", "k2d = 1.9", "α₁ = 2.3", "α₂ = 1.2", "α_d = 1.5", "s = 1.25", "k(0) = (1, 1)",
+                     "|u| ≤ 40", "η(0) = (1, 0.5)", "disturbance = 10.0 on [10, 11)"):
+            assert part in caption.replace("\n", " "), (part, caption)
+        assert inside_the_canvas(fig, fig._suptitle)
+
+
+def test_a_long_caption_is_wrapped_inside_the_canvas(figures, tmp_path):
+    t = np.arange(0, 5, 0.1)
+    events = [{"set": f"plant.disturbance[{j}]", "value": 1.0 * j, "acts_at": 1.0 + j, "ends_at": 1.5 + j}
+              for j in (1, 2)] * 4
+    plots.plot_run(closed_loop(t, np.exp(-t), events), tmp_path)
+    for fig in figures:
+        assert "\n" in fig._suptitle.get_text() and inside_the_canvas(fig, fig._suptitle)
+
+
+def test_a_studys_figures_say_what_the_study_is(tmp_path, figures):
+    rows = [{"step": 0.01, "controller.mass_scale": s, "settling_time_0.1pct": 9.0 + s} for s in (0.8, 1.0, 1.2)]
+    caption = "study small: 3 runs of scenario case1, a grid over step, controller.mass_scale"
+    plots.plot_study_map(rows, "step", "controller.mass_scale", "settling_time_0.1pct", tmp_path / "m.png",
+                         caption=caption)
+    plots.plot_study_histogram(rows, "settling_time_0.1pct", tmp_path / "h.png", caption=caption)
+    for fig in figures:
+        assert fig._suptitle.get_text().replace("\n", " ") == caption and inside_the_canvas(fig, fig._suptitle)
