@@ -18,7 +18,7 @@ def register(commands) -> None:
     pl.add_argument("--variables", nargs="+", metavar="NAME",
                     help="the columns to plot; a name without [i] takes all its elements (default: every column)")
     pl.add_argument("-o", "--output", help="the figure to write (default: the CSV's name with the format's suffix)")
-    add_figure_options(pl, dpi=150)
+    add_figure_options(pl)
     pl.set_defaults(func=handle, requires=REQUIRES)
 
 

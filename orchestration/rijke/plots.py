@@ -162,7 +162,7 @@ def _event_windows(ax, result, labelled: bool = True) -> None:
 
 # A run's figures have fixed margins, the legends in the right one: matplotlib's
 # constrained layout measures every artist at each draw, much of a short run's time.
-_RUN_MARGINS = dict(left=0.1, right=0.8, bottom=0.11, top=0.86)
+_RUN_MARGINS = dict(left=0.13, right=0.8, bottom=0.11, top=0.86)  # left: room for "−400000" and a label
 
 
 def _suptitle(fig, caption: str) -> None:

@@ -213,3 +213,19 @@ def test_a_studys_figures_say_what_the_study_is(tmp_path, figures):
     plots.plot_study_histogram(rows, "settling_time_0.1pct", tmp_path / "h.png", caption=caption)
     for fig in figures:
         assert fig._suptitle.get_text().replace("\n", " ") == caption and inside_the_canvas(fig, fig._suptitle)
+
+
+@pytest.mark.parametrize("peak", [1.0, 4e4, 9.9e5])  # up to the width matplotlib's formatter writes in full
+def test_every_label_of_a_runs_figures_is_inside_the_canvas_and_their_axes_line_up(figures, tmp_path, peak):
+    t = np.arange(0, 50, 0.1)
+    result = closed_loop(t, -peak * np.exp(0.2 * (t - 50)) * np.cos(3 * t))
+    plots.plot_run(result, tmp_path)
+    lefts, rights = set(), set()
+    for fig in figures:
+        for ax in fig.axes:
+            assert inside_the_canvas(fig, ax.yaxis.label), ax.get_ylabel()
+            for label in ax.get_yticklabels():
+                assert label.get_window_extent().x0 >= 0, label.get_text()
+            lefts.add(round(ax.get_position().x0, 9))
+            rights.add(round(ax.get_position().x1, 9))
+    assert len(lefts) == len(rights) == 1  # every figure's time axis spans the same width
