@@ -130,10 +130,12 @@ def test_every_path_is_checked_before_anything_starts(capsys, tmp_path, command,
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file", "a_folder", "r.csv"]
 
 
-def test_a_run_leaves_only_its_results_in_the_current_folder(capsys, tmp_path, user_cache):
-    # the FMUs go to the user's cache folder (the session's, conftest), one per environment
+def test_a_run_leaves_only_its_results_in_the_current_folder(capsys, tmp_path, tmp_path_factory, monkeypatch):
+    # the FMUs go to the user's cache folder (here one of this test's own), one per environment
     from rijke_cosim.orchestration.build import default_fmu_dir
 
+    user_cache = tmp_path_factory.mktemp("cache")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(user_cache))
     code, _, err = cli(capsys, "run", "case1", "--stop-time", "0.1")
     assert code == 0, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["results"]

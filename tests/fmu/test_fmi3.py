@@ -363,14 +363,16 @@ def test_a_moved_fmu_finds_another_python_as_the_fmi2_fmus_do(fmusim, fmi3, tmp_
 
 
 @pytest.mark.slow
-def test_the_command_line_runs_a_scenario_with_fmi3_fmus(tmp_path):
+def test_the_command_line_runs_a_scenario_with_fmi3_fmus(tmp_path, tmp_path_factory, monkeypatch):
     """``run --fmi-version 3.0`` builds and uses the FMI 3.0 FMUs (in the user's cache
     folder, beside the FMI 2.0 ones; nothing in the working folder but the results) and
     writes the CSV an FMI 2.0 run writes."""
     import sys
     from pathlib import Path
 
-    from rijke_cosim.orchestration.build import default_fmu_dir  # the session's cache (conftest)
+    from rijke_cosim.orchestration.build import default_fmu_dir
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path_factory.mktemp("cache")))  # a cache of this test's own
 
     exe = Path(sys.executable).with_name("rijke-cosim")
     for version in ("2.0", "3.0"):
