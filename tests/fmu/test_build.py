@@ -148,6 +148,7 @@ def test_runs_started_together_build_the_fmus_once(tmp_path):
     assert sorted(p.name for p in fmus.iterdir()) == ["LearningController.fmu", "RijkePlant.fmu"]
 
 
+@pytest.mark.slow  # the command line in subprocesses
 @pytest.mark.parametrize("folder_exists", [False, True])
 def test_a_failed_build_leaves_nothing_behind(tmp_path, folder_exists):
     exe = Path(sys.executable).with_name("rijke-cosim")

@@ -130,6 +130,7 @@ def test_every_path_is_checked_before_anything_starts(capsys, tmp_path, command,
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file", "a_folder", "r.csv"]
 
 
+@pytest.mark.slow  # builds or runs FMUs of its own
 def test_a_run_leaves_only_its_results_in_the_current_folder(capsys, tmp_path, tmp_path_factory, monkeypatch):
     # the FMUs go to the user's cache folder (here one of this test's own), one per environment
     from rijke_cosim.orchestration.build import default_fmu_dir
@@ -156,6 +157,7 @@ def test_a_run_too_large_is_refused_up_front_saying_how_large(capsys, tmp_path, 
     assert {p: p.stat().st_mtime_ns for p in user_cache.rglob("*.fmu")} == built  # refused before any build
 
 
+@pytest.mark.slow  # builds or runs FMUs of its own
 def test_the_output_interval_records_every_kth_point_in_the_csv_and_the_summary(capsys, tmp_path):
     code, _, err = cli(capsys, "run", "case1", "--stop-time", "10", "--output-interval", "0.05", "--max-rows", "201",
                        "--out", "k5")
@@ -187,6 +189,7 @@ def test_a_scenario_that_extends_another_needs_a_name_and_a_base_that_is_there(c
     assert_nothing_left(tmp_path)
 
 
+@pytest.mark.slow  # builds or runs FMUs of its own
 def test_an_fmu_file_replaces_an_inherited_model(capsys, tmp_path, build):
     plant = build("RijkePlant")
     path = write_scenario(tmp_path, f'extends = "case1"\n[components.plant]\nfmu = "{plant}"\n', "own_plant")
@@ -199,6 +202,7 @@ def test_an_fmu_file_replaces_an_inherited_model(capsys, tmp_path, build):
     assert own["final_k1"] == built["final_k1"]  # the same plant, from the file
 
 
+@pytest.mark.slow  # builds or runs FMUs of its own
 def test_a_run_error_names_the_scenario_file(capsys, tmp_path, fmu_dir):
     path = write_scenario(tmp_path, BASE + '[[events]]\ntime = 1.0\nset = "plant.nope"\nvalue = 1.0\n', "evented")
     code, _, err = cli(capsys, "run", path, "--fmu-dir", str(fmu_dir))

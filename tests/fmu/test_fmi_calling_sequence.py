@@ -195,6 +195,7 @@ def rewritten(data: bytes, change) -> bytes:
     return HEADER.pack(magic, guid, mode, time, len(payload), zlib.crc32(fields + payload)) + payload
 
 
+@pytest.mark.slow  # a probe process for each entry
 @pytest.mark.parametrize("change, message", [
     (lambda a: a.pop("internal:z"), "z"),
     (lambda a: a.__setitem__("internal:z", np.zeros(7)), "z"),

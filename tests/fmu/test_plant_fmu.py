@@ -94,6 +94,7 @@ DISTINCT = {  # N = 2 modes, K = 3 actuators, S = 5 sensors: no two sizes alike 
 sizes between the FMU and the library would pass with the defaults."""
 
 
+@pytest.mark.slow  # a build of other sizes
 @pytest.mark.parametrize("variant", ["linear_delay", "kings_law"])
 def test_every_parameter_reaches_the_plant_under_its_own_name(build, variant):
     path = build("RijkePlant", 2, 3, 5)

@@ -16,6 +16,8 @@ from rijke_cosim.orchestration.config.scenario import ScenarioError, parse_scena
 from rijke_cosim.orchestration.config.study import StudyError, parse_study
 from rijke_cosim.orchestration.cosim.errors import CosimError
 
+pytestmark = pytest.mark.slow  # hundreds of examples each
+
 values = st.one_of(
     hnp.arrays(st.sampled_from([np.float64, np.int64, np.bool_]), hnp.array_shapes(min_dims=0, max_dims=2, max_side=5)),
     st.floats(allow_nan=True, allow_infinity=True), st.integers(-2**62, 2**62), st.booleans(), st.text(max_size=20),
