@@ -22,7 +22,13 @@ from ..fmi_adapter.slave import SlaveError
 from ..plant.fmu import DuctParameterSlave, register_duct_parameters
 from ..plant.parameters import duct_parameters
 from .estimation import ModalEstimator, modal_estimator
-from .learning import CONTROLLER_OUTPUTS, CONTROLLER_VALUE_NAMES, LearningSettings, learning_controller_from_values
+from .learning import (
+    CONTROLLER_OUTPUTS,
+    CONTROLLER_VALUE_NAMES,
+    START_DEFAULTS,
+    LearningSettings,
+    learning_controller_from_values,
+)
 from .learning import LearningController as SampledController
 
 FEEDBACK_MODES = ("sensors", "modal")
@@ -50,7 +56,7 @@ class LearningController(DuctParameterSlave):
 
         # nominal model: the plant's parameters, same names
         register_duct_parameters(self, defaults, note="Nominal model: ")
-        self.mass_scale = 1.0
+        self.mass_scale = START_DEFAULTS["mass_scale"]
         self.add_scalar("mass_scale", "real", "parameter",
                         "Model uncertainty s: the nominal model uses M_hat = s M (> 0; paper Case 3: 0.75, 1.25) [-]")
 
@@ -71,7 +77,7 @@ class LearningController(DuctParameterSlave):
         ):
             setattr(self, name, float(getattr(settings, name)))
             self.add_scalar(name, "real", "parameter", f"{text} [-]")
-        self.k1_start, self.k2_start = 1.0, 1.0
+        self.k1_start, self.k2_start = START_DEFAULTS["k1_start"], START_DEFAULTS["k2_start"]
         self.add_scalar("k1_start", "real", "parameter", "Initial gain k1(0) [-]")
         self.add_scalar("k2_start", "real", "parameter", "Initial gain k2(0) [-]")
         self.d_hat_start = np.zeros(n)

@@ -399,6 +399,10 @@ CONTROLLER_OUTPUTS = ("actuator", "k1", "k2", "d_hat", "cost", "stability_condit
 over this): actuator[k] (k = 1..K), k1, k2, d_hat[j] (j = 1..N), cost, the stability
 condition (Boolean) and the count of held commands (Integer)."""
 
+START_DEFAULTS = {"mass_scale": 1.0, "k1_start": 1.0, "k2_start": 1.0}
+"""The controller's values beside its LearningSettings when none is given: the nominal
+model's mass factor s and the initial gains (the FMU's defaults, the figures' captions)."""
+
 CONTROLLER_VALUE_NAMES = (
     *(n for n in DUCT_VALUE_NAMES if n != "heat_release"),
     "mass_scale", *(f.name for f in fields(LearningSettings)), "k1_start", "k2_start", "d_hat_start",
@@ -422,7 +426,8 @@ def learning_controller_from_values(
     )
     settings = LearningSettings(**{f.name: float(values[f.name]) for f in fields(LearningSettings) if f.name in values})
     return LearningController(
-        nominal_model(duct, float(values.get("mass_scale", 1.0))), settings,
-        float(values.get("k1_start", 1.0)), float(values.get("k2_start", 1.0)), values.get("d_hat_start"),
+        nominal_model(duct, float(values.get("mass_scale", START_DEFAULTS["mass_scale"]))), settings,
+        float(values.get("k1_start", START_DEFAULTS["k1_start"])),
+        float(values.get("k2_start", START_DEFAULTS["k2_start"])), values.get("d_hat_start"),
         feedback_map,
     )
