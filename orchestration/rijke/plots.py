@@ -104,13 +104,13 @@ def _caption(result) -> str:
 def _controller_settings(result) -> str | None:
     """The learning controller's settings as the run had them: its parameters of the
     scenario (or shared), else the defaults (controller/learning.py)."""
-    from ...controller.learning import LearningSettings
+    from ...controller.learning import START_DEFAULTS, LearningSettings
 
     controller = result.roles.get("controller")
     if controller is None:
         return None
     given = {**(result.settings.get("shared") or {}), **(result.settings.get("parameters") or {}).get(controller, {})}
-    defaults = {**vars(LearningSettings()), "k1_start": 1.0, "k2_start": 1.0, "mass_scale": 1.0}
+    defaults = {**vars(LearningSettings()), **START_DEFAULTS}
     v = {name: given.get(name, default) for name, default in defaults.items()}
     text = (f"controller: k1d = {v['k1d']:g}, k2d = {v['k2d']:g}, α₁ = {v['alpha1']:g}, α₂ = {v['alpha2']:g}, "
             f"α_d = {v['alpha_d']:g}, s = {v['mass_scale']:g}, k(0) = ({v['k1_start']:g}, {v['k2_start']:g})")
@@ -166,7 +166,10 @@ _RUN_MARGINS = dict(left=0.13, right=0.8, bottom=0.11, top=0.86)  # left: room f
 
 
 def _suptitle(fig, caption: str) -> None:
-    """The caption above the panels, each of its lines wrapped to the figure's width."""
+    """The caption above the panels, each of its lines wrapped to the figure's width (none
+    for an empty one)."""
+    if not caption:
+        return
     width = int(fig.get_figwidth() * 14)  # characters of the small font an inch holds
     text = "\n".join(textwrap.fill(line, width) for line in caption.splitlines())
     fig.suptitle(text, fontsize="small", color="0.3")
@@ -241,7 +244,7 @@ def _growth_or_bound(ax, t: np.ndarray, norm: np.ndarray) -> None:
     """Without a controller: the growth rate fitted to ||eta|| where it grows (or decays)
     exponentially, i.e. where a line explains log ||eta|| (R^2 >= 0.8); else the run is
     bounded (a limit cycle) and its largest ||eta|| over the second half is marked."""
-    fit = GrowthFit().update(t, norm).fit()  # the summary's fit (its growth_rate)
+    fit = GrowthFit().update(t, norm).fit()  # the summary's method (its growth_rate), on the rows drawn
     rate, offset, explained = fit if fit is not None else (0.0, 0.0, 0.0)
     if explained >= GrowthFit.EXPONENTIAL:
         ax.semilogy(t, np.exp(offset + rate * t), color="tab:orange", lw=0.8, ls="--",
@@ -473,13 +476,8 @@ def plot_study_map(rows: list[dict], x: str, y: str, value: str, path: Path, fac
     legend = next((a.get_legend_handles_labels() for a in axes[0] if a.get_legend_handles_labels()[0]), None)
     if legend:  # below the panels, where it covers no point
         fig.legend(*legend, loc="outside lower center", fontsize="small", frameon=False)
-    _study_caption(fig, caption)
+    _suptitle(fig, caption)
     return _save(fig, path, atomic)
-
-
-def _study_caption(fig, caption: str) -> None:
-    if caption:
-        _suptitle(fig, caption)
 
 
 def plot_study_histogram(rows: list[dict], value: str, path: Path, atomic: Callable | None = None,
@@ -495,7 +493,7 @@ def plot_study_histogram(rows: list[dict], value: str, path: Path, atomic: Calla
     ax.set_ylabel("runs")
     ax.set_title(f"{len(values)} runs" + (f"; {failed} did not converge or failed" if failed else ""))
     ax.grid(True, alpha=0.3)
-    _study_caption(fig, caption)
+    _suptitle(fig, caption)
     return _save(fig, path, atomic)
 
 
