@@ -99,11 +99,12 @@ class ModalFigures:
 
     KEYS = {"settling_time_1pct": 1e-2, "settling_time_0.1pct": 1e-3}
 
-    def __init__(self):
+    def __init__(self, fit_growth: bool = True):
+        """``fit_growth``: fit the growth rate too (what an open loop reports)."""
         self._settling = {key: Settling(fraction) for key, fraction in self.KEYS.items()}
         self._initial: float | None = None
         self._final: float | None = None
-        self.growth = GrowthFit()
+        self.growth = GrowthFit() if fit_growth else None
 
     def update(self, time: np.ndarray, eta: np.ndarray) -> ModalFigures:
         if len(time):
@@ -112,13 +113,14 @@ class ModalFigures:
             self._final = float(norm[-1])
             for settling in self._settling.values():
                 settling.update(time, norm)
-            self.growth.update(time, norm)
+            if self.growth is not None:
+                self.growth.update(time, norm)
         return self
 
     def growth_figures(self) -> dict[str, Any]:
         """Without a controller: the growth rate sigma of ||eta|| ~ exp(sigma t) where a
         line explains log ||eta|| (else None: bounded) and the share it explains."""
-        fit = self.growth.fit()
+        fit = None if self.growth is None else self.growth.fit()
         if fit is None:
             return {"growth_rate": None, "growth_fit_r2": None}
         rate, _, explained = fit

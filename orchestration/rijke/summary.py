@@ -32,7 +32,7 @@ class RunFigures:
 
         plant, controller = roles.get("plant"), roles.get("controller")
         self.eta = columns(f"{plant}.{STATE}") if plant is not None else []
-        self._modal = ModalFigures() if self.eta else None
+        self._modal = ModalFigures(fit_growth=controller is None) if self.eta else None
         self._controller = ControllerFigures() if controller is not None else None
         if self._controller is not None:
             self._actuator, self._d_hat = columns(f"{controller}.actuator"), columns(f"{controller}.d_hat")
