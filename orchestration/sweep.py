@@ -275,8 +275,7 @@ def iter_numbers(rows: Iterable[dict[str, Any]], key: str) -> list[float]:
 def study_caption(study: Study, rows: int) -> str:
     """What a reader needs to place a study's figure: the study, its scenario, its design
     (the keys a grid varies; a Monte Carlo sample's size and seed), what it fixes."""
-    design = ("a Monte Carlo sample" if study.runs and study.runs[0][0].startswith("mc-") else "a grid") + \
-        f" over {', '.join(study.keys)}"
+    design = f"{'a Monte Carlo sample' if study.design == 'monte_carlo' else 'a grid'} over {', '.join(study.keys)}"
     fixed = f"; fixed: {', '.join(f'{k} = {v}' for k, v in study.overrides.items())}" if study.overrides else ""
     return f"study {study.name}: {rows} runs of scenario {study.scenario}, {design}{fixed}"
 

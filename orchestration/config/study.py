@@ -39,6 +39,7 @@ class Study:
     overrides: dict[str, Any] = field(default_factory=dict)  # applied to every run
     plots: tuple[dict[str, Any], ...] = ()
     source: Path | None = None
+    design: str = "grid"  # "grid" or "monte_carlo": how its runs were made
 
 
 def _check_key(key: str, where: str) -> None:
@@ -107,6 +108,7 @@ def parse_study(data: dict[str, Any], source: Path | None = None) -> Study:
         runs=tuple((f"{prefix}-{i:05d}", p) for i, p in enumerate(points)),
         keys=tuple(points[0]) if points else (), overrides=dict(f.set),
         plots=tuple(plot.model_dump(exclude_none=True) for plot in f.plots), source=source,
+        design="grid" if f.grid is not None else "monte_carlo",
     )
 
 
