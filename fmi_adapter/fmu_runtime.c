@@ -3,8 +3,9 @@
 #include "fmu_runtime.h"
 
 #include <dlfcn.h>
-#include <math.h>
 #include <errno.h>
+#include <gnu/libc-version.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -13,6 +14,7 @@
 
 typedef struct {
     char library[4096], executable[4096], version[32];
+    char runtime[4096], glibc[32], system[4096]; /* a standalone FMU's (orchestration/standalone.py) */
 } EnvironmentRecord;
 
 int is_folder(const char *path) {
@@ -46,10 +48,13 @@ static int read_record(const char *path, EnvironmentRecord *record, char *error,
         if (!strcmp(key, "library")) snprintf(record->library, sizeof record->library, "%s", value);
         else if (!strcmp(key, "executable")) snprintf(record->executable, sizeof record->executable, "%s", value);
         else if (!strcmp(key, "version")) snprintf(record->version, sizeof record->version, "%s", value);
+        else if (!strcmp(key, "runtime")) snprintf(record->runtime, sizeof record->runtime, "%s", value);
+        else if (!strcmp(key, "glibc")) snprintf(record->glibc, sizeof record->glibc, "%s", value);
+        else if (!strcmp(key, "system")) snprintf(record->system, sizeof record->system, "%s", value);
     }
     fclose(f);
-    if (!record->library[0] || !record->executable[0] || !record->version[0]) {
-        snprintf(error, size, "%s lacks one of library, executable, version", path);
+    if (!record->library[0] || !record->version[0] || !(record->executable[0] || record->runtime[0])) {
+        snprintf(error, size, "%s lacks one of library, version, and executable or runtime", path);
         return 0;
     }
     return 1;
@@ -87,6 +92,124 @@ static int start_python(const PythonApi *py, const EnvironmentRecord *record, co
     }
     py->PyEval_SaveThread(); /* release the GIL: pythonfmu takes it for every call */
     return 1;
+}
+
+/* ---- a standalone FMU's bundled runtime ---------------------------------------------- */
+
+/* "2.35" < "2.4"? Compared as numbers, part by part. */
+static int version_older(const char *have, const char *need) {
+    while (*have || *need) {
+        char *h_end, *n_end;
+        long h = strtol(have, &h_end, 10), n = strtol(need, &n_end, 10);
+        if (h != n) return h < n;
+        have = *h_end ? h_end + 1 : h_end;
+        need = *n_end ? n_end + 1 : n_end;
+    }
+    return 0;
+}
+
+/* What the runtime needs of the host: a glibc as new as its binaries' symbol versions,
+ * and the system libraries it maps (loaded here, globally, so that a missing one is named
+ * instead of failing an import deep inside Python). */
+static int check_host(const EnvironmentRecord *record, const char *path, char *error, size_t size) {
+    const char *have = gnu_get_libc_version();
+    if (record->glibc[0] && version_older(have, record->glibc)) {
+        snprintf(error, size, "this FMU's Python runtime needs glibc %s or newer (%s); this host has glibc %s",
+                 record->glibc, path, have);
+        return 0;
+    }
+    char names[4096];
+    snprintf(names, sizeof names, "%s", record->system);
+    char *rest = NULL;
+    for (char *name = strtok_r(names, " ", &rest); name; name = strtok_r(NULL, " ", &rest)) {
+        if (!dlopen(name, RTLD_NOW | RTLD_GLOBAL)) {
+            snprintf(error, size, "this FMU's Python runtime needs the system library %s, which this host lacks (%s)",
+                     name, dlerror());
+            return 0;
+        }
+    }
+    return 1;
+}
+
+/* Every file the runtime's MANIFEST.txt lists must be there: a damaged runtime is named
+ * by its first missing file, before Python starts and fails somewhere less clear. */
+static int check_manifest(const char *runtime, char *error, size_t size) {
+    char manifest[4200], line[4200], file[8400];
+    snprintf(manifest, sizeof manifest, "%s/MANIFEST.txt", runtime);
+    FILE *f = fopen(manifest, "r");
+    if (!f) {
+        snprintf(error, size, "the FMU's Python runtime is damaged: cannot read %s (%s)", manifest, strerror(errno));
+        return 0;
+    }
+    int ok = 1;
+    while (ok && fgets(line, sizeof line, f)) {
+        trim(line);
+        snprintf(file, sizeof file, "%s/%s", runtime, line);
+        if (line[0] && access(file, R_OK) != 0) {
+            snprintf(error, size, "the FMU's Python runtime is damaged: %s is missing (%s); unpack the FMU again",
+                     file, strerror(errno));
+            ok = 0;
+        }
+    }
+    fclose(f);
+    return ok;
+}
+
+/* Start the bundled runtime isolated from the host's environment: UTF-8 mode, no
+ * PYTHONHOME/PYTHONPATH/user site, no site module, its own folder as home, and its
+ * standard library, lib-dynload and site-packages as the whole module search path. */
+static int start_bundled(const PythonApi *py, const EnvironmentRecord *record, const char *runtime,
+                         const char *path, char *error, size_t size) {
+    PyPreConfig preconfig;
+    py->PyPreConfig_InitIsolatedConfig(&preconfig);
+    preconfig.utf8_mode = 1;
+    PyStatus status = py->Py_PreInitialize(&preconfig);
+    PyConfig config;
+    py->PyConfig_InitIsolatedConfig(&config);
+    config.install_signal_handlers = 0; /* the host owns SIGINT and the others */
+    config.site_import = 0;
+    config.write_bytecode = 0; /* the runtime brings its bytecode; nothing is written into the FMU */
+    if (!py->PyStatus_Exception(status)) status = py->PyConfig_SetBytesString(&config, &config.home, runtime);
+    static const char *const folders[] = {"", "/lib-dynload", "/site-packages"}; /* under lib/pythonX.Y */
+    config.module_search_paths_set = 1;
+    for (size_t i = 0; i < sizeof folders / sizeof *folders && !py->PyStatus_Exception(status); i++) {
+        char folder[4400];
+        snprintf(folder, sizeof folder, "%s/lib/python%s%s", runtime, record->version, folders[i]);
+        wchar_t *wide = py->Py_DecodeLocale(folder, NULL);
+        status = wide ? py->PyWideStringList_Append(&config.module_search_paths, wide) : py->PyStatus_NoMemory();
+        py->PyMem_RawFree(wide);
+    }
+    if (!py->PyStatus_Exception(status)) status = py->Py_InitializeFromConfig(&config);
+    py->PyConfig_Clear(&config);
+    if (py->PyStatus_Exception(status)) {
+        snprintf(error, size, "the Python runtime in %s (%s) could not start: %s", runtime, path,
+                 status.err_msg ? status.err_msg : "unknown reason");
+        return 0;
+    }
+    py->PyEval_SaveThread(); /* release the GIL: pythonfmu takes it for every call */
+    return 1;
+}
+
+/* A standalone FMU in a host with no Python: check the host and the runtime, load its
+ * libpython globally (numpy's extensions find the Py* symbols there) and start it. */
+static int load_bundled(const char *resources, const EnvironmentRecord *record, const char *path, PythonApi *py,
+                        char *error, size_t size) {
+    char runtime[4200], library[8400];
+    snprintf(runtime, sizeof runtime, "%s/%s", resources, record->runtime);
+    snprintf(library, sizeof library, "%s/%s", resources, record->library);
+    if (!check_host(record, path, error, size) || !check_manifest(runtime, error, size)) return 0;
+    void *handle = dlopen(library, RTLD_NOW | RTLD_GLOBAL);
+    if (!handle || !resolve_python(handle, py)) {
+        snprintf(error, size, "cannot load the FMU's Python library %s (%s)", library,
+                 handle ? "it lacks the Python C API" : dlerror());
+        return 0;
+    }
+    if (!same_version(py->Py_GetVersion(), record->version)) {
+        snprintf(error, size, "the FMU's Python library %s is Python %.20s, not %s as %s says", library,
+                 py->Py_GetVersion(), record->version, path);
+        return 0;
+    }
+    return py->Py_IsInitialized() || start_bundled(py, record, runtime, path, error, size);
 }
 
 static int python_ready = 0;
@@ -176,6 +299,12 @@ int ensure_python(const char *resources, char *error, size_t size) {
     const char *fix = "rebuild the FMU (rijke-cosim build) in the environment it should run in, or edit that file";
     PythonApi py;
     void *handle = RTLD_DEFAULT;
+    if (!resolve_python(RTLD_DEFAULT, &py) && record.runtime[0]) { /* a standalone FMU, no Python yet */
+        if (!load_bundled(resources, &record, path, &py, error, size)) return 0;
+        python = py;
+        python_ready = 1;
+        return 1;
+    }
     if (!resolve_python(RTLD_DEFAULT, &py)) { /* no Python in the process yet */
         char tried[4000] = "";
         if (access(record.executable, X_OK) != 0 && !find_interpreter(&record, tried, sizeof tried)) {

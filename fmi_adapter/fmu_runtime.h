@@ -9,6 +9,11 @@
  * without signal handlers (the host owns them); if that environment is gone it looks
  * for another of the same version that imports numpy and scipy ($RIJKE_COSIM_PYTHON,
  * then pythonX.Y on PATH). A running interpreter (fmpy, libcosimpy) is used as it is.
+ * A standalone FMU's record names the runtime it carries instead (resources/runtime,
+ * orchestration/standalone.py): with no interpreter in the process, the binary checks the
+ * host's glibc and system libraries and the runtime's files, and starts that runtime
+ * isolated from the host's environment. The first standalone FMU in a process starts its
+ * runtime; the later ones use it (two libpython copies loaded globally would clash).
  */
 #ifndef FMU_RUNTIME_H
 #define FMU_RUNTIME_H
@@ -39,7 +44,9 @@ typedef struct {
     X(Py_IsInitialized) X(Py_GetVersion) X(PyConfig_InitPythonConfig) X(PyConfig_SetBytesString) \
     X(Py_InitializeFromConfig) X(PyConfig_Clear) X(PyStatus_Exception) X(PyEval_SaveThread) \
     X(PyGILState_Ensure) X(PyGILState_Release) X(PyFloat_FromDouble) X(PyObject_CallFunctionObjArgs) \
-    X(PyLong_AsLong) X(PyLong_FromLong) X(Py_DecRef) X(PyErr_Clear)
+    X(PyLong_AsLong) X(PyLong_FromLong) X(Py_DecRef) X(PyErr_Clear) \
+    X(PyPreConfig_InitIsolatedConfig) X(Py_PreInitialize) X(PyConfig_InitIsolatedConfig) \
+    X(Py_DecodeLocale) X(PyWideStringList_Append) X(PyMem_RawFree) X(PyStatus_NoMemory)
 
 typedef struct {
 #define DECLARE_PY(name) __typeof__(name) *name;

@@ -96,6 +96,7 @@ class BuildOptions:
     sensors: int = 4
     defaults: tuple[tuple[str, object], ...] = ()
     fmi_version: str = "2.0"
+    standalone: bool = False  # carry the Python runtime (orchestration/standalone.py)
 
     def validate(self) -> None:
         if self.fmi_version not in FMI_VERSIONS:
@@ -320,6 +321,13 @@ def build_fmu(model: str, options: BuildOptions = BuildOptions(), dest: Path | N
         except BinaryBuildError as exc:
             raise BuildError(str(exc)) from exc
         add_bytecode(tmp_fmu)
+        if options.standalone:
+            from .standalone import bundle_runtime  # only when asked for: it traces a run of the FMU
+
+            try:
+                bundle_runtime(tmp_fmu, options.fmi_version)
+            except BinaryBuildError as exc:
+                raise BuildError(f"{model} (standalone): {exc}") from exc
         dest.parent.mkdir(parents=True, exist_ok=True)  # only now: a failed build leaves no folder
         beside = dest.with_name(f".{dest.name}.{os.getpid()}.tmp")
         try:
@@ -408,11 +416,11 @@ def ensure_fmu(model: str, options: BuildOptions = BuildOptions(), dest: Path | 
 
 def fmu_file_name(model: str, options: BuildOptions) -> str:
     """``RijkePlant.fmu`` for the default sizes, ``RijkePlant_N3_K3_S4.fmu`` for others;
-    ``_fmi3`` before ``.fmu`` for FMI 3.0."""
+    then ``_fmi3`` for FMI 3.0 and ``_standalone`` for an FMU that carries its runtime."""
     default = BuildOptions()
     sizes = (options.modes, options.actuators, options.sensors)
     suffix = "" if sizes == (default.modes, default.actuators, default.sensors) else "_N{}_K{}_S{}".format(*sizes)
-    return f"{model}{suffix}{'_fmi3' if options.fmi_version == '3.0' else ''}.fmu"
+    return f"{model}{suffix}{'_fmi3' if options.fmi_version == '3.0' else ''}{'_standalone' * options.standalone}.fmu"
 
 
 def fmu_paths(scenario: Scenario, fmu_dir: Path | None = None) -> dict[str, Path]:

@@ -48,11 +48,12 @@ def _q(tag: str) -> str:
     return f"{{{NS[prefix]}}}{name}"
 
 
-def export_ssp(scenario: Scenario, path: Path, run: str | None = None, fmu_dir: Path | None = None) -> Path:
+def export_ssp(scenario: Scenario, path: Path, run: str | None = None, fmu_dir: Path | None = None,
+               standalone: bool = False) -> Path:
     """Write one run of ``scenario`` (``run``: its name; needed when the scenario has
     several) as an .ssp at ``path``; return the path. ``fmu_dir``: where the plain FMUs
     are built and found (default: a temporary folder); the packaged ones are built again
-    with the values baked in."""
+    with the values baked in, carrying their Python runtime if ``standalone``."""
     if scenario.events:
         raise ScenarioError(f"scenario {scenario.name} has timed events, which SSP 1.0 cannot express")
     spec = scenario.one_run(run)
@@ -68,8 +69,8 @@ def export_ssp(scenario: Scenario, path: Path, run: str | None = None, fmu_dir: 
         for name, comp in system.scenario.components.items():
             if comp.model is not None:  # built again with the values baked in
                 defaults = tuple(sorted(system.values[name].items()))
-                fmus[name] = build_fmu(comp.model, BuildOptions(**system.scenario.build_options, defaults=defaults),
-                                       Path(tmp) / f"{name}.fmu")
+                options = BuildOptions(**system.scenario.build_options, defaults=defaults, standalone=standalone)
+                fmus[name] = build_fmu(comp.model, options, Path(tmp) / f"{name}.fmu")
         root = _ssd(system)
 
         def write(target: Path) -> None:

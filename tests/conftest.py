@@ -66,15 +66,16 @@ def fmu_dir(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def build(fmu_dir):
-    """build(model, modes=2, actuators=None, sensors=4, fmi_version="2.0") -> path, cached
-    per configuration."""
+    """build(model, modes=2, actuators=None, sensors=4, fmi_version="2.0", standalone=False)
+    -> path, cached per configuration."""
     cache = {}
 
-    def _build(model: str, modes: int = 2, actuators: int | None = None, sensors: int = 4, fmi_version="2.0"):
-        options = BuildOptions(modes, actuators or modes, sensors, fmi_version=fmi_version)
+    def _build(model: str, modes: int = 2, actuators: int | None = None, sensors: int = 4, fmi_version="2.0",
+               standalone: bool = False):
+        options = BuildOptions(modes, actuators or modes, sensors, fmi_version=fmi_version, standalone=standalone)
         key = (model, options)
         if key not in cache:
-            suffix = "_fmi3" if fmi_version == "3.0" else ""
+            suffix = ("_fmi3" if fmi_version == "3.0" else "") + ("_standalone" if standalone else "")
             path = build_fmu(model, options, fmu_dir / f"{model}_N{modes}_K{options.actuators}_S{sensors}{suffix}.fmu")
             assert validate_fmu(str(path)) == [], f"fmpy.validation: {path.name}"
             if fmi_version == "2.0":  # fmutool checks FMI 2.0 only
@@ -176,6 +177,22 @@ def threaded_host(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def pair_host(tmp_path_factory) -> Path:
+    """tests/native_host/fmi_host.c compiled: a C master (no Python in its process) that
+    co-simulates FMUs from a script (helpers/c_host.py writes one for a scenario)."""
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    if compiler is None:
+        pytest.skip("no C compiler (cc) to build the C host")
+    import fmpy
+
+    exe = tmp_path_factory.mktemp("native") / "fmi_host"
+    headers = Path(fmpy.__file__).parent / "c-code"
+    subprocess.run([compiler, "-O1", "-g", "-Wall", "-Werror", f"-I{headers}", str(paths.NATIVE_HOST / "fmi_host.c"),
+                    "-o", str(exe), "-ldl"], check=True)
+    return exe
+
+
+@pytest.fixture(scope="session")
 def cosim():
     """libcosimpy, an independent master: only the tests that use it skip where it is missing."""
     pytest.importorskip("libcosimpy", reason="libcosimpy (a test dependency: pip install -e '.[test]') is missing")
@@ -189,7 +206,7 @@ def cosim():
                            CosimLocalSlave=CosimLocalSlave)
 
 
-INTEROP_FIXTURES = {"fmusim", "fmucheck", "omsimulator", "threaded_host"}
+INTEROP_FIXTURES = {"fmusim", "fmucheck", "omsimulator", "threaded_host", "pair_host"}
 """Fixtures that bring an FMI tool this project did not write."""
 
 

@@ -14,6 +14,8 @@ def register(commands) -> None:
                             description="Write one run of a scenario as an SSP 1.0 package with its FMUs.")
     add_scenario_options(x, "step", "stop-time", "plant-variant", "set", "fmu-dir")
     add_export_options(x, ".ssp")
+    x.add_argument("--standalone", action="store_true",
+                   help="package FMUs that carry their Python runtime (for hosts on machines without Python)")
     x.set_defaults(func=handle, requires=REQUIRES)
 
 
@@ -22,5 +24,5 @@ def handle(args: argparse.Namespace) -> int:
 
     output = file_to_write("-o", args.output)
     fmu_dir = None if args.fmu_dir is None else folder_to_write("--fmu-dir", args.fmu_dir)
-    print(f"wrote {export_ssp(scenario_of(args), output, args.run, fmu_dir=fmu_dir)}")
+    print(f"wrote {export_ssp(scenario_of(args), output, args.run, fmu_dir=fmu_dir, standalone=args.standalone)}")
     return 0

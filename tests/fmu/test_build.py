@@ -39,7 +39,7 @@ def test_relative_and_third_party_imports_ship_unchanged():
 def test_fmu_records_its_build_and_is_current(plant_fmu):
     info = fmu_build_info(plant_fmu)
     assert info == {"modes": 2, "actuators": 2, "sensors": 4, "defaults": {}, "source_hash": source_hash(),
-                    "model": "RijkePlant", "fmi_version": "2.0"}
+                    "model": "RijkePlant", "fmi_version": "2.0", "standalone": False}
     assert is_current(plant_fmu, "RijkePlant", BuildOptions())
     assert not is_current(plant_fmu, "RijkePlant", BuildOptions(modes=3, actuators=3))
     assert not is_current(plant_fmu, "RijkePlant", BuildOptions(fmi_version="3.0"))

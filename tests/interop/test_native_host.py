@@ -8,75 +8,22 @@ import re
 import shutil
 import subprocess
 import sys
-from pathlib import Path
 
 import fmpy
 import numpy as np
 import pytest
 from fmpy import extract
-from helpers import paths
+from helpers.c_host import EMPTY_ENVIRONMENT, host_script, rows_of, run_host
 
 from rijke_cosim.orchestration.config.scenario import load_scenario
-from rijke_cosim.orchestration.run import prepare_system, run
+from rijke_cosim.orchestration.run import run
 from rijke_cosim.plant import DuctSimulation, default_initial_eta, duct_parameters
 
-HERE = paths.NATIVE_HOST
-EMPTY_ENVIRONMENT = {"PATH": "/usr/bin:/bin"}
 STEPS = 1000
 
 
 @pytest.fixture(scope="module")
-def host(tmp_path_factory):
-    compiler = shutil.which("cc") or shutil.which("gcc")
-    if compiler is None:
-        pytest.skip("no C compiler")
-    exe = tmp_path_factory.mktemp("native") / "fmi_host"
-    headers = Path(fmpy.__file__).parent / "c-code"
-    subprocess.run([compiler, "-O1", "-g", "-Wall", "-Werror", f"-I{headers}", str(HERE / "fmi_host.c"), "-o",
-                    str(exe), "-ldl"], check=True)
-    return exe
-
-
-def host_script(scenario, fmu_dir: Path, unzip_root: Path, steps: int) -> tuple[str, list[str]]:
-    """The C host's script for one run of ``scenario``: the values, connections and
-    stepping order the project's master uses, by value reference. Returns the script and
-    the recorded columns."""
-    system = prepare_system(scenario, fmu_dir=fmu_dir)
-    models = system.models
-    step_order = system.structure.order
-    lines, columns = [], []
-    for name in system.structure.initialization_order:
-        md = models[name].model_description
-        folder = extract(str(system.fmus[name]), str(unzip_root / name))
-        lines.append(f"fmu {name} {folder} {md.coSimulation.modelIdentifier} {md.guid}")
-    for name, vals in system.values.items():
-        for var, value in vals.items():
-            v = models[name].variable(var)
-            kind = "string" if v.type == "String" else "real"
-            lines.append(f"{kind} {name} {v.value_reference} {float(value) if kind == 'real' else value}")
-    for c in system.connections:
-        lines.append(f"connect {c.source} {models[c.source].variable(c.output).value_reference} "
-                     f"{c.target} {models[c.target].variable(c.input).value_reference}")
-    lines.append("step " + " ".join(step_order))
-    for name, model in models.items():
-        for var in model.real_outputs:
-            lines.append(f"output {name} {model.variable(var).value_reference}")
-            columns.append(f"{name}.{var}")
-    lines.append(f"run {steps} {scenario.experiment.step!r}")
-    return "\n".join(lines) + "\n", columns
-
-
-def run_host(host, script: str) -> subprocess.CompletedProcess:
-    return subprocess.run([str(host)], input=script, env=EMPTY_ENVIRONMENT, capture_output=True, text=True,
-                          timeout=300)
-
-
-def rows_of(proc) -> np.ndarray:
-    return np.array([[float(x) for x in line.split(",")] for line in proc.stdout.splitlines()])
-
-
-@pytest.fixture(scope="module")
-def case1(tmp_path_factory, host):
+def case1(tmp_path_factory, pair_host):
     scenario = load_scenario("case1").with_overrides(stop_time=STEPS * 0.01)
     fmu_dir = tmp_path_factory.mktemp("fmus")
     [reference] = run(scenario, fmu_dir=fmu_dir)
@@ -84,10 +31,10 @@ def case1(tmp_path_factory, host):
     return reference, script, columns
 
 
-def test_c_host_co_simulates_case1_like_the_project(host, case1):
+def test_c_host_co_simulates_case1_like_the_project(pair_host, case1):
     reference, script, columns = case1
     for attempt in range(10):
-        proc = run_host(host, script)
+        proc = run_host(pair_host, script)
         assert proc.returncode == 0, f"run {attempt}: exit {proc.returncode}\n{proc.stderr[-2000:]}"
         rows = rows_of(proc)
         assert rows.shape == (STEPS + 1, len(columns) + 1)
@@ -96,7 +43,7 @@ def test_c_host_co_simulates_case1_like_the_project(host, case1):
             np.testing.assert_allclose(rows[:, i + 1], reference.rows[column], rtol=0, atol=1e-12, err_msg=column)
 
 
-def test_two_plants_of_different_variants_in_one_c_process(host, plant_fmu, tmp_path):
+def test_two_plants_of_different_variants_in_one_c_process(pair_host, plant_fmu, tmp_path):
     md = fmpy.read_model_description(str(plant_fmu))
     vr = {v.name: v.valueReference for v in md.modelVariables}
     lines = []
@@ -105,7 +52,7 @@ def test_two_plants_of_different_variants_in_one_c_process(host, plant_fmu, tmp_
         lines += [f"fmu {name} {folder} RijkePlant {md.guid}", f"string {name} {vr['heat_release']} {variant}",
                   f"output {name} {vr['eta[1]']}"]
     lines += ["step expanded kings", "run 2000 0.01"]
-    proc = run_host(host, "\n".join(lines) + "\n")
+    proc = run_host(pair_host, "\n".join(lines) + "\n")
     assert proc.returncode == 0, proc.stderr[-2000:]
     rows = rows_of(proc)
 
@@ -119,7 +66,7 @@ def test_two_plants_of_different_variants_in_one_c_process(host, plant_fmu, tmp_
     assert np.max(np.abs(rows[:, 1] - rows[:, 2])) > 0.1  # two models, not one seen twice
 
 
-def test_valgrind_finds_no_invalid_access_in_the_fmu_binaries(host, case1, tmp_path):
+def test_valgrind_finds_no_invalid_access_in_the_fmu_binaries(pair_host, case1, tmp_path):
     valgrind = shutil.which("valgrind")
     if valgrind is None:
         pytest.skip("valgrind is not installed (Debian package valgrind; .ci/run installs it)")
@@ -128,7 +75,7 @@ def test_valgrind_finds_no_invalid_access_in_the_fmu_binaries(host, case1, tmp_p
     log = tmp_path / "valgrind.log"
     proc = subprocess.run(
         [valgrind, "--error-exitcode=99", f"--log-file={log}", "--errors-for-leak-kinds=none",
-         "--suppressions=/dev/null", str(host)],
+         "--suppressions=/dev/null", str(pair_host)],
         input=script, env={**EMPTY_ENVIRONMENT, "PYTHONMALLOC": "malloc"}, capture_output=True, text=True,
         timeout=900)
     report = log.read_text()

@@ -4,12 +4,12 @@ environment (exit 0 every time, no error and no algebraic loop in its log, the p
 modes equal to this project's Jacobi master to its CSV's precision: OMSimulator's
 fixed-step master exchanges after the steps, as Jacobi does) and through its Python API
 (the same to 1e-12)."""
-import csv
 import json
 import subprocess
 import sys
 
 import numpy as np
+from helpers.omsimulator import first_row_per_step
 
 from rijke_cosim.orchestration.config.scenario import load_scenario
 from rijke_cosim.orchestration.run import run
@@ -17,19 +17,6 @@ from rijke_cosim.orchestration.ssp import export_ssp
 
 EMPTY_ENVIRONMENT = {"PATH": "/usr/bin:/bin"}
 H, STOP = 0.01, 50.0
-
-
-def first_row_per_step(path) -> dict[str, np.ndarray]:
-    """OMSimulator writes a row before and after each exchange; the first of each step n
-    (its time advances by adding h, so t_n is found by rounding)."""
-    with open(path, newline="") as f:
-        rows = list(csv.reader(f))
-    names, seen = rows[0], {}
-    for row in rows[1:]:
-        seen.setdefault(int(round(float(row[0]) / H)), row)
-    steps = sorted(seen)
-    assert steps == list(range(int(round(STOP / H)) + 1)), (steps[:3], steps[-3:])
-    return {name: np.array([float(seen[n][i]) for n in steps]) for i, name in enumerate(names)}
 
 
 def test_omsimulator_runs_the_exported_ssp_as_it_is(omsimulator, tmp_path, fmu_dir):
@@ -45,7 +32,7 @@ def test_omsimulator_runs_the_exported_ssp_as_it_is(omsimulator, tmp_path, fmu_d
         assert "info:    0 errors" in log and "error:" not in log, log[-3000:]
         assert "Alg. loop" not in log and "algebraic loop" not in log.lower(), log[-3000:]
         assert "Unknown ParameterBinding-type" not in log  # String values travel as the FMUs' start values
-        theirs = first_row_per_step(out)
+        theirs = first_row_per_step(out, H, STOP)
         for j in (1, 2):
             np.testing.assert_allclose(theirs[f"case1.case1.plant.eta[{j}]"], ours.rows[f"plant.eta[{j}]"],
                                        rtol=0, atol=1e-9, err_msg=f"run {attempt}: eta[{j}]")

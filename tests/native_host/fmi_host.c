@@ -14,12 +14,15 @@
  * sources and it leaves initialisation; finally every connection is exchanged. Each step:
  * in stepping order, an FMU takes its inputs from its sources, then steps. A row
  * "time,out1,out2,..." is printed after initialisation and after every step.
- * The FMUs' log messages go to stderr. Exit code 1 on any failed call, 2 on a bad script.
+ * The FMUs' log messages go to stderr, and so do two timings, as lines starting with '#':
+ * each fmi2Instantiate's, and the stepping loop's (for benchmarks/standalone_cost.py).
+ * Exit code 1 on any failed call, 2 on a bad script.
  */
 #include <dlfcn.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "fmi2Functions.h"
 #include "host_logger.h"
@@ -51,6 +54,12 @@ static fmi2ValueReference out_vr[MAX_LINKS];
 static int n_out = 0;
 
 
+static double seconds(void) {
+    struct timespec now;
+    clock_gettime(CLOCK_MONOTONIC, &now);
+    return (double)now.tv_sec + 1e-9 * (double)now.tv_nsec;
+}
+
 static fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
 
 #define CHECK(call) do { fmi2Status s_ = (call); if (s_ > fmi2Warning) { \
@@ -76,7 +85,9 @@ static void load(const char *name, const char *dir, const char *model, const cha
     LOAD(terminate, fmi2Terminate) LOAD(free_instance, fmi2FreeInstance)
     fmi2InstantiateTYPE *instantiate = (fmi2InstantiateTYPE *)dlsym(lib, "fmi2Instantiate");
     if (!instantiate) { fprintf(stderr, "missing fmi2Instantiate\n"); exit(1); }
+    double start = seconds();
     f->c = instantiate(name, fmi2CoSimulation, guid, resources, &callbacks, fmi2False, fmi2True);
+    fprintf(stderr, "# fmi2Instantiate %s %.6f s\n", name, seconds() - start);
     if (!f->c) { fprintf(stderr, "fmi2Instantiate of %s failed\n", name); exit(1); }
     CHECK(f->setup(f->c, fmi2False, 0.0, 0.0, fmi2False, 0.0));
     CHECK(f->enter(f->c));
@@ -111,6 +122,7 @@ static void run(int steps, double h) {
     }
     exchange(-1);
     print_row(0.0);
+    double start = seconds();
     for (int n = 0; n < steps; n++) {
         for (int k = 0; k < n_order; k++) {
             exchange(order[k]);
@@ -118,6 +130,7 @@ static void run(int steps, double h) {
         }
         print_row((n + 1) * h);
     }
+    fprintf(stderr, "# stepped %d steps in %.6f s\n", steps, seconds() - start);
     for (int i = 0; i < n_fmus; i++) {
         CHECK(fmus[i].terminate(fmus[i].c));
         fmus[i].free_instance(fmus[i].c);
