@@ -209,14 +209,17 @@ def _modes(result, plant: str, out_dir: Path, atomic, fmt: str, dpi: int) -> Pat
     _legend(ax)
     norm = state_norm(result)
     assert norm is not None  # the modes figure is drawn only where the modes were recorded
-    axn.semilogy(t, norm, color="k", lw=1.0, label="‖η‖")
+    controlled = result.roles.get("controller") is not None
+    bottom = _log_limits(axn, norm, norm[0], 1e-3 * norm[0]) if controlled else _log_limits(axn, norm, np.nanmax(norm))
+    below = norm < bottom
+    axn.semilogy(t, np.where(below, np.nan, norm), color="k", lw=1.0,
+                 label="‖η‖" + (f" (not drawn below {_power_text(LOG_FLOOR)} ‖η(0)‖)" if below.any() else ""))
     _event_windows(axn, result, labelled=False)
     _log_ticks(axn.yaxis)
-    _log_floor(axn, norm)
     if result.status == "diverged" and result.settings.get("max_state_norm") is not None:
         axn.axhline(result.settings["max_state_norm"], color="tab:red", lw=0.8,
                     label=f"max_state_norm = {result.settings['max_state_norm']:g}: diverged")
-    if result.roles.get("controller") is not None:
+    if controlled:
         for fraction, text, style in ((1e-2, "1 %", "--"), (1e-3, "0.1 %", ":")):
             settled = _settled(result, t, norm, fraction)
             axn.axhline(fraction * norm[0], color="0.5", lw=0.6, ls=style, label=f"{text} of ‖η(0)‖")
@@ -231,13 +234,28 @@ def _modes(result, plant: str, out_dir: Path, atomic, fmt: str, dpi: int) -> Pat
     return _save(fig, out_dir / f"{result.name}_modes.{fmt}", atomic, fmt, dpi)
 
 
-def _log_floor(ax, values: np.ndarray) -> None:
-    """A log axis that ends at round-off (1e-16 of the largest value): a norm that
-    underflows to 0, or to 1e-300, would stretch it over hundreds of decades."""
-    top = float(np.nanmax(values)) if np.any(np.isfinite(values)) else 0.0
-    positive = values[np.isfinite(values) & (values > 0)]
-    if top > 0 and positive.size:
-        ax.set_ylim(max(float(positive.min()) / 2, 1e-16 * top), 2 * top)
+LOG_FLOOR = 1e-6
+"""A log panel of ‖η‖ ends this far below its reference (‖η(0)‖ for a controlled run, else
+the largest value): three decades below the 0.1 % criterion, the lowest drawn. Below it
+lies only the asymptotic decay down to round-off (1e-16), which would fill most of the
+panel; the curve is not drawn there, and its label says so."""
+
+
+def _log_limits(ax, values: np.ndarray, reference: float, lowest_level: float = np.inf) -> float:
+    """Set a log axis from just below the lowest value, or the lowest level drawn (a
+    settling criterion), but at most LOG_FLOOR times ``reference`` below it, to twice the
+    largest value; return the bottom."""
+    finite = values[np.isfinite(values) & (values > 0)]
+    if not finite.size or not reference > 0:
+        return 0.0
+    bottom = max(min(float(finite.min()), lowest_level) / 2, LOG_FLOOR * float(reference))
+    ax.set_ylim(bottom, 2 * max(float(finite.max()), bottom))
+    return bottom
+
+
+def _power_text(value: float) -> str:
+    """1e-06 -> 10⁻⁶ (plain text, as the tick labels)."""
+    return "10" + str(int(round(np.log10(value)))).translate(_SUPERSCRIPT)
 
 
 def _growth_or_bound(ax, t: np.ndarray, norm: np.ndarray) -> None:
@@ -368,16 +386,21 @@ def plot_comparison(results: Sequence, path: Path, atomic: Callable | None = Non
         # a marker of its own (open, at the settling time on the 1 % line): two runs that
         # settle at nearly the same time stay told apart
         [line] = ax.semilogy(t, norm / norm[0], lw=1.0, marker=marker, markevery=[], mfc="none", label=label)
-        lowest.append(norm / norm[0])
+        lowest.append(line)
         if np.isfinite(settled):
             ax.plot([settled], [1e-2], marker, ms=7, mfc="none", mew=1.3, color=line.get_color())
         runs.append(line)
         windows += _windows(ax, r, line.get_color())
-    _log_floor(ax, np.concatenate(lowest) if lowest else np.ones(1))
+    if lowest:  # one range for every run; no curve runs off the bottom
+        bottom = _log_limits(ax, np.concatenate([line.get_ydata() for line in lowest]), 1.0, 1e-3)
+        for line in lowest:
+            y = np.asarray(line.get_ydata(), dtype=float)
+            line.set_ydata(np.where(y < bottom, np.nan, y))
+    clipped = any(np.isnan(line.get_ydata()).any() for line in lowest)
     if norms:
         _log_ticks(ax.yaxis)
     ax.set_xlabel("time t [-]")
-    ax.set_ylabel("‖η(t)‖ / ‖η(0)‖")
+    ax.set_ylabel("‖η(t)‖ / ‖η(0)‖" + (f" (not drawn below {_power_text(LOG_FLOOR)})" if clipped else ""))
     ax.set_title("Closed loop: modal amplitude of every run")
     ax.grid(True, which="both", alpha=0.3)
     # the runs in their order, then the shaded windows

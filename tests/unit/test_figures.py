@@ -61,7 +61,44 @@ def test_a_norm_that_underflows_keeps_a_readable_log_axis(figures, tmp_path):
     plots.plot_run(closed_loop(t, np.exp(-2 * t)), tmp_path)  # exactly 0 from t ~ 370 on
     norm_axis = figures[0].axes[1]
     low, high = norm_axis.get_ylim()
-    assert low == pytest.approx(1e-16 * 1.118, rel=0.01) and high == pytest.approx(2 * 1.118, rel=0.01)
+    assert low == pytest.approx(1e-6 * 1.118, rel=0.01) and high == pytest.approx(2 * 1.118, rel=0.01)
+
+
+def norm_axis_of_last_run(figures):
+    return [ax for fig in figures for ax in fig.axes if ax.get_ylabel() == "‖η‖ [-]"][-1]
+
+
+def drawn_below(ax) -> list[str]:
+    """The lines of ``ax`` with a drawn (finite) point below its bottom limit (lines whose
+    heights are in data units: not the vertical markers, which span the axes)."""
+    low = ax.get_ylim()[0]
+    return [line.get_label() for line in ax.get_lines()
+            if line.get_transform().contains_branch_seperately(ax.transData)[1]
+            and np.any(np.asarray(line.get_ydata(), dtype=float) < low)]
+
+
+def test_log_panels_span_the_meaningful_range_and_no_curve_leaves_them(figures, tmp_path):
+    """A settled run's ‖η‖ decays to round-off: the panel ends six decades below ‖η(0)‖
+    (three below the 0.1 % criterion), the curve is not drawn below it and says so; a run
+    that stays above is drawn whole, the panel reaching below the criteria."""
+    t = np.arange(0, 50, 0.01)
+    settled = closed_loop(t, np.exp(-0.8 * t))  # 1e-17 of its start at the end
+    plots.plot_run(settled, tmp_path)
+    ax = norm_axis_of_last_run(figures)
+    norm0 = np.hypot(1.0, 0.5)
+    assert ax.get_ylim()[0] == pytest.approx(1e-6 * norm0)
+    assert drawn_below(ax) == []
+    [label] = [line.get_label() for line in ax.get_lines() if line.get_label().startswith("‖η‖")]
+    assert label == "‖η‖ (not drawn below 10⁻⁶ ‖η(0)‖)"
+    slow = closed_loop(t, np.exp(-0.05 * t))  # 0.08 of its start at the end
+    plots.plot_run(slow, tmp_path)
+    ax = norm_axis_of_last_run(figures)
+    assert ax.get_ylim()[0] == pytest.approx(norm0 * 1e-3 / 2)  # the 0.1 % line shows
+    assert "‖η‖" in [line.get_label() for line in ax.get_lines()] and drawn_below(ax) == []
+    plots.plot_comparison([settled, slow], tmp_path / "comparison.png")
+    ax = figures[-1].axes[0]
+    assert ax.get_ylim()[0] == pytest.approx(1e-6) and drawn_below(ax) == []
+    assert "not drawn below 10⁻⁶" in ax.get_ylabel()
 
 
 SUPERSCRIPT = dict(zip("⁻⁰¹²³⁴⁵⁶⁷⁸⁹", "-0123456789", strict=True))
@@ -84,7 +121,7 @@ def test_log_ticks_and_symbols_are_plain_text_that_reads_as_the_values(figures, 
     texts = [text.get_text() for fig in figures for text in fig.findobj(plots.matplotlib.text.Text)]
     assert not any("$" in text for text in texts)
     labels = {label for fig in figures for label in lines_by_label(fig)}
-    assert {"η₁", "η₂", "‖η‖", "k₁", "k₂", "u₁", "d\u0302₁"} <= labels
+    assert {"η₁", "η₂", "k₁", "k₂", "u₁", "d\u0302₁"} <= labels and any(label.startswith("‖η‖") for label in labels)
 
 
 def test_the_comparison_lists_runs_first_and_marks_each_with_its_own_marker(figures, tmp_path):
