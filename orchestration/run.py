@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .accuracy import add_error_columns, coarser_scenarios, estimate_run
 from .build import fmu_paths
 from .config.scenario import RunSpec, Scenario
 from .config.system import System, resolve
@@ -128,27 +129,37 @@ def run_cosimulation(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: P
 
 def run(scenario: Scenario, out_dir: Path | None = None, mode: str = "cosimulation", fmu_dir: Path | None = None,
         progress: bool = False, plots: bool = True, figure_format: str = "png", dpi: int = 120,
-        figure_workers: FigureWorkers | None = None, max_rows: int = DEFAULT_MAX_ROWS) -> list[RunResult]:
+        figure_workers: FigureWorkers | None = None, max_rows: int = DEFAULT_MAX_ROWS,
+        error_estimate: bool = False, error_columns: bool = False) -> list[RunResult]:
     """Every run of ``scenario`` (one, or the scenario's [[runs]]); with ``out_dir``, write
     each run's CSV, JSON and PNGs there (the figures drawn by ``figure_workers`` if given,
     else in this process). ``mode`` is "cosimulation" (FMI) or "monolithic" (the same
     library code in one loop, no FMI). A run that would record more than ``max_rows``
-    rows is refused before any starts (RunError, saying how many)."""
+    rows is refused before any starts (RunError, saying how many). ``error_estimate``:
+    each run's coupling error goes into its summary (``coupling_error``, accuracy.py);
+    ``error_columns`` also writes it over time into the CSV."""
     if mode not in MODES:
         raise ValueError(f"mode must be cosimulation or monolithic, got {mode!r}")
     check_size(scenario, max_rows)
+    estimating = error_estimate or error_columns
+    if estimating:
+        if mode != "cosimulation":
+            raise RunError("--error-estimate estimates the coupling error of a co-simulation; "
+                           "a monolithic run has no coupling")
+        coarser_scenarios(scenario)  # refused now if it cannot be estimated
     figures = {"plots": plots, "fmt": figure_format, "dpi": dpi, "workers": figure_workers}  # for write_results
+    options = {"progress": progress, "figures": figures, "estimate": estimating, "columns": error_columns}
     if out_dir is None:
-        return _runs(scenario, None, mode, fmu_dir, progress, figures)
+        return _runs(scenario, None, mode, fmu_dir, options)
     try:
         with output_lock(Path(out_dir)):
-            return _runs(scenario, Path(out_dir), mode, fmu_dir, progress, figures)
+            return _runs(scenario, Path(out_dir), mode, fmu_dir, options)
     except OutputBusy as exc:
         raise RunError(str(exc)) from None
 
 
-def _runs(scenario: Scenario, out_dir: Path | None, mode: str, fmu_dir: Path | None, progress: bool,
-          figures: dict) -> list[RunResult]:
+def _runs(scenario: Scenario, out_dir: Path | None, mode: str, fmu_dir: Path | None, options: dict) -> list[RunResult]:
+    progress, figures = options["progress"], options["figures"]
     results = []
     for spec in scenario.run_specs():
         stream_to = None
@@ -164,6 +175,11 @@ def _runs(scenario: Scenario, out_dir: Path | None, mode: str, fmu_dir: Path | N
         else:
             result = run_cosimulation(scenario, spec, fmu_dir, progress, stream_to)
         result.summary = summarize(result)
+        if options["estimate"] and result.complete:
+            error = estimate_run(result, scenario, spec, lambda s, r: run_cosimulation(s, r, fmu_dir))
+            result.summary["coupling_error"] = error if isinstance(error, str) else error.summary()
+            if options["columns"] and result.csv is not None and not isinstance(error, str):
+                add_error_columns(result, error, Path(result.csv))
         if out_dir is not None:
             write_results(result, out_dir, **figures)
         results.append(result)

@@ -147,9 +147,24 @@ def print_result(result, out_dir: Path, figure_format: str = "png") -> None:
     from ..rijke.summary import summary_line
 
     print(summary_line(result))
+    error = (result.summary or {}).get("coupling_error")
+    if error is not None:
+        print(f"  coupling error (estimated): {coupling_error_line(error)}")
     if result.error:  # also on stderr, where errors go
         print(f"rijke-cosim: {result.name}: {result.error}", file=sys.stderr)
     print(f"  results in {out_dir}/{result.name}.{{csv,json}} and {result.name}_*.{figure_format}")
+
+
+def coupling_error_line(error: dict | str) -> str:
+    """The largest estimated error of each variable, grouped by array: 'plant.eta <= 0.023, ...'."""
+    if isinstance(error, str):
+        return error
+    largest: dict[str, float] = {}
+    for column, value in error["largest"].items():
+        name = column.split("[", 1)[0]
+        largest[name] = max(largest.get(name, 0.0), value)
+    return ", ".join(f"{name} <= {value:.2g}" for name, value in largest.items()) + (
+        f" ({error['note']})" if error.get("note") else "")
 
 
 def progress_wanted() -> bool:

@@ -36,6 +36,11 @@ def register(commands) -> None:
     add_figure_options(r)
     r.add_argument("--monolithic", action="store_true",
                    help="run the library code in one loop without FMI (the coupling-error reference)")
+    r.add_argument("--error-estimate", action="store_true",
+                   help="estimate the coupling error against h -> 0 from the run again at 2h and 4h (1.75x "
+                        "the cost); written to the JSON summary as coupling_error")
+    r.add_argument("--error-columns", action="store_true",
+                   help="with --error-estimate: the estimate over time as CSV columns coupling_error.<column>")
     add_option(r, "fmu-dir")
     r.set_defaults(func=handle, requires=REQUIRES, draws=DRAWS)
 
@@ -50,7 +55,8 @@ def handle(args: argparse.Namespace) -> int:
         try:
             results = run(scenario, out_dir, mode="monolithic" if args.monolithic else "cosimulation",
                           fmu_dir=fmu_dir, progress=progress_wanted(), figure_format=args.format, dpi=args.dpi,
-                          figure_workers=workers, max_rows=args.max_rows)
+                          figure_workers=workers, max_rows=args.max_rows, error_estimate=args.error_estimate,
+                          error_columns=args.error_columns)
         except KeyboardInterrupt as exc:  # the run wrote what it reached, marked interrupted
             detail = f"{exc}; " if str(exc) else ""
             raise KeyboardInterrupt(f"{detail}partial results in {out_dir}") from None
