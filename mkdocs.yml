@@ -16,7 +16,7 @@ nav:
   - FMI 3.0: fmi3.md
   - Platforms: platforms.md
   - The model: model.md
-  - Accuracy of a run: accuracy.md
+  - Accuracy and stability: accuracy.md
   - Design: design.md
   - Tests: testing.md
   - Benchmarks: benchmarks.md

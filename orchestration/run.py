@@ -45,7 +45,7 @@ def prepare_system(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: Pat
     return resolve(scenario, fmu_paths(scenario.with_values(spec.sets), fmu_dir), spec)
 
 
-def _start(system: System, pool: InstancePool | None = None) -> Master:
+def start_master(system: System, pool: InstancePool | None = None) -> Master:
     """Instantiate the components (or take them from ``pool``) and initialise them
     through the master (freed again if anything fails)."""
     e = system.scenario.experiment
@@ -93,7 +93,7 @@ def run_cosimulation(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: P
     spec = spec or scenario.run_specs()[0]
     system = prepare_system(scenario, spec, fmu_dir)
     scenario, e = system.scenario, system.scenario.experiment
-    master = _start(system, pool)
+    master = start_master(system, pool)
     settings = _settings(system, master)
 
     capacity = e.n_steps // e.output_every + 1

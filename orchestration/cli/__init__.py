@@ -25,7 +25,8 @@ from ..cosim.interrupts import deferred_interrupt
 if TYPE_CHECKING:
     from ..figure_workers import FigureWorkers
 
-COMMANDS = ("build", "run", "max_step", "export_ssp", "export_fmu", "sweep", "plot", "listing", "paper")
+COMMANDS = ("build", "run", "max_step", "stability", "export_ssp", "export_fmu", "sweep", "plot", "listing",
+            "paper")
 """The commands' modules, in the order ``--help`` lists them; imported when the parser is
 made (so with Ctrl-C deferred, as the modules a command requires)."""
 

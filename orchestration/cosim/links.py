@@ -29,6 +29,9 @@ class Link:
         self._gathers = pointer is None
         # what the target's setReal takes: the source's buffer, or this link's channel
         self.values = self.channel.values if self._gathers else pointer
+        # (position, amount) added to one value by transfer() while set: the stability
+        # analysis's perturbation (stability.py); None in every run
+        self.offset: tuple[int, float] | None = None
 
     def calls(self) -> list[tuple] | None:
         """:meth:`transfer` as a call list's entries (call_lists.py), the source's outputs
@@ -55,7 +58,17 @@ class Link:
     def transfer(self) -> None:
         """Set the target's inputs from the source's current outputs."""
         self.gather()
-        self.target.write(self.channel, self.values)
+        if self.offset is None:
+            self.target.write(self.channel, self.values)
+        else:
+            self.write_offset()
+
+    def write_offset(self) -> None:
+        """Set the target's inputs from the source's current outputs plus ``offset``."""
+        index, amount = self.offset or (0, 0.0)
+        self.source.output_values().take(self.indices, out=self.channel.array)
+        self.channel.array[index] += amount
+        self.target.write(self.channel, self.channel.values)
 
 
 class Links:

@@ -553,3 +553,28 @@ def plot_csv(rows: np.ndarray, variables: Sequence[str], path: Path, title: str,
     note = ("\nconstant: " + ", ".join(f"{p} = {float(v):g}" for p, v in shown.items())) if shown else ""
     fig.suptitle(title + note, fontsize="small")
     return _save(fig, path, atomic, fmt, dpi)
+
+
+def plot_stability(maps: Sequence, path: Path, atomic: Callable | None = None, fmt: str = "png",
+                   dpi: int = 120) -> Path:
+    """ρ(h), the spectral radius of the linearised step map over the communication step,
+    one line per run (stability_analysis.py), with ρ = 1 and each run's largest stable
+    step marked."""
+    fig, ax = plt.subplots(figsize=(8, 4.8), constrained_layout=True)
+    ax.axhline(1.0, color="tab:red", lw=0.8, label="ρ = 1: a perturbation neither grows nor decays")
+    for m, marker in zip(maps, _MARKERS * len(maps), strict=False):
+        [line] = ax.plot(m.steps, m.spectral_radius, marker=marker, mfc="none", lw=1.0, label=f"{m.run}: ρ(h)")
+        limit = m.largest_stable_step
+        if limit is not None:
+            ax.axvline(limit, color=line.get_color(), lw=0.8, ls="--",
+                       label=f"{m.run}: largest stable step {limit:.4g}")
+    ax.set_xscale("log")
+    _log_ticks(ax.xaxis)
+    ax.set_xlabel("communication step h [-]")
+    ax.set_ylabel("spectral radius ρ of the step map [-]")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False)
+    ax.set_title("Stability of the coupled step")
+    fig.suptitle(f"scenario {maps[0].scenario}, linearised about the state at t = {maps[0].linearised_at:g}"
+                 if maps else "", fontsize="small", color="0.3")
+    return _save(fig, path, atomic, fmt, dpi)

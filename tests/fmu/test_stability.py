@@ -1,0 +1,109 @@
+"""``rijke-cosim stability``: the spectral radius ρ(h) of the linearised step map against
+what runs measure. With the expanded plant and the fixed-gain controller (α = 0) the
+sampled closed loop is linear and time-invariant, so ρ(h) is the asymptotic decay of
+‖η‖ per step in a long run; a step where ρ < 1 converges given time, one where ρ > 1
+diverges; the finite-difference offset does not matter over a decade and more; FMI 3.0
+FMUs give what FMI 2.0 ones do; bad input is refused before any run."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from rijke_cosim import load_scenario
+from rijke_cosim.orchestration.cosim.errors import RunError
+from rijke_cosim.orchestration.run import run_cosimulation
+from rijke_cosim.orchestration.stability_analysis import check_states, stability
+
+FIXED_GAINS = {"controller.alpha1": 0.0, "controller.alpha2": 0.0, "controller.alpha_d": 0.0}
+STEPS = [0.01, 0.05, 0.1, 0.2, 0.25]
+
+
+@pytest.fixture(scope="module")
+def fixed_gains():
+    return load_scenario("case1").with_overrides(sets=FIXED_GAINS, stop_time=100.0)
+
+
+@pytest.fixture(scope="module")
+def fixed_map(fixed_gains, fmu_dir):
+    [found] = stability(fixed_gains, STEPS + [0.3125, 0.4], fmu_dir)
+    return found
+
+
+def measured_decay_per_step(scenario, h: float, fmu_dir: Path) -> float:
+    """exp(slope h) of log ‖η‖ over the run's asymptotic decay (‖η‖ / ‖η(0)‖ in
+    [1e-13, 1e-5]: past the transient, above round-off), fitted by least squares."""
+    result = run_cosimulation(scenario.with_overrides(step=h), fmu_dir=fmu_dir)
+    assert result.complete, result.error
+    norm = np.linalg.norm(result.matrix("plant.eta"), axis=1)
+    window = (norm / norm[0] < 1e-5) & (norm / norm[0] > 1e-13)
+    assert window.sum() > 100
+    slope = np.polyfit(result.rows["time"][window], np.log(norm[window]), 1)[0]
+    return float(np.exp(slope * h))
+
+
+@pytest.mark.parametrize("h", STEPS)
+def test_the_spectral_radius_is_the_measured_decay_per_step_of_a_long_run(fixed_gains, fixed_map, fmu_dir, h):
+    rho = fixed_map.spectral_radius[fixed_map.steps.index(h)]
+    assert abs(measured_decay_per_step(fixed_gains, h, fmu_dir) - rho) <= 1e-3
+
+
+def test_where_rho_crosses_one_runs_go_from_converging_to_diverging(fixed_gains, fixed_map, fmu_dir):
+    """ρ(0.3125) < 1 < ρ(0.4): the predicted largest stable step lies between, and runs
+    agree: at 0.3125 a run converges to 0.1 % of ‖η(0)‖ (given 200 time units: it decays
+    by ρ^(1/h) = 0.87 per time unit, too slowly for max-step's 50), at 0.4 it diverges
+    (ρ = 1.05 per step: past max_state_norm within 200)."""
+    radius = dict(zip(fixed_map.steps, fixed_map.spectral_radius, strict=True))
+    assert radius[0.3125] < 1 < radius[0.4]
+    assert 0.3125 < fixed_map.largest_stable_step < 0.4
+    slow = run_cosimulation(fixed_gains.with_overrides(step=0.3125, stop_time=200.0), fmu_dir=fmu_dir)
+    norm = np.linalg.norm(slow.matrix("plant.eta"), axis=1)
+    assert slow.complete and norm[-1] < 1e-3 * norm[0]
+    fast = run_cosimulation(fixed_gains.with_overrides(step=0.4, stop_time=200.0), fmu_dir=fmu_dir)
+    assert fast.status == "diverged", fast.status
+
+
+def test_the_offset_of_the_finite_differences_does_not_move_rho(fixed_gains, fixed_map, fmu_dir):
+    steps = [0.01, 0.1, 0.4]
+    for offset in (1e-7, 1e-5):
+        [other] = stability(fixed_gains, steps, fmu_dir, relative_offset=offset)
+        for h, rho in zip(steps, other.spectral_radius, strict=True):
+            assert abs(rho - fixed_map.spectral_radius[fixed_map.steps.index(h)]) <= 1e-6, (offset, h)
+
+
+def test_fmi3_fmus_give_the_spectral_radius_of_the_fmi2_ones(fixed_gains, fixed_map, fmu_dir):
+    steps = [0.05, 0.4]
+    [fmi3] = stability(fixed_gains.with_overrides(fmi_version="3.0"), steps, fmu_dir)
+    for h, rho in zip(steps, fmi3.spectral_radius, strict=True):
+        assert rho == pytest.approx(fixed_map.spectral_radius[fixed_map.steps.index(h)], abs=1e-9)
+
+
+def test_the_command_writes_its_json_and_figure_and_refuses_bad_steps(fmu_dir, tmp_path):
+    exe = str(Path(sys.executable).with_name("rijke-cosim"))
+    out = tmp_path / "stability"
+    done = subprocess.run([exe, "stability", "case1", "--steps", "0.05", "0.4", "--fmu-dir", str(fmu_dir), "--out",
+                           str(out)], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    data = json.loads((out / "stability.json").read_text())
+    [run] = data["runs"]
+    assert run["steps"] == [0.05, 0.4] and len(run["spectral_radius"]) == 2 and run["linearised_at"] == 50.0
+    assert (out / "stability.png").is_file()
+    for steps, message in ((["0.03"], "does not divide the horizon"), (["nan"], "finite and > 0"),
+                           (["-0.1"], "finite and > 0")):
+        refused = subprocess.run([exe, "stability", "case1", "--steps", *steps, "--out", str(tmp_path / "no")],
+                                 capture_output=True, text=True, timeout=300)
+        assert refused.returncode == 2 and message in refused.stderr and refused.stderr.count("\n") == 1, refused.stderr
+        assert not (tmp_path / "no").exists()
+
+
+def test_components_that_cannot_save_their_state_are_refused_by_name():
+    description = SimpleNamespace(coSimulation=SimpleNamespace(canGetAndSetFMUstate=False))
+    system = SimpleNamespace(models={"plant": SimpleNamespace(model_description=description)},
+                             fmus={"plant": Path("Plain.fmu")})
+    with pytest.raises(RunError, match="needs canGetAndSetFMUstate, which component plant"):
+        check_states(system)
