@@ -64,7 +64,7 @@ class GrowthFit:
 
     EXPONENTIAL = 0.8
     """The share of log ||eta||'s variance a line must explain for the run to grow (or
-    decay) exponentially; below it the run is bounded (a limit cycle, say)."""
+    decay) exponentially; below it the run is bounded (a limit cycle, or irregular)."""
 
     def __init__(self):
         self._t0: float | None = None

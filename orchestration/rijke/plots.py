@@ -261,7 +261,8 @@ def _power_text(value: float) -> str:
 def _growth_or_bound(ax, t: np.ndarray, norm: np.ndarray) -> None:
     """Without a controller: the growth rate fitted to ||eta|| where it grows (or decays)
     exponentially, i.e. where a line explains log ||eta|| (R^2 >= 0.8); else the run is
-    bounded (a limit cycle) and its largest ||eta|| over the second half is marked."""
+    bounded (King's law saturates it: a limit cycle, or an irregular oscillation) and its
+    largest ||eta|| over the second half is marked."""
     fit = GrowthFit().update(t, norm).fit()  # the summary's method (its growth_rate), on the rows drawn
     rate, offset, explained = fit if fit is not None else (0.0, 0.0, 0.0)
     if explained >= GrowthFit.EXPONENTIAL:
