@@ -7,10 +7,8 @@ commands (``actuator``); in a scenario without these roles, every recorded Real 
 """
 from __future__ import annotations
 
-import logging
 import math
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +19,7 @@ from .cosim.errors import RunError
 from .cosim.result import RunResult
 from .cosim.richardson import CouplingError, estimate
 from .files import atomic_write
+from .logs import errors_only
 from .results import numeric, read_result_csv
 
 STATE_AND_COMMANDS = (("plant", "eta"), ("plant", "eta_dot"), ("controller", "actuator"))
@@ -73,7 +72,7 @@ def estimate_run(result: RunResult, scenario: Scenario, spec: RunSpec,
     which the loop is stable, or past it)."""
     coarse, coarser = coarser_scenarios(scenario)
     h = scenario.experiment.step
-    with _events_unlogged():  # said in the note instead: the user asked for neither step
+    with errors_only("rijke_cosim.events"):  # config/timing.py's warnings: said in the note instead
         at_2h = cosimulate(coarse, spec)
         if not at_2h.complete:
             return f"not estimated: the run at 2h = {2 * h:g} ended {at_2h.status}: {at_2h.error}"
@@ -85,17 +84,6 @@ def estimate_run(result: RunResult, scenario: Scenario, spec: RunSpec,
     note = "; ".join(notes)
     return estimate(all_rows(result), at_2h.rows, at_4h.rows if at_4h.complete else None, error_columns(result),
                     scenario.experiment.step, note)
-
-
-@contextmanager
-def _events_unlogged() -> Iterator[None]:
-    logger = logging.getLogger("rijke_cosim.events")  # config/timing.py's warnings
-    level = logger.level
-    logger.setLevel(logging.ERROR)
-    try:
-        yield
-    finally:
-        logger.setLevel(level)
 
 
 def _moved_events(run: RunResult) -> str:

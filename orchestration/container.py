@@ -25,13 +25,10 @@ String value with a space (the container reads start values as space-separated t
 """
 from __future__ import annotations
 
-import logging
 import re
 import shutil
 import tempfile
 import zipfile
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 from xml.etree import ElementTree as ET
@@ -42,6 +39,7 @@ from .config.scenario import Experiment, Scenario, ScenarioError
 from .config.system import System, require_fmi2
 from .cosim.variables import value_text
 from .files import atomic_write
+from .logs import errors_only
 from .run import prepare_system
 
 
@@ -58,7 +56,10 @@ def export_fmu(scenario: Scenario, path: Path, run: str | None = None, fmu_dir: 
     order = system.structure.order
     with tempfile.TemporaryDirectory(prefix="rijke_container_") as tmp:
         node = _assembly(system, order, Path(tmp), _model_identifier(path))
-        with _quiet_toolbox():
+        # the toolbox reports its progress at INFO and what it infers at WARNING (inputs it
+        # leaves unconnected, the loop it initialises without values); here every input is
+        # either linked, given a start value or exposed, so only its errors are shown
+        with errors_only("fmu_manipulation_toolbox"):
             node.make_fmu(Path(tmp))
         e = system.scenario.experiment
         atomic_write(path, lambda target: _with_default_experiment(Path(tmp) / node.name, target, e))
@@ -136,15 +137,3 @@ def _model_identifier(path: Path) -> str:
     return identifier if not identifier[0].isdigit() else f"_{identifier}"
 
 
-@contextmanager
-def _quiet_toolbox() -> Iterator[None]:
-    """The toolbox reports its progress at INFO and what it infers at WARNING (inputs it
-    leaves unconnected, the loop it initialises without values); here every input is
-    either linked, given a start value or exposed, so only its errors are shown."""
-    toolbox = logging.getLogger("fmu_manipulation_toolbox")
-    level = toolbox.level
-    toolbox.setLevel(logging.ERROR)
-    try:
-        yield
-    finally:
-        toolbox.setLevel(level)

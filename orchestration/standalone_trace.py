@@ -35,6 +35,33 @@ def _log(status: int, message: bytes | None) -> None:
     MESSAGES.append((status, " ".join((message or b"").decode(errors="replace").split())))
 
 
+STATE_CALLS = {
+    "2.0": ("fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2SerializedFMUstateSize", "fmi2SerializeFMUstate",
+            "fmi2DeSerializeFMUstate", "fmi2FreeFMUstate"),
+    "3.0": ("fmi3GetFMUState", "fmi3SetFMUState", "fmi3SerializedFMUStateSize", "fmi3SerializeFMUState",
+            "fmi3DeserializeFMUState", "fmi3FreeFMUState"),
+}
+"""Each version's names of get, set, size, serialize, deserialize and free of a state."""
+
+
+def _steps_and_states(lib, c, names: tuple[str, ...], do_step) -> None:
+    """STEPS steps (``do_step(t, h)`` -> status), the state taken half-way and set back,
+    serialised and read again, freed; then a refused step (a negative one)."""
+    get, set_state, size_of, serialize, deserialize, free = (getattr(lib, name) for name in names)
+    state, size = ctypes.c_void_p(), ctypes.c_size_t()
+    for i in range(STEPS):
+        _check(do_step(i * STEP, STEP), "doStep")
+        if i == STEPS // 2:
+            _check(get(c, ctypes.byref(state)), names[0])
+    _check(set_state(c, state), names[1])
+    _check(size_of(c, state, ctypes.byref(size)), names[2])
+    data = ctypes.create_string_buffer(size.value)
+    _check(serialize(c, state, data, size), names[3])
+    _check(deserialize(c, data, size, ctypes.byref(state)), names[4])
+    _check(free(c, ctypes.byref(state)), names[5])
+    do_step(0.0, -1.0)
+
+
 def _fmi2(lib, model: str, token: str, uri: bytes) -> None:
     logger = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p,
                               ctypes.c_char_p)(lambda env, name, status, category, message: _log(status, message))
@@ -59,19 +86,7 @@ def _fmi2(lib, model: str, token: str, uri: bytes) -> None:
     _check(lib.fmi2EnterInitializationMode(c), "fmi2EnterInitializationMode")
     _check(lib.fmi2ExitInitializationMode(c), "fmi2ExitInitializationMode")
     lib.fmi2DoStep.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int]
-    state = ctypes.c_void_p()
-    for i in range(STEPS):
-        _check(lib.fmi2DoStep(c, i * STEP, STEP, 1), "fmi2DoStep")
-        if i == STEPS // 2:
-            _check(lib.fmi2GetFMUstate(c, ctypes.byref(state)), "fmi2GetFMUstate")
-    _check(lib.fmi2SetFMUstate(c, state), "fmi2SetFMUstate")
-    size = ctypes.c_size_t()
-    _check(lib.fmi2SerializedFMUstateSize(c, state, ctypes.byref(size)), "fmi2SerializedFMUstateSize")
-    data = ctypes.create_string_buffer(size.value)
-    _check(lib.fmi2SerializeFMUstate(c, state, data, size), "fmi2SerializeFMUstate")
-    _check(lib.fmi2DeSerializeFMUstate(c, data, size, ctypes.byref(state)), "fmi2DeSerializeFMUstate")
-    _check(lib.fmi2FreeFMUstate(c, ctypes.byref(state)), "fmi2FreeFMUstate")
-    lib.fmi2DoStep(c, 0.0, -1.0, 1)  # refused: a negative step
+    _steps_and_states(lib, c, STATE_CALLS["2.0"], lambda t, h: lib.fmi2DoStep(c, t, h, 1))
     _check(lib.fmi2Terminate(c), "fmi2Terminate")
     lib.fmi2FreeInstance(c)
 
@@ -96,19 +111,8 @@ def _fmi3(lib, model: str, token: str, resources: bytes) -> None:
     last = ctypes.c_double()
     lib.fmi3DoStep.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_bool,
                                *[ctypes.POINTER(ctypes.c_bool)] * 3, ctypes.POINTER(ctypes.c_double)]
-    state = ctypes.c_void_p()
-    for i in range(STEPS):
-        _check(lib.fmi3DoStep(c, i * STEP, STEP, True, *[ctypes.byref(flag)] * 3, ctypes.byref(last)), "fmi3DoStep")
-        if i == STEPS // 2:
-            _check(lib.fmi3GetFMUState(c, ctypes.byref(state)), "fmi3GetFMUState")
-    _check(lib.fmi3SetFMUState(c, state), "fmi3SetFMUState")
-    size = ctypes.c_size_t()
-    _check(lib.fmi3SerializedFMUStateSize(c, state, ctypes.byref(size)), "fmi3SerializedFMUStateSize")
-    data = ctypes.create_string_buffer(size.value)
-    _check(lib.fmi3SerializeFMUState(c, state, data, size), "fmi3SerializeFMUState")
-    _check(lib.fmi3DeserializeFMUState(c, data, size, ctypes.byref(state)), "fmi3DeserializeFMUState")
-    _check(lib.fmi3FreeFMUState(c, ctypes.byref(state)), "fmi3FreeFMUState")
-    lib.fmi3DoStep(c, 0.0, -1.0, True, *[ctypes.byref(flag)] * 3, ctypes.byref(last))  # refused
+    _steps_and_states(lib, c, STATE_CALLS["3.0"],
+                      lambda t, h: lib.fmi3DoStep(c, t, h, True, *[ctypes.byref(flag)] * 3, ctypes.byref(last)))
     _check(lib.fmi3Terminate(c), "fmi3Terminate")
     lib.fmi3FreeInstance(c)
 
