@@ -107,3 +107,12 @@ def test_components_that_cannot_save_their_state_are_refused_by_name():
                              fmus={"plant": Path("Plain.fmu")})
     with pytest.raises(RunError, match="needs canGetAndSetFMUstate, which component plant"):
         check_states(system)
+
+
+def test_the_jacobi_step_map_is_measured_alike(fixed_gains, fmu_dir):
+    """Jacobi exchanges after the steps: another step map (ρ(0.1) = 0.987, against
+    Gauss-Seidel's 0.966), and again the decay a long run measures."""
+    jacobi = fixed_gains.with_overrides(algorithm="jacobi")
+    [found] = stability(jacobi, [0.01, 0.1], fmu_dir)
+    for h, rho in zip(found.steps, found.spectral_radius, strict=True):
+        assert abs(measured_decay_per_step(jacobi, h, fmu_dir) - rho) <= 1e-3, h
