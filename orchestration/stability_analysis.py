@@ -80,7 +80,10 @@ def check_steps(scenario: Scenario, steps: Sequence[float]) -> list[float]:
 
 
 def check_states(system) -> None:
-    """Every component must save and restore its FMU state."""
+    """Every component must save and restore its FMU state, and some must exchange values."""
+    if not system.connections:
+        raise RunError(f"stability: scenario {system.scenario.name} connects no components; the step map is "
+                       "realised from the values they exchange (cosim/stability.py), and there are none")
     for name, model in system.models.items():
         cs = model.model_description.coSimulation
         if not (getattr(cs, "canGetAndSetFMUstate", False) or getattr(cs, "canGetAndSetFMUState", False)):

@@ -129,6 +129,8 @@ def step_stability(master: Master, state: Mapping[str, object], t: float, h: flo
                    relative_offset: float = 1e-6) -> StepStability:
     """The linearised step map at step ``h`` about ``state`` (saved at time t): each
     connected input offset by ``relative_offset`` times the largest of its value and 1."""
+    if not exchanged(master):
+        raise ValueError("the step map is realised from the values components exchange; these exchange none")
     master.set_state(state)
     inputs = np.concatenate([link.source.output_values()[link.indices] for link in master.algorithm.links.all])
     offsets = relative_offset * np.maximum(1.0, np.abs(inputs))

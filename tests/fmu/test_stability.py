@@ -104,9 +104,14 @@ def test_the_command_writes_its_json_and_figure_and_refuses_bad_steps(fmu_dir, t
 def test_components_that_cannot_save_their_state_are_refused_by_name():
     description = SimpleNamespace(coSimulation=SimpleNamespace(canGetAndSetFMUstate=False))
     system = SimpleNamespace(models={"plant": SimpleNamespace(model_description=description)},
-                             fmus={"plant": Path("Plain.fmu")})
+                             fmus={"plant": Path("Plain.fmu")}, connections=[object()])
     with pytest.raises(RunError, match="needs canGetAndSetFMUstate, which component plant"):
         check_states(system)
+
+
+def test_a_scenario_whose_components_exchange_nothing_is_refused(fmu_dir):
+    with pytest.raises(RunError, match="scenario open_loop connects no components"):
+        stability(load_scenario("open_loop"), [0.01], fmu_dir)
 
 
 def test_the_jacobi_step_map_is_measured_alike(fixed_gains, fmu_dir):
