@@ -142,6 +142,8 @@ def run(scenario: Scenario, out_dir: Path | None = None, mode: str = "cosimulati
         raise ValueError(f"mode must be cosimulation or monolithic, got {mode!r}")
     check_size(scenario, max_rows)
     estimating = error_estimate or error_columns
+    if error_columns and out_dir is None:
+        raise ValueError("error_columns writes the estimate into the run's CSV: give out_dir")
     if estimating:
         if mode != "cosimulation":
             raise RunError("--error-estimate estimates the coupling error of a co-simulation; "

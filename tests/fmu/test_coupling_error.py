@@ -59,6 +59,11 @@ def test_a_run_that_cannot_be_estimated_is_refused_before_it_starts(arguments, m
     assert not (tmp_path / "out").exists()
 
 
+def test_columns_without_a_csv_to_write_them_into_are_refused(fmu_dir):
+    with pytest.raises(ValueError, match="give out_dir"):
+        run(load_scenario("case1"), fmu_dir=fmu_dir, error_columns=True)
+
+
 def test_a_step_whose_double_diverges_says_so_instead_of_an_estimate(fmu_dir):
     with pytest.raises(RunError, match="whole multiple of 4h"):
         run(load_scenario("case1").with_overrides(stop_time=0.9, step=0.3), error_estimate=True, fmu_dir=fmu_dir)
