@@ -64,10 +64,11 @@ def all_rows(result: RunResult) -> np.ndarray:
     return read_result_csv(Path(result.csv))
 
 
-def estimate_run(result: RunResult, scenario: Scenario, spec: RunSpec,
+def estimate_run(result: RunResult, rows: np.ndarray, scenario: Scenario, spec: RunSpec,
                  cosimulate: Callable[[Scenario, RunSpec], RunResult]) -> CouplingError | str:
     """Co-simulate ``spec`` of ``scenario`` at 2h and 4h (``cosimulate``: run.py's
-    run_cosimulation with its FMU folder) and estimate ``result``'s coupling error; or
+    run_cosimulation with its FMU folder) and estimate the coupling error of ``result``,
+    whose every row is ``rows`` (all_rows); or
     say why it cannot be (the run at 2h did not complete: h is near the largest step at
     which the loop is stable, or past it)."""
     coarse, coarser = coarser_scenarios(scenario)
@@ -82,7 +83,7 @@ def estimate_run(result: RunResult, scenario: Scenario, spec: RunSpec,
     notes += [f"at {k}h an event acts at the next communication point: {moved}"
               for k, run in ((2, at_2h), (4, at_4h)) if (moved := _moved_events(run))]
     note = "; ".join(notes)
-    return estimate(all_rows(result), at_2h.rows, at_4h.rows if at_4h.complete else None, error_columns(result),
+    return estimate(rows, at_2h.rows, at_4h.rows if at_4h.complete else None, error_columns(result),
                     scenario.experiment.step, note)
 
 
@@ -97,10 +98,10 @@ def _moved_events(run: RunResult) -> str:
                                         else f"at t = {ev['acts_at']:g}") for ev in moved)
 
 
-def add_error_columns(result: RunResult, error: CouplingError, csv: Path) -> None:
-    """Write ``csv`` again with the estimate over time as extra columns, ERROR_PREFIX +
-    column (linear in time between the 2h grid's points, where the run at 2h has none)."""
-    rows = all_rows(result)
+def add_error_columns(rows: np.ndarray, error: CouplingError, csv: Path) -> None:
+    """Write ``csv`` again (its rows: ``rows``) with the estimate over time as extra
+    columns, ERROR_PREFIX + column (linear in time between the 2h grid's points, where the
+    run at 2h has none)."""
     names = [ERROR_PREFIX + c for c in error.over_time]
     table = np.zeros(len(rows), dtype=[*[(n, rows.dtype[n]) for n in rows.dtype.names or ()],
                                       *[(n, np.float64) for n in names]])

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .accuracy import add_error_columns, coarser_scenarios, estimate_run
+from .accuracy import add_error_columns, all_rows, coarser_scenarios, estimate_run
 from .build import fmu_paths
 from .config.scenario import RunSpec, Scenario
 from .config.system import System, resolve
@@ -178,10 +178,11 @@ def _runs(scenario: Scenario, out_dir: Path | None, mode: str, fmu_dir: Path | N
             result = run_cosimulation(scenario, spec, fmu_dir, progress, stream_to)
         result.summary = summarize(result)
         if options["estimate"] and result.complete:
-            error = estimate_run(result, scenario, spec, lambda s, r: run_cosimulation(s, r, fmu_dir))
+            rows = all_rows(result)  # a long streamed run's CSV is read back once, for both
+            error = estimate_run(result, rows, scenario, spec, lambda s, r: run_cosimulation(s, r, fmu_dir))
             result.summary["coupling_error"] = error if isinstance(error, str) else error.summary()
             if options["columns"] and result.csv is not None and not isinstance(error, str):
-                add_error_columns(result, error, Path(result.csv))
+                add_error_columns(rows, error, Path(result.csv))
         if out_dir is not None:
             write_results(result, out_dir, **figures)
         results.append(result)

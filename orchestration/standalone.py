@@ -94,9 +94,8 @@ def trace_runtime(fmu: Path) -> RuntimeTrace:
             raise StandaloneError(f"running {fmu.name} to find what it imports failed: {last}")
         report = json.loads(done.stdout)
     inside = (str(unzipped), str(TRACE_SCRIPT))
-    keep = [Path(p) for p in report["modules"] + report["libraries"] if not p.startswith(inside)]
-    return RuntimeTrace(tuple(p for p in keep if str(p) in report["modules"]),
-                        tuple(p for p in keep if str(p) in report["libraries"]))
+    return RuntimeTrace(*(tuple(Path(p) for p in report[kind] if not p.startswith(inside))
+                          for kind in ("modules", "libraries")))
 
 
 def _search_path() -> list[str]:

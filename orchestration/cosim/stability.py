@@ -132,8 +132,7 @@ def step_stability(master: Master, state: Mapping[str, object], t: float, h: flo
     if not exchanged(master):
         raise ValueError("the step map is realised from the values components exchange; these exchange none")
     master.set_state(state)
-    inputs = np.concatenate([link.source.output_values()[link.indices] for link in master.algorithm.links.all])
-    offsets = relative_offset * np.maximum(1.0, np.abs(inputs))
+    offsets = relative_offset * np.maximum(1.0, np.abs(_outputs(master)))  # the values the inputs take
     eigenvalues = realise(impulse_responses(master, state, t, h, probe_length(master), offsets))
     radius = float(np.abs(eigenvalues[0])) if eigenvalues.size else 0.0
     return StepStability(h, radius, eigenvalues, int(eigenvalues.size))
