@@ -80,6 +80,8 @@ class ModelRecipe:
 RECIPES = {
     "RijkePlant": ModelRecipe("RijkePlant", "plant", "fmu.py", "plant"),
     "LearningController": ModelRecipe("LearningController", "controller", "fmu.py", "controller"),
+    "FixedGainController": ModelRecipe("FixedGainController", "controller", "fmu.py", "fixed_gain"),
+    "LqrController": ModelRecipe("LqrController", "controller", "fmu.py", "lqr"),
 }
 """The built-in models by name: config/choices.py's MODEL_NAMES (tests/unit/test_layers.py
 checks that the two agree)."""

@@ -76,6 +76,7 @@ def _settings(system: System, master: Master) -> dict:
         "mode": "cosimulation",
         "plant_variant": plant_variant(scenario.roles, master.components),
         "parameters": {n: dict(s.parameters) for n, s in scenario.components.items()},
+        "models": {n: s.model for n, s in scenario.components.items()},  # None: an FMU file
         "shared": scenario.shared,
         "events": system.event_timing,
     }

@@ -8,7 +8,7 @@ Reference-FMUs): per model a folder with
 
 for the FMI 2.0 FMUs of the default sizes (N = K = 2, S = 4), with their default
 parameters. The plant is driven by a chirp on each actuator and a disturbance pulse; the
-controller by the plant's reference outputs.
+controller by the plant's reference outputs (each of the three controllers the same).
 
     python tools/fmu_reference.py           # write fmus/<Model>/*
     python tools/fmu_reference.py --check   # a fresh run against the files; exit 1 if they differ
@@ -29,6 +29,7 @@ from fmpy import simulate_fmu
 from fmpy.util import read_csv, write_csv
 
 from rijke_cosim.orchestration.build import BuildOptions, ensure_fmu, fmu_file_name
+from rijke_cosim.orchestration.config.choices import CONTROLLER_MODELS, MODEL_NAMES
 from rijke_cosim.orchestration.results import numeric
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -36,7 +37,7 @@ FOLDER = ROOT / "fmus"
 START, STOP, STEP, RELTOL = 0.0, 10.0, 0.01, 1e-12
 """The reference run; RelTol is the tools' setting (these co-simulation FMUs integrate on
 their own fixed internal steps, so it changes nothing)."""
-MODELS = ("RijkePlant", "LearningController")
+MODELS = MODEL_NAMES
 
 
 def times() -> np.ndarray:
@@ -82,9 +83,9 @@ def fresh_files(fmu_dir: Path) -> dict[str, dict[str, object]]:
     plant_in = plant_inputs()
     plant_ref = simulate(fmus["RijkePlant"], plant_in)
     controller_in = controller_inputs(plant_ref)
-    controller_ref = simulate(fmus["LearningController"], controller_in)
     return {"RijkePlant": {"in": plant_in, "ref": plant_ref, "opt": options_text()},
-            "LearningController": {"in": controller_in, "ref": controller_ref, "opt": options_text()}}
+            **{model: {"in": controller_in, "ref": simulate(fmus[model], controller_in), "opt": options_text()}
+               for model in CONTROLLER_MODELS}}
 
 
 def paths(model: str) -> dict[str, Path]:

@@ -1,4 +1,4 @@
-"""``rijke-cosim build``: both FMUs, of the sizes asked for."""
+"""``rijke-cosim build``: the built-in FMUs (or those named), of the sizes asked for."""
 from __future__ import annotations
 
 import argparse
@@ -10,10 +10,13 @@ REQUIRES = ("..build",)
 
 
 def register(commands) -> None:
-    from ..config.choices import FMI_VERSIONS
+    from ..config.choices import FMI_VERSIONS, MODEL_NAMES
 
     b = commands.add_parser("build", help="build the FMUs (into the cache folder runs use, or --fmu-dir)",
-                            description="Build both FMUs; print where they are.")
+                            description="Build the built-in FMUs (the plant and the three controllers, or "
+                                        "those --model names); print where they are.")
+    b.add_argument("--model", action="append", choices=MODEL_NAMES, default=None,
+                   help="build this model only (repeat for several; default all)")
     b.add_argument("--modes", type=positive_int, default=2, help="number of acoustic modes N (default 2)")
     b.add_argument("--actuators", type=positive_int, default=None, help="number of actuators K (default N)")
     b.add_argument("--sensors", type=positive_int, default=4, help="number of sensors S >= N (default 4)")
@@ -35,7 +38,7 @@ def handle(args: argparse.Namespace) -> int:
                            standalone=args.standalone)
     options.validate()
     out = folder_to_write("--fmu-dir", args.fmu_dir or default_fmu_dir())
-    for model in RECIPES:
+    for model in dict.fromkeys(args.model or RECIPES):
         path = build_fmu(model, options, out / fmu_file_name(model, options))  # the name runs look for
         sizes = f"N={options.modes}, K={options.actuators}, S={options.sensors}"
         print(f"built {path} (FMI {options.fmi_version}, {sizes})")

@@ -81,7 +81,7 @@ def add_figure_options(p: argparse.ArgumentParser, dpi: int = 120) -> None:
 
 def scenario_options() -> dict[str, dict]:
     """The options of the commands that take a scenario, by name (one help text each)."""
-    from ..config.choices import ALGORITHM_NAMES, FMI_VERSIONS, PLANT_VARIANTS
+    from ..config.choices import ALGORITHM_NAMES, CONTROLLER_MODELS, FMI_VERSIONS, PLANT_VARIANTS
 
     return {
         "step": dict(type=float, help="communication step h (nondimensional; default: the scenario's)"),
@@ -89,6 +89,8 @@ def scenario_options() -> dict[str, dict]:
         "algorithm": dict(choices=list(ALGORITHM_NAMES), help="co-simulation algorithm (default: the scenario's)"),
         "plant-variant": dict(choices=list(PLANT_VARIANTS),
                               help="heat-release model of the plant role (default: the scenario's)"),
+        "controller": dict(choices=list(CONTROLLER_MODELS), dest="controller_model",
+                           help="built-in model of the controller role (default: the scenario's)"),
         "set": dict(action="append", default=[], metavar="COMPONENT.NAME=VALUE",
                     help="set a parameter or start value (TOML value; repeatable); shared.NAME for a shared value"),
         "output-interval": dict(type=float, help="record every k-th communication point: a whole multiple of "
@@ -138,7 +140,8 @@ def scenario_of(args):
     return load_scenario(args.scenario).with_overrides(
         step=getattr(args, "step", None), stop_time=getattr(args, "stop_time", None),
         algorithm=getattr(args, "algorithm", None), plant_variant=getattr(args, "plant_variant", None),
-        sets=parse_sets(getattr(args, "set", [])), fmi_version=getattr(args, "fmi_version", None),
+        controller_model=getattr(args, "controller_model", None), sets=parse_sets(getattr(args, "set", [])),
+        fmi_version=getattr(args, "fmi_version", None),
         output_interval=getattr(args, "output_interval", None))
 
 

@@ -14,7 +14,7 @@ def register(commands) -> None:
                             description="Write one run of a scenario (plant and controller, wired and "
                                         "parameterised) as a single FMI 2.0 co-simulation FMU, stepped "
                                         "Gauss-Seidel like 'run'; any FMI tool runs it with its DefaultExperiment.")
-    add_scenario_options(f, "step", "stop-time", "plant-variant", "set", "fmu-dir")
+    add_scenario_options(f, "step", "stop-time", "plant-variant", "controller", "set", "fmu-dir")
     add_export_options(f, ".fmu")
     f.set_defaults(func=handle, requires=REQUIRES)
 

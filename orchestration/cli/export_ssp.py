@@ -12,7 +12,7 @@ REQUIRES = ("..ssp",)
 def register(commands) -> None:
     x = commands.add_parser("export-ssp", help="write a scenario as an SSP 1.0 package (.ssp) with its FMUs",
                             description="Write one run of a scenario as an SSP 1.0 package with its FMUs.")
-    add_scenario_options(x, "step", "stop-time", "plant-variant", "set", "fmu-dir")
+    add_scenario_options(x, "step", "stop-time", "plant-variant", "controller", "set", "fmu-dir")
     add_export_options(x, ".ssp")
     x.add_argument("--standalone", action="store_true",
                    help="package FMUs that carry their Python runtime (for hosts on machines without Python)")

@@ -13,7 +13,7 @@ def register(commands) -> None:
     m = commands.add_parser("max-step", help="find the largest communication step that still converges",
                             description="Scan the communication step h = horizon/n up from the scenario's step, "
                                         "then bisect: the largest h below which every step tried converges.")
-    add_scenario_options(m, "algorithm", "plant-variant", "set", "fmu-dir")
+    add_scenario_options(m, "algorithm", "plant-variant", "controller", "set", "fmu-dir")
     m.set_defaults(func=handle, requires=REQUIRES)
 
 

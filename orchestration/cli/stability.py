@@ -15,7 +15,7 @@ def register(commands) -> None:
         "stability", help="the spectral radius of the coupled step over the communication step",
         description="Linearise the co-simulation's step map about each run's end state at every step given; "
                     "write stability.json (spectral radius, largest stable step, dominant eigenvalues) and a figure.")
-    add_scenario_options(s, "algorithm", "plant-variant", "set", "fmu-dir")
+    add_scenario_options(s, "algorithm", "plant-variant", "controller", "set", "fmu-dir")
     s.add_argument("--steps", type=float, nargs="+", metavar="H",
                    help="the communication steps, each dividing the horizon (default: the horizon over 10000, "
                         "5000, 2500, 1000, 500, 400, 250, 200, 160, 125 and 100: 0.005 ... 0.5 for case1)")

@@ -9,8 +9,12 @@ from ..cosim.algorithms import ALGORITHMS
 ALGORITHM_NAMES: tuple[str, ...] = tuple(ALGORITHMS)
 """``experiment.algorithm``, ``--algorithm``."""
 
-MODEL_NAMES: tuple[str, ...] = ("RijkePlant", "LearningController")
+MODEL_NAMES: tuple[str, ...] = ("RijkePlant", "LearningController", "FixedGainController", "LqrController")
 """``components.NAME.model``: the FMUs ``rijke-cosim build`` makes (see build.RECIPES)."""
+
+CONTROLLER_MODELS: tuple[str, ...] = ("LearningController", "FixedGainController", "LqrController")
+"""The built-in controllers, one set of ports: what ``controller_model`` (a study's key,
+``run --controller``) may choose for the controller role."""
 
 FMI_VERSIONS: tuple[str, ...] = ("2.0", "3.0")
 """``components.NAME.fmi_version``, ``build --fmi-version``: the built-in models come in
@@ -25,7 +29,7 @@ EVENT_ALIGNMENTS: tuple[str, ...] = ("next", "exact")
 BUILD_KEYS: tuple[str, ...] = ("modes", "actuators", "sensors")
 """``shared`` keys that size the built-in FMUs (N, K, S) instead of setting a parameter."""
 
-RUN_OVERRIDES: tuple[str, ...] = ("step", "stop_time", "algorithm", "plant_variant")
+RUN_OVERRIDES: tuple[str, ...] = ("step", "stop_time", "algorithm", "plant_variant", "controller_model")
 """What a run of a study or the command line may override besides variable values."""
 
 ROLE_NAMES: tuple[str, ...] = ("plant", "controller")

@@ -17,7 +17,15 @@ from typing import Any, TypedDict
 
 from ..cosim.errors import CosimError, StructureError
 from ..cosim.structure import check_order
-from .choices import ALGORITHM_NAMES, BUILD_KEYS, EVENT_ALIGNMENTS, FMI_VERSIONS, MODEL_NAMES, PLANT_VARIANT_PARAMETER
+from .choices import (
+    ALGORITHM_NAMES,
+    BUILD_KEYS,
+    CONTROLLER_MODELS,
+    EVENT_ALIGNMENTS,
+    FMI_VERSIONS,
+    MODEL_NAMES,
+    PLANT_VARIANT_PARAMETER,
+)
 from .schema import SchemaError, check
 from .timing import on_grid
 
@@ -130,6 +138,7 @@ class Scenario:
         stop_time: float | None = None,
         algorithm: str | None = None,
         plant_variant: str | None = None,
+        controller_model: str | None = None,
         sets: dict[str, Any] | None = None,
         fmi_version: str | None = None,
         output_interval: float | None = None,
@@ -138,7 +147,8 @@ class Scenario:
 
         ``sets`` maps 'component.variable' (or 'shared.name') to a value; ``fmi_version``
         is given to every built-in model's component; ``output_interval`` records every
-        k-th communication point (a whole multiple of the step).
+        k-th communication point (a whole multiple of the step); ``controller_model`` is
+        the built-in model of the controller role (config/choices.py's CONTROLLER_MODELS).
         """
         experiment = self.experiment
         if step is not None:
@@ -154,6 +164,8 @@ class Scenario:
         if output_interval is not None:
             experiment = replace(experiment, output_interval=float(output_interval))
         scenario = replace(self, experiment=experiment)
+        if controller_model is not None:
+            scenario = scenario._with_controller(controller_model)
         if fmi_version is not None:
             scenario = replace(scenario, components={
                 name: replace(c, fmi_version=fmi_version) if c.model is not None else c
@@ -167,6 +179,19 @@ class Scenario:
         scenario = scenario.with_values(all_sets)
         validate(scenario)
         return scenario
+
+    def _with_controller(self, model: str) -> Scenario:
+        """A copy whose controller role is the built-in ``model`` (same ports, so the
+        connections stay); its parameters stay, and one the model lacks is refused when
+        the run starts, naming it."""
+        if model not in CONTROLLER_MODELS:
+            raise ScenarioError(f"{self.where}: unknown controller {model!r}; the controllers: "
+                                f"{', '.join(CONTROLLER_MODELS)}")
+        controller = self.roles.get("controller")
+        if controller is None:
+            raise ScenarioError(f"{self.where} has no controller role; a controller model cannot apply")
+        component = replace(self.components[controller], model=model, fmu=None)
+        return replace(self, components={**self.components, controller: component})
 
     def with_values(self, sets: dict[str, Any]) -> Scenario:
         """A copy with 'component.variable' or 'shared.name' values set."""

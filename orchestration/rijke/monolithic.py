@@ -94,6 +94,24 @@ def _recorder(loop: ClosedLoop, scenario: Scenario, capacity: int, interval: int
     return Recorder(columns, [(read, 0, len(columns))], capacity, interval)
 
 
+def _fixed_rates(scenario: Scenario, values: dict) -> dict:
+    """The learning rates a controller model fixes: none for the LearningController, 0
+    for the FixedGainController (which has no such parameters to set); the library has
+    no monolithic counterpart of any other controller."""
+    component = scenario.components[scenario.roles["controller"]]
+    if component.model == "FixedGainController":
+        rates = ("alpha1", "alpha2", "alpha_d")
+        given = [name for name in rates if name in values]
+        if given:
+            raise ValueError(f"monolithic mode: {component.name}.{given[0]}: the FixedGainController has no "
+                             "learning rates to set")
+        return dict.fromkeys(rates, 0.0)
+    if component.model != "LearningController":
+        raise ValueError(f"monolithic mode runs the learning law (LearningController, FixedGainController); "
+                         f"{component.name} is {component.model or component.fmu}")
+    return {}
+
+
 def run_monolithic(scenario: Scenario, spec: RunSpec | None = None, progress: bool = False,
                    stream: Callable[[Recorder, int], Any] | None = None) -> RunResult:
     """One run of a plant + controller scenario with the library code, no FMI. ``stream``,
@@ -109,7 +127,7 @@ def run_monolithic(scenario: Scenario, spec: RunSpec | None = None, progress: bo
     ctl_values = _library_values(scenario, "controller", CONTROLLER_VALUE_NAMES, ignore=("feedback", "on_bad_input"))
     feedback = scenario.components[scenario.roles["controller"]].parameters.get("feedback", "sensors")
     plant = duct_simulation_from_values(n, k, s, plant_values, e.start_time)
-    ctl = learning_controller_from_values(n, k, s, ctl_values)
+    ctl = learning_controller_from_values(n, k, s, ctl_values | _fixed_rates(scenario, ctl_values))
     loop = ClosedLoop(plant, ctl, feedback, delay_steps=1 if e.algorithm == "jacobi" else 0)
 
     capacity = e.n_steps // e.output_every + 1
@@ -131,6 +149,7 @@ def run_monolithic(scenario: Scenario, spec: RunSpec | None = None, progress: bo
     settings = {"step": e.step, "output_interval": e.output_interval or e.step, "stop_time": e.stop_time,
                 "algorithm": e.algorithm, "max_state_norm": e.max_state_norm, "mode": "monolithic",
                 "plant_variant": plant.params.heat_release,
+                "models": {name: c.model for name, c in scenario.components.items()},
                 "events": event_timing(scenario.events, e.start_time, e.step)}
     return RunResult(spec.name, scenario.name, rows, status, error, wall, execution.steps, settings,
                      dict(scenario.roles), figures, csv)

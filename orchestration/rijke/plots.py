@@ -102,19 +102,36 @@ def _caption(result) -> str:
 
 
 def _controller_settings(result) -> str | None:
-    """The learning controller's settings as the run had them: its parameters of the
-    scenario (or shared), else the defaults (controller/learning.py)."""
+    """The controller's settings as the run had them: its parameters of the scenario (or
+    shared), else the defaults of its model (controller/learning.py, controller/lqr.py)."""
     from ...controller.learning import START_DEFAULTS, LearningSettings
+    from ...controller.lqr import default_weights
 
     controller = result.roles.get("controller")
     if controller is None:
         return None
+    model = (result.settings.get("models") or {}).get(controller, "LearningController")
     given = {**(result.settings.get("shared") or {}), **(result.settings.get("parameters") or {}).get(controller, {})}
-    defaults = {**vars(LearningSettings()), **START_DEFAULTS}
-    v = {name: given.get(name, default) for name, default in defaults.items()}
-    text = (f"controller: k1d = {v['k1d']:g}, k2d = {v['k2d']:g}, α₁ = {v['alpha1']:g}, α₂ = {v['alpha2']:g}, "
-            f"α_d = {v['alpha_d']:g}, s = {v['mass_scale']:g}, k(0) = ({v['k1_start']:g}, {v['k2_start']:g})")
+    if model == "LqrController":
+        defaults = default_weights(1, 1)
+        weights = ", ".join(f"{name} = {_weights_text(given.get(name, getattr(defaults, name)[0]))}"
+                            for name in ("q_eta", "q_eta_dot", "r_actuator"))
+        text = f"controller: LQR, {weights}, s = {given.get('mass_scale', START_DEFAULTS['mass_scale']):g}"
+        return text + (f", |u| ≤ {given['u_max']:g}" if given.get("u_max") else "")
+    learning = LearningSettings() if model != "FixedGainController" else LearningSettings().fixed_gain()
+    v = {name: given.get(name, default) for name, default in {**vars(learning), **START_DEFAULTS}.items()}
+    gains = (f"fixed gains k = ({v['k1_start']:g}, {v['k2_start']:g})" if model == "FixedGainController" else
+             f"α₁ = {v['alpha1']:g}, α₂ = {v['alpha2']:g}, α_d = {v['alpha_d']:g}, "
+             f"k(0) = ({v['k1_start']:g}, {v['k2_start']:g})")
+    text = f"controller: k1d = {v['k1d']:g}, k2d = {v['k2d']:g}, {gains}, s = {v['mass_scale']:g}"
     return text + (f", |u| ≤ {v['u_max']:g}" if v["u_max"] else "")
+
+
+def _weights_text(value) -> str:
+    """One weight, or a list of them, as a caption shows it."""
+    values = value if isinstance(value, (list, tuple)) else [value]
+    text = ", ".join(f"{float(x):g}" for x in values)
+    return text if len(values) == 1 else f"({text})"
 
 
 def _start_and_disturbance(result) -> str | None:

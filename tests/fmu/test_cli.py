@@ -388,7 +388,8 @@ def test_a_file_that_is_not_text_is_named(capsys, tmp_path):
 @pytest.mark.slow
 def test_builds_of_other_sizes_sit_beside_the_default_ones_where_runs_find_them(capsys, tmp_path):
     fmus = tmp_path / "fmus"
-    code, out, _ = cli(capsys, "build", "--modes", "3", "--out", str(fmus))
+    code, out, _ = cli(capsys, "build", "--modes", "3", "--model", "RijkePlant", "--model", "LearningController",
+                       "--out", str(fmus))
     assert code == 0 and sorted(p.name for p in fmus.glob("*.fmu")) == [
         "LearningController_N3_K3_S4.fmu", "RijkePlant_N3_K3_S4.fmu"]
     built = {p: p.stat().st_mtime_ns for p in fmus.glob("*.fmu")}

@@ -12,10 +12,11 @@ import numpy as np
 import pytest
 from helpers.fmi3_probe import run_probe3
 
+from rijke_cosim.orchestration.config.choices import MODEL_NAMES
 from rijke_cosim.orchestration.config.scenario import load_scenario
 from rijke_cosim.orchestration.run import run_cosimulation
 
-MODELS = ["RijkePlant", "LearningController"]
+MODELS = MODEL_NAMES
 EMPTY_ENVIRONMENT = {"PATH": "/usr/bin:/bin"}
 
 
@@ -327,7 +328,7 @@ def test_the_model_description_is_honest_about_arrays_units_flags_and_dependenci
             assert all(deps == [] for deps in feedthrough.values())
         else:
             assert feedthrough["actuator"] == ["eta", "eta_dot", "pressure", "velocity"]
-            assert feedthrough["k1"] == []
+            assert all(deps == [] for name, deps in feedthrough.items() if name != "actuator")
 
 
 def test_a_moved_fmu_finds_another_python_as_the_fmi2_fmus_do(fmusim, fmi3, tmp_path):

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from rijke_cosim.fmi_adapter import fmu_state
+from rijke_cosim.orchestration.config.choices import MODEL_NAMES
 from rijke_cosim.orchestration.config.scenario import ScenarioError, parse_scenario
 from rijke_cosim.orchestration.config.study import StudyError, parse_study
 from rijke_cosim.orchestration.cosim.errors import CosimError
@@ -36,7 +37,7 @@ def test_any_state_of_numbers_survives_serialisation_bit_for_bit(state):
         assert original.tobytes() == restored.tobytes(), key
 
 
-@pytest.mark.parametrize("model", ["RijkePlant", "LearningController"])
+@pytest.mark.parametrize("model", MODEL_NAMES)
 def test_random_and_mutated_bytes_only_ever_get_fmi2error(build, model, tmp_path):
     # hypothesis runs inside the probe's process: a crash there ends the process and shows here
     result = run_probe("""

@@ -13,9 +13,10 @@ from fmpy import simulate_fmu
 from fmpy.util import read_csv
 from helpers import paths
 
+from rijke_cosim.orchestration.config.choices import MODEL_NAMES
 from rijke_cosim.orchestration.results import numeric
 
-MODELS = ("RijkePlant", "LearningController")
+MODELS = MODEL_NAMES
 OPTIONS = ("StartTime", "StopTime", "StepSize", "RelTol")
 
 
@@ -37,8 +38,8 @@ def largest_difference(got: np.ndarray, reference: np.ndarray) -> float:
 
 
 @pytest.fixture(scope="module")
-def fmus(plant_fmu, controller_fmu):
-    return {"RijkePlant": plant_fmu, "LearningController": controller_fmu}
+def fmus(build):
+    return {model: build(model) for model in MODELS}
 
 
 @pytest.mark.parametrize("model", MODELS)

@@ -8,10 +8,12 @@ import numpy as np
 import pytest
 from fmpy.util import read_csv
 
+from rijke_cosim.orchestration.config.choices import MODEL_NAMES
+
 EMPTY_ENVIRONMENT = {"PATH": "/usr/bin:/bin"}
 
 
-@pytest.mark.parametrize("model", ["RijkePlant", "LearningController"])
+@pytest.mark.parametrize("model", MODEL_NAMES)
 def test_the_compliance_checker_finds_nothing_and_computes_what_fmpy_does(fmucheck, build, model, tmp_path):
     fmu = build(model)
     out = tmp_path / "checker.csv"

@@ -11,6 +11,7 @@ from fmpy.ssp.simulation import simulate_ssp
 from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssd
 from lxml import etree
 
+from rijke_cosim.orchestration.config.choices import CONTROLLER_MODELS, MODEL_NAMES
 from rijke_cosim.orchestration.config.scenario import load_scenario
 from rijke_cosim.orchestration.cosim.fmu import open_component
 from rijke_cosim.orchestration.cosim.master import Master
@@ -50,10 +51,15 @@ def jacobi_case1(fmu_dir):
     return run(load_scenario("case1").with_overrides(algorithm="jacobi"), fmu_dir=fmu_dir)[0]
 
 
-def test_libcosim_with_our_fmus_matches_our_jacobi_master(cosim, plant_fmu, build, jacobi_case1):
+@pytest.mark.parametrize("model", CONTROLLER_MODELS)
+def test_libcosim_with_our_fmus_matches_our_jacobi_master(cosim, plant_fmu, build, fmu_dir, jacobi_case1, model):
+    if model != "LearningController":
+        jacobi_case1 = run(load_scenario("case1").with_overrides(algorithm="jacobi", controller_model=model),
+                           fmu_dir=fmu_dir)[0]
+    watch = [name for name in WATCH if name in jacobi_case1.rows.dtype.names]  # the LQR learns no k1
     execution = cosim.CosimExecution.from_step_size(round(H * NS_PER_UNIT))
     plant = execution.add_local_slave(cosim.CosimLocalSlave(str(plant_fmu), "plant"))
-    controller = execution.add_local_slave(cosim.CosimLocalSlave(str(build("LearningController")), "controller"))
+    controller = execution.add_local_slave(cosim.CosimLocalSlave(str(build(model)), "controller"))
     pv = {v.name.decode(): v.reference for v in execution.slave_variables(plant)}
     cv = {v.name.decode(): v.reference for v in execution.slave_variables(controller)}
     execution.string_initial_value(plant, pv["heat_release"], "expanded")
@@ -62,10 +68,10 @@ def test_libcosim_with_our_fmus_matches_our_jacobi_master(cosim, plant_fmu, buil
             execution.connect_real_variables(plant, pv[name], controller, cv[name])
         if name.startswith("actuator["):
             execution.connect_real_variables(controller, cv[name], plant, pv[name])
-    theirs = libcosim_rows(cosim, execution)
-    ours = our_rows(jacobi_case1)
+    theirs = libcosim_rows(cosim, execution, watch)
+    ours = our_rows(jacobi_case1, watch)
     difference = np.max(np.abs(theirs - ours))
-    print(f"libcosim vs our Jacobi master, case1, h = {H}: max |difference| = {difference:.3g}")
+    print(f"libcosim vs our Jacobi master, case1 with {model}, h = {H}: max |difference| = {difference:.3g}")
     assert difference < 1e-9
 
 
@@ -178,7 +184,7 @@ def rss_kib() -> int:
     raise RuntimeError("no VmRSS")
 
 
-@pytest.mark.parametrize("model", ["RijkePlant", "LearningController"])
+@pytest.mark.parametrize("model", MODEL_NAMES)
 def test_two_hundred_load_cycles_leak_no_memory(build, model):
     path = build(model)
 

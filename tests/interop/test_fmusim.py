@@ -17,11 +17,13 @@ import numpy as np
 import pytest
 from fmpy.util import read_csv
 
+from rijke_cosim.orchestration.config.choices import MODEL_NAMES
+
 EMPTY_ENVIRONMENT = {"PATH": "/usr/bin:/bin"}
 RUNS = 10
 
 
-@pytest.fixture(scope="module", params=["RijkePlant", "LearningController"])
+@pytest.fixture(scope="module", params=MODEL_NAMES)
 def fmu(request, build):
     return build(request.param)
 

@@ -15,6 +15,7 @@ import pytest
 from fmpy import extract
 from helpers.c_host import EMPTY_ENVIRONMENT, host_script, rows_of, run_host
 
+from rijke_cosim.orchestration.config.choices import CONTROLLER_MODELS, MODEL_NAMES
 from rijke_cosim.orchestration.config.scenario import load_scenario
 from rijke_cosim.orchestration.run import run
 from rijke_cosim.plant import DuctSimulation, default_initial_eta, duct_parameters
@@ -22,17 +23,28 @@ from rijke_cosim.plant import DuctSimulation, default_initial_eta, duct_paramete
 STEPS = 1000
 
 
-@pytest.fixture(scope="module")
-def case1(tmp_path_factory, pair_host):
-    scenario = load_scenario("case1").with_overrides(stop_time=STEPS * 0.01)
+def case1_with(controller: str, tmp_path_factory) -> tuple:
+    """case1 with the ``controller`` model: this project's run of it, the C host's script
+    for the same FMUs, and the columns the script prints."""
+    scenario = load_scenario("case1").with_overrides(stop_time=STEPS * 0.01, controller_model=controller)
     fmu_dir = tmp_path_factory.mktemp("fmus")
     [reference] = run(scenario, fmu_dir=fmu_dir)
     script, columns = host_script(scenario, fmu_dir, tmp_path_factory.mktemp("unzip"), STEPS)
     return reference, script, columns
 
 
-def test_c_host_co_simulates_case1_like_the_project(pair_host, case1):
-    reference, script, columns = case1
+@pytest.fixture(scope="module")
+def case1(tmp_path_factory, pair_host):
+    return case1_with("LearningController", tmp_path_factory)
+
+
+@pytest.fixture(scope="module", params=CONTROLLER_MODELS)
+def case1_each_controller(request, tmp_path_factory, pair_host):
+    return case1_with(request.param, tmp_path_factory)
+
+
+def test_c_host_co_simulates_case1_like_the_project(pair_host, case1_each_controller):
+    reference, script, columns = case1_each_controller
     for attempt in range(10):
         proc = run_host(pair_host, script)
         assert proc.returncode == 0, f"run {attempt}: exit {proc.returncode}\n{proc.stderr[-2000:]}"
@@ -82,7 +94,7 @@ def test_valgrind_finds_no_invalid_access_in_the_fmu_binaries(pair_host, case1, 
     assert proc.returncode in (0, 99), proc.stderr[-2000:]
     blocks = re.split(r"\n==\d+== *\n", report)
     ours = [block for block in blocks if "Invalid read" in block or "Invalid write" in block]
-    in_fmu_binaries = [b for b in ours if "RijkePlant.so" in b or "LearningController.so" in b
+    in_fmu_binaries = [b for b in ours if any(f"{m}.so" in b for m in MODEL_NAMES)
                        or "pythonfmu-export.so" in b]
     assert not in_fmu_binaries, "\n".join(in_fmu_binaries)[:4000]
     summary = re.search(r"ERROR SUMMARY: .*", report)
@@ -90,7 +102,7 @@ def test_valgrind_finds_no_invalid_access_in_the_fmu_binaries(pair_host, case1, 
     print(summary.group(0))
 
 
-@pytest.mark.parametrize("model", ["RijkePlant", "LearningController"])
+@pytest.mark.parametrize("model", MODEL_NAMES)
 def test_eight_threads_create_and_step_instances_at_once(threaded_host, build, model, tmp_path):
     """As a parallel master uses an FMU: 8 instances created at the same moment from 8
     threads, then stepped at once, empty environment, 20 runs: every instance starts, every
@@ -113,7 +125,7 @@ def test_eight_threads_create_and_step_instances_at_once(threaded_host, build, m
         assert lines == [alone] * 8, f"run {attempt}"
 
 
-@pytest.mark.parametrize("model", ["RijkePlant", "LearningController"])
+@pytest.mark.parametrize("model", MODEL_NAMES)
 def test_folders_whose_uri_needs_escaping_work_in_fmpy_and_a_c_host(threaded_host, build, model, tmp_path):
     """Unpacked under a non-ASCII name, a '%' and a space, the FMU runs from there in fmpy
     (which passes a percent-encoded file URI) and in the C host (which encodes it too):

@@ -9,8 +9,10 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 from helpers.omsimulator import first_row_per_step
 
+from rijke_cosim.orchestration.config.choices import CONTROLLER_MODELS
 from rijke_cosim.orchestration.config.scenario import load_scenario
 from rijke_cosim.orchestration.run import run
 from rijke_cosim.orchestration.ssp import export_ssp
@@ -19,9 +21,11 @@ EMPTY_ENVIRONMENT = {"PATH": "/usr/bin:/bin"}
 H, STOP = 0.01, 50.0
 
 
-def test_omsimulator_runs_the_exported_ssp_as_it_is(omsimulator, tmp_path, fmu_dir):
-    ssp = export_ssp(load_scenario("case1"), tmp_path / "case1.ssp")
-    ours = run(load_scenario("case1").with_overrides(algorithm="jacobi"), fmu_dir=fmu_dir)[0]
+@pytest.mark.parametrize("controller", CONTROLLER_MODELS)
+def test_omsimulator_runs_the_exported_ssp_as_it_is(omsimulator, tmp_path, fmu_dir, controller):
+    case1 = load_scenario("case1").with_overrides(controller_model=controller)
+    ssp = export_ssp(case1, tmp_path / "case1.ssp")
+    ours = run(case1.with_overrides(algorithm="jacobi"), fmu_dir=fmu_dir)[0]
     for attempt in range(5):
         out = tmp_path / f"run{attempt}.csv"
         proc = subprocess.run([str(omsimulator), str(ssp), f"--stopTime={STOP}", f"--stepSize={H}",

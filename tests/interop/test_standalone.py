@@ -19,11 +19,12 @@ from helpers.c_host import EMPTY_ENVIRONMENT, host_script, rows_of
 from helpers.no_python import run_without_python, why_not
 from helpers.omsimulator import first_row_per_step
 
+from rijke_cosim.orchestration.config.choices import MODEL_NAMES
 from rijke_cosim.orchestration.config.scenario import load_scenario
 from rijke_cosim.orchestration.run import run
 from rijke_cosim.orchestration.ssp import export_ssp
 
-MODELS = ("RijkePlant", "LearningController")
+MODELS = MODEL_NAMES
 MAX_FMU_BYTES = 60e6  # the budget for one FMU
 VERSIONS = ("2.0", "3.0")
 
