@@ -16,6 +16,7 @@ nav:
   - FMI 3.0: fmi3.md
   - Platforms: platforms.md
   - The model: model.md
+  - Controllers: controllers.md
   - Accuracy and stability: accuracy.md
   - Design: design.md
   - Tests: testing.md

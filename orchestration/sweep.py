@@ -143,8 +143,8 @@ def _prepare(study: Study, fmu_dir: Path) -> Scenario:
             scenario = apply(base, values)
         except ScenarioError as exc:
             raise StudyError(f"{study.source or study.name}: run {run_id} ({_describe(values)}): {exc}") from None
-        size = tuple(scenario.build_options.values())
-        if size not in checked:  # FMUs built once per size, here, not in every worker at once
+        size = (*scenario.build_options.values(), *(str(c.model or c.fmu) for c in scenario.components.values()))
+        if size not in checked:  # FMUs built once per size and model, here, not in every worker at once
             try:
                 with _quiet_about(set(study.keys) | set(study.overrides)):  # warned once, not what it sets
                     prepare_system(scenario, fmu_dir=fmu_dir)
@@ -275,7 +275,12 @@ def iter_numbers(rows: Iterable[dict[str, Any]], key: str) -> list[float]:
 def study_caption(study: Study, rows: int) -> str:
     """What a reader needs to place a study's figure: the study, its scenario, its design
     (the keys a grid varies; a Monte Carlo sample's size and seed), what it fixes."""
-    design = f"{'a Monte Carlo sample' if study.design == 'monte_carlo' else 'a grid'} over {', '.join(study.keys)}"
+    grid = [key for key in study.keys if key not in study.sampled]
+    design = ", ".join(part for part in (f"a grid over {', '.join(grid)}" if grid else "",
+                                         f"a Monte Carlo sample over {', '.join(study.sampled)}"
+                                         if study.sampled else "") if part)
+    if grid and study.sampled:
+        design = design.replace(", a Monte Carlo", ", each point with the same Monte Carlo", 1)
     fixed = f"; fixed: {', '.join(f'{k} = {v}' for k, v in study.overrides.items())}" if study.overrides else ""
     return f"study {study.name}: {rows} runs of scenario {study.scenario}, {design}{fixed}"
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from .common import add_option, folder_to_write, positive_int, progress_wanted
 
-REQUIRES = ("..sweep", "..config.study", "..rijke.plots")
+REQUIRES = ("..sweep", "..config.study", "..rijke.plots", "..comparison")
 """The modules its handler imports (main imports them first, see __init__.py)."""
 
 
@@ -49,4 +49,10 @@ def handle(args: argparse.Namespace) -> int:
     print(f"  table: {table}")
     for f in plot_study(study, table):
         print(f"  figure: {f}")
+    if study.comparison is not None:
+        from ..comparison import write_comparison
+        from ..sweep import study_caption
+
+        for f in write_comparison(study, rows, out_dir, fmu_dir, study_caption(study, len(rows))):
+            print(f"  comparison: {f}")
     return 0

@@ -159,6 +159,12 @@ class PlotFile(_Strict):
         return self
 
 
+class ComparisonFile(_Strict):
+    group: Text
+    by: list[Text] = []
+    largest_step: bool = True
+
+
 class StudyFile(_Strict):
     name: Name
     description: Text = ""
@@ -167,11 +173,12 @@ class StudyFile(_Strict):
     grid: dict[Text, Annotated[list[Any], Field(min_length=1)]] | None = None
     monte_carlo: MonteCarloFile | None = None
     plots: list[PlotFile] = []
+    comparison: ComparisonFile | None = None
 
     @model_validator(mode="after")
-    def _one_design(self) -> StudyFile:
-        if (self.grid is None) == (self.monte_carlo is None):
-            raise ValueError("give exactly one of [grid] or [monte_carlo]")
+    def _a_design(self) -> StudyFile:
+        if self.grid is None and self.monte_carlo is None:
+            raise ValueError("give [grid], [monte_carlo] or both (every grid point with every draw)")
         return self
 
 

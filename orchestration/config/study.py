@@ -1,7 +1,10 @@
 """Study files (TOML, see ``orchestration/sweeps/``) -> a :class:`Study`: a base scenario
-and the runs to make of it, a grid or a seeded Monte Carlo sample over any of
+and the runs to make of it, a grid, a seeded Monte Carlo sample, or both (every grid
+point with every draw: the same draws for each, so that grid points compare on equal
+terms) over any of
 
-- ``step``, ``stop_time``, ``algorithm``, ``plant_variant``: the run overrides;
+- ``step``, ``stop_time``, ``algorithm``, ``plant_variant``, ``controller_model``: the
+  run overrides;
 - ``disturbance``: the value of every timed event of the scenario (Case 2's pulse);
 - ``component.variable`` and ``shared.name``: any parameter or start value.
 
@@ -39,7 +42,9 @@ class Study:
     overrides: dict[str, Any] = field(default_factory=dict)  # applied to every run
     plots: tuple[dict[str, Any], ...] = ()
     source: Path | None = None
-    design: str = "grid"  # "grid" or "monte_carlo": how its runs were made
+    design: str = "grid"  # "grid", "monte_carlo" or "grid x monte_carlo": how its runs were made
+    comparison: dict[str, Any] | None = None  # [comparison]: see orchestration/comparison.py
+    sampled: tuple[str, ...] = ()  # the keys a Monte Carlo sample draws (the others: the grid's)
 
 
 def _check_key(key: str, where: str) -> None:
@@ -94,21 +99,34 @@ def parse_study(data: dict[str, Any], source: Path | None = None) -> Study:
         f = check(data, source, StudyFile)
     except SchemaError as exc:
         raise StudyError(str(exc)) from None
-    if f.grid is not None:
-        points, prefix = _grid(f.grid), "grid"
-    else:
+    grid = _grid(f.grid) if f.grid is not None else [{}]
+    draws: list[dict[str, Any]] = [{}]
+    if f.monte_carlo is not None:
         mc = f.monte_carlo
-        points, prefix = _monte_carlo({"samples": mc.samples, "seed": mc.seed, "parameters": {
+        draws = _monte_carlo({"samples": mc.samples, "seed": mc.seed, "parameters": {
             key: {law: getattr(dist, law) for law in ("uniform", "normal", "choice") if getattr(dist, law) is not None}
-            for key, dist in mc.parameters.items()}}), "mc"
+            for key, dist in mc.parameters.items()}})
+    both = sorted(set(grid[0]) & set(draws[0]))
+    if both:
+        raise StudyError(f"{source or f.name}: {', '.join(both)} is in both [grid] and [monte_carlo]")
+    design = "grid x monte_carlo" if f.grid is not None and f.monte_carlo is not None else (
+        "grid" if f.grid is not None else "monte_carlo")
+    prefix = {"grid": "grid", "monte_carlo": "mc", "grid x monte_carlo": "run"}[design]
+    points = [point | draw for point in grid for draw in draws]
     for key in f.set:
         _check_key(key, "set")
+    comparison = f.comparison.model_dump() if f.comparison is not None else None
+    if comparison is not None:
+        for key in (comparison["group"], *comparison["by"]):
+            if key not in points[0]:
+                raise StudyError(f"{source or f.name}: comparison: {key!r} is not a key the study varies; "
+                                 f"its keys: {', '.join(points[0])}")
     return Study(
         name=f.name, description=f.description, scenario=f.scenario,
         runs=tuple((f"{prefix}-{i:05d}", p) for i, p in enumerate(points)),
         keys=tuple(points[0]) if points else (), overrides=dict(f.set),
         plots=tuple(plot.model_dump(exclude_none=True) for plot in f.plots), source=source,
-        design="grid" if f.grid is not None else "monte_carlo",
+        design=design, comparison=comparison, sampled=tuple(draws[0]),
     )
 
 

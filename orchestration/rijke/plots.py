@@ -464,6 +464,7 @@ _STUDY_LABELS = {
     "stop_time": "stop time [-]",
     "algorithm": "algorithm",
     "plant_variant": "plant",
+    "controller_model": "controller",
     "disturbance": "disturbance amplitude d [-]",
     "controller.mass_scale": "mass factor s of the nominal model [-]",
     "plant.tau": "time delay τ [-]",
@@ -534,6 +535,57 @@ def plot_study_histogram(rows: list[dict], value: str, path: Path, atomic: Calla
     ax.set_ylabel("runs")
     ax.set_title(f"{len(values)} runs" + (f"; {failed} did not converge or failed" if failed else ""))
     ax.grid(True, alpha=0.3)
+    _suptitle(fig, caption)
+    return _save(fig, path, atomic)
+
+
+COMPARISON_PANELS = (
+    ("converged", None, "converged to 0.1 %\n[fraction of runs]", "linear"),
+    ("settling_median", "settling_p90", "0.1 % settling\ntime [-]", "linear"),
+    ("peak_median", "peak_p90", "peak |u| [-]", "log"),  # a diverging loop's peak is orders above
+    ("largest_step", None, "largest converging\nstep h [-]", "linear"),
+)
+"""The comparison's panels: (bar, its 90th-percentile whisker or None, axis label, scale)."""
+
+
+def plot_study_comparison(result: dict, path: Path, atomic: Callable | None = None, caption: str = "") -> Path:
+    """One panel per figure of merit (orchestration/comparison.py's entries), the group's
+    values (the controllers) side by side within each combination of the ``by`` keys:
+    bars are medians where a whisker marks the 90th percentile."""
+    group, by, entries = result["group"], result["by"], result["entries"]
+    members = list(dict.fromkeys(e[group] for e in entries))
+    clusters = list(dict.fromkeys(tuple(e[k] for k in by) for e in entries))
+    panels = [p for p in COMPARISON_PANELS if any(e.get(p[0]) is not None for e in entries)]
+    size = (max(7.0, 0.6 * len(clusters) * len(members) + 2), 2.2 * len(panels) + 1)
+    fig, axes = plt.subplots(len(panels), 1, figsize=size, sharex=True, squeeze=False, constrained_layout=True)
+    width = 0.8 / len(members)
+    for ax, (bar, whisker, label, scale) in zip(axes[:, 0], panels, strict=True):
+        ax.set_yscale(scale)
+        for i, member in enumerate(members):
+            at = {tuple(e[k] for k in by): e for e in entries if e[group] == member}
+            x = np.arange(len(clusters)) + (i - (len(members) - 1) / 2) * width
+            values = [at[c].get(bar) if c in at else None for c in clusters]
+            heights = [np.nan if v is None else v for v in values]
+            ax.bar(x, heights, width * 0.9, color=f"C{i}", label=str(member))
+            if whisker is not None:
+                tops = [np.nan if c not in at or at[c].get(whisker) is None else at[c][whisker] for c in clusters]
+                ax.plot(x, tops, "_", color="black", markersize=12, markeredgewidth=2,
+                        label="90th percentile" if i == 0 else None)
+            for xi, v in zip(x, values, strict=True):
+                if v is None:  # no run to measure (none settled): say so where the bar would be
+                    ax.text(xi, 0.02, "none", ha="center", va="bottom", fontsize="x-small", rotation=90,
+                            transform=ax.get_xaxis_transform())
+        ax.set_ylabel(label, fontsize="small")
+        ax.grid(True, axis="y", alpha=0.3)
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    if any(p[1] for p in panels):
+        more = [h for ax in axes[:, 0] for h, t in zip(*ax.get_legend_handles_labels(), strict=True)
+                if t == "90th percentile"][:1]
+        handles, labels = handles + more, labels + ["90th percentile"] * len(more)
+    fig.legend(handles, labels, loc="outside lower center", ncols=len(labels), fontsize="small")
+    axes[-1, 0].set_xticks(np.arange(len(clusters)),
+                           [", ".join(f"h = {v:g}" if k == "step" else f"{v:g}" if isinstance(v, float) else f"{v}"
+                                      for k, v in zip(by, c, strict=True)) for c in clusters], fontsize="small")
     _suptitle(fig, caption)
     return _save(fig, path, atomic)
 

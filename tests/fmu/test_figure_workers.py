@@ -140,15 +140,26 @@ def test_workers_never_sent_a_run_are_stopped_at_once():
     assert [p.returncode for p in processes] == [-signal.SIGTERM] * 2
 
 
+UNBUILDABLE = """
 class Unbuildable(Exception):
     def __init__(self, a, b):  # pickle rebuilds it from args = (message,): a TypeError
         super().__init__(f"{a} and {b}")
 
+from rijke_cosim.orchestration.figure_workers import _picklable
+sent = _picklable(Unbuildable("one", "two"))
+print(type(sent).__name__, str(sent))
+"""
+
 
 def test_an_exception_pickle_cannot_rebuild_is_sent_as_its_type_and_message():
+    # in a fresh interpreter, as a figure worker is: a library loaded before (Dask's tblib,
+    # by a sweep run in this process) may teach pickle to rebuild any exception
+    import subprocess
+    import sys
+
     from rijke_cosim.orchestration.figure_workers import _picklable
 
-    sent = _picklable(Unbuildable("one", "two"))
-    assert type(sent) is RuntimeError and str(sent) == "Unbuildable: one and two"
+    done = subprocess.run([sys.executable, "-c", UNBUILDABLE], capture_output=True, text=True, timeout=60)
+    assert done.stdout.strip() == "RuntimeError Unbuildable: one and two", done.stderr
     kept = OSError(2, "No such file", "x.png")
     assert _picklable(kept) is kept
