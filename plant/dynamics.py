@@ -10,10 +10,11 @@ exponentials (computed once per step size). The "expanded" variant is linear, so
 step is exact. For the delayed variants the heat release Q(t) = Q(v_f(t - tau)) is a
 known function over a step no longer than tau, taken from the history of v_f; it is
 interpolated by the cubic through four equally spaced values in the step and integrated
-exactly against the exponential, which is fourth-order accurate. Values, not slopes:
-King's law's dQ/dv is unbounded where the wire's velocity reverses (1/3 + v_f = 0), and
-a step whose delayed window holds such a reversal is halved (up to three times), since
-no polynomial follows that kink. The steps are equal
+exactly against the exponential, which is fourth-order accurate. Where the wire's flow
+reverses (1/3 + v_f(t - tau) = 0) King's law's Q behaves as sqrt|t - t*|, which no
+polynomial follows: the steps near such a reversal integrate Q by Gauss-Legendre in
+sigma = sqrt|t - t*| instead, still exact in the acoustics, which keeps the scheme of
+fourth order through the reversals. The steps are equal
 sub-steps no longer than ``max_step`` (and tau), and land on t0 + tau and t0 + 2 tau,
 where the solution's derivatives jump (the usual breakpoints of a delay equation).
 King's law without delay (tau = 0) is integrated by classical RK4 instead.
@@ -35,7 +36,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from .delay import DelayHistory
-from .heat_release import delayed_heat_release, expanded_coefficients, heat_release, uses_true_delay
+from .heat_release import ONE_THIRD, delayed_heat_release, expanded_coefficients, heat_release, uses_true_delay
 from .modes import modal_matrices
 from .parameters import DUCT_VALUE_NAMES, DuctParameters, default_initial_eta, duct_parameters_from_values, validate
 from .sensors import sensor_matrices, sensor_noise
@@ -45,9 +46,13 @@ from .shapes import mode_numbers
 _NODES = np.array([0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0])
 _VALUES_TO_POWERS = np.linalg.inv(np.vander(_NODES, 4, increasing=True))
 _MAX_CACHED_STEPS = 16
-_MAX_KINK_HALVINGS = 3  # a step whose delayed window holds King's law's kink is halved, up to 3 times
 
 DEFAULT_MAX_STEP = 0.01
+REVERSAL_ZONE = (0.5, 0.5)
+"""The steps from t* - 0.5 tau to t* + 0.5 tau around a reversal t* of the wire's flow
+integrate the heat release in sigma = sqrt|t - t*| (DuctSimulation._reversal_step)."""
+REVERSAL_GAUSS_POINTS = 4
+"""Gauss-Legendre points in sigma on each side of a reversal that a step holds."""
 _FLOAT64 = np.dtype(np.float64)  # compared as a dtype: a third of the cost of comparing with the type
 
 
@@ -189,6 +194,67 @@ def delayed_step_input(n: int, k: int) -> tuple[np.ndarray, tuple[slice, slice, 
     return np.empty(z_dim + k + n + 4), parts
 
 
+_GAUSS_NODES, _GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(REVERSAL_GAUSS_POINTS)
+
+
+@dataclass(frozen=True)
+class ReversalSteps:
+    """What the steps near a reversal of the wire's flow need (King's law): the zone
+    about a reversal t*, (before, after) = REVERSAL_ZONE delays, and e^{A y} w, the state
+    a unit of heat release at time t - y has become by t (A the acoustics, w = (0, heat
+    forcing)), for many y at once: V diag(e^{lambda y}) V^-1 w."""
+
+    before: float
+    after: float
+    eigenvalues: np.ndarray  # of A, shape (2N,)
+    modes: np.ndarray  # V, shape (2N, 2N)
+    forcing: np.ndarray  # V^-1 w, shape (2N,)
+
+    @classmethod
+    def of(cls, model: PlantModel) -> ReversalSteps:
+        eigenvalues, modes = np.linalg.eig(model.linear_matrix)
+        w = np.concatenate([np.zeros(model.params.n_modes), model.heat_forcing])
+        tau = model.params.tau
+        return cls(REVERSAL_ZONE[0] * tau, REVERSAL_ZONE[1] * tau, eigenvalues, modes, np.linalg.solve(modes, w))
+
+    def near(self, history: DelayHistory, start: float, end: float) -> list[float]:
+        """The reversals (in the history's time) whose zone meets a step's delayed window
+        [start, end]; at a glance when the latest is long past (the usual step)."""
+        crossings = history.crossings
+        if not crossings or crossings[-1][1] < start - self.after:
+            return []
+        return history.crossings_between(start - self.after, end + self.before)
+
+    def applied(self, delays: np.ndarray) -> np.ndarray:
+        """e^{A y} w for each y of ``delays``, as columns: shape (2N, len(delays))."""
+        return (self.modes @ (np.exp(np.outer(self.eigenvalues, delays)) * self.forcing[:, None])).real
+
+
+def reversal_quadrature(a: float, b: float, reversal: float) -> tuple[list[float], np.ndarray]:
+    """Nodes s_i in [a, b] (increasing) and weights W_i such that sum W_i f(s_i)
+    integrates f(s) = F(sigma) over [a, b] to high order for F smooth in
+    sigma = sqrt|s - reversal|: Gauss-Legendre in sigma, with ds = 2 sigma dsigma, on
+    each side of the reversal that [a, b] covers.
+
+    Where the wire's flow reverses at t*, King's law's Q = K (sqrt|1/3 + v_f(t - tau)|
+    - sqrt(1/3)) behaves as sqrt|t - t*|: the cubic through four values of a regular
+    step at a distance r from t* errs by about dt^5 r^-3.5, and the steps near t* would
+    sum that to an error of order 1.5. As a function of sigma Q is smooth again."""
+    pieces = [(a, reversal), (reversal, b)] if a < reversal < b else [(a, b)]
+    nodes: list[float] = []
+    weights = []
+    for left, right in pieces:
+        side = 1.0 if left >= reversal else -1.0
+        s_left, s_right = math.sqrt(abs(left - reversal)), math.sqrt(abs(right - reversal))
+        sigma = 0.5 * (s_left + s_right) + 0.5 * (s_right - s_left) * _GAUSS_NODES
+        w = 0.5 * (s_right - s_left) * _GAUSS_WEIGHTS * 2.0 * side * sigma
+        s = reversal + side * sigma * sigma
+        order = np.argsort(s)
+        nodes += s[order].tolist()
+        weights.append(w[order])
+    return nodes, np.concatenate(weights)
+
+
 def rk4_step(model: PlantModel, z: np.ndarray, dt: float, held: np.ndarray) -> np.ndarray:
     """One classical RK4 step of the full right-hand side without delay (King's law at
     tau = 0): z (shape (2N,)) after dt with the input ``held`` (shape (N,))."""
@@ -299,7 +365,6 @@ class DuctSimulation:
         self.steps = 0
         self.model = plant_model(params)
         self._tau = params.tau  # every delayed step needs it
-        self._kinks = params.heat_release == "kings_law"  # a delayed window may hold Q's kink
         n = params.n_modes
         self._n_modes, self._n_actuators, self._n_sensors = n, params.n_actuators, params.n_sensors
         self._no_disturbance = np.zeros(n)
@@ -319,8 +384,10 @@ class DuctSimulation:
         self._forcing = delayed and params.tau > 0
         self._rk4_only = params.heat_release == "kings_law" and params.tau == 0.0
         self.history: DelayHistory | None = None
+        kings = self._forcing and params.heat_release == "kings_law"  # the wire's flow may reverse
+        self._reversals = ReversalSteps.of(self.model) if kings else None
         if self._forcing:
-            self.history = DelayHistory(self.time, *self._heater_velocity())
+            self.history = DelayHistory(self.time, *self._heater_velocity(), level=-ONE_THIRD if kings else None)
             self._delayed_q = delayed_heat_release(params.heat_release, self.model.kings_constant)
             self._delayed_input, self._delayed_input_parts = delayed_step_input(n, params.n_actuators)
         # after the last breakpoint (t0 + 2 tau) no step needs to look for one
@@ -399,21 +466,19 @@ class DuctSimulation:
                     self._exponential_step(t_next, u, d)
                 self.time = t_next
 
-    def _exponential_step(self, t_next: float, u: np.ndarray, d: np.ndarray, depth: int = 0) -> None:
+    def _exponential_step(self, t_next: float, u: np.ndarray, d: np.ndarray) -> None:
         tau, dt = self._tau, t_next - self.time
-        # v_f at the four delayed nodes, as Python floats (for four values numpy only adds
-        # overhead); the first is where the last step ended, the last where the next starts
         s0, history = self.time - tau, self.history
         assert history is not None  # the delayed variants keep one
+        if self._reversals is not None:  # near a reversal of the wire's flow Q behaves as sqrt|t - t*|
+            reversals = self._reversals.near(history, s0, t_next - tau)
+            if reversals:
+                self._reversal_step(t_next, [r + tau for r in reversals], u, d)
+                return
+        # v_f at the four delayed nodes, as Python floats (for four values numpy only adds
+        # overhead); the first is where the last step ended, the last where the next starts
         v = history.values((s0 + dt / 3.0, s0 + 2.0 * dt / 3.0, t_next - tau))
         v.insert(0, history.value(s0) if self._pending is None else self._pending)
-        if self._kinks and depth < _MAX_KINK_HALVINGS:
-            if min(v) + 1.0 / 3.0 < 0.0 < max(v) + 1.0 / 3.0:  # the wire's velocity reverses: Q has a kink here
-                middle = self.time + 0.5 * dt
-                self._exponential_step(middle, u, d, depth + 1)
-                self.time = middle
-                self._exponential_step(t_next, u, d, depth + 1)
-                return
         x, (z_part, u_part, d_part, q_part) = self._delayed_input, self._delayed_input_parts
         x[z_part], x[u_part], x[d_part], x[q_part] = self.z, u, d, self._delayed_q(v)
         stacked = self._delayed_steps.get(dt)  # the cache looked up here: this runs every step
@@ -422,6 +487,23 @@ class DuctSimulation:
         self._outputs, self.z = after[:end], after[self._z_start:end]
         self._pending = v[3]  # where the next step starts
         history.append(t_next, *after[end:].tolist())  # v_f, v_f' at t_next
+        history.discard_before(t_next - tau)
+
+    def _reversal_step(self, t_next: float, reversals: list[float], u: np.ndarray, d: np.ndarray) -> None:
+        """A step near reversals t* of the wire's flow (ReversalSteps): exact in the
+        acoustics, Phi z + Gamma (g u + d) + the integral of e^{A (t + dt - s)} w Q(s) ds
+        by :func:`reversal_quadrature` about the nearest t*."""
+        history, tau, start = self.history, self._tau, self.time
+        assert history is not None and self._reversals is not None
+        phi, gamma, _ = self._matrices.discretisation(t_next - start)
+        nearest = min(reversals, key=lambda r: abs(r - 0.5 * (start + t_next)))
+        times, weights = reversal_quadrature(start, t_next, nearest)
+        q = np.array(self._delayed_q(history.values([s - tau for s in times])))
+        z = (phi.dot(self.z) + gamma.dot(self.model.input_matrix.dot(u) + d)
+             + self._reversals.applied(t_next - np.array(times)).dot(weights * q))
+        self._set_state_vector(z)
+        history.append(t_next, *self._heater_velocity())
+        self._pending = None  # the next step reads its first node from the history
         history.discard_before(t_next - tau)
 
     def _rk4(self, dt: float, held: np.ndarray) -> None:
@@ -500,7 +582,7 @@ class DuctSimulation:
         self._pending = float(pending[0]) if pending.size else None
         if self.history is not None:
             self.history = DelayHistory.from_arrays(
-                {k: state[f"history_{k}"] for k in ("t", "v", "dv", "start_time")}
+                {k: state[f"history_{k}"] for k in ("t", "v", "dv", "start_time", "crossings")}, self.history.level
             )
 
 

@@ -68,7 +68,7 @@ class RijkePlant(DuctParameterSlave):
         "(expanded, linear_delay or kings_law), monopole actuators and sensor arrays"
     )
 
-    variable_length_state = frozenset({"pending", "history_t", "history_v", "history_dv"})  # buffers
+    variable_length_state = frozenset({"pending", "history_t", "history_v", "history_dv", "history_crossings"})
     experiment = (0.0, 50.0, 0.01)  # DefaultExperiment (start, stop, step): case1's
 
     def declare(self) -> None:
