@@ -41,7 +41,12 @@ def delayed_heat_release(variant: str, kings_constant: float) -> Callable[[Seque
     evaluates Q at the four nodes of every internal step, in one call."""
     if variant == "kings_law":
         def kings_law(v_f_delayed: Sequence[float]) -> list[float]:
-            return [kings_constant * (sqrt(abs(ONE_THIRD + v)) - SQRT_THIRD) for v in v_f_delayed]
+            # sqrt|1/3 + v| - sqrt(1/3) = (|1/3 + v| - 1/3) / (sqrt|1/3 + v| + sqrt(1/3)), whose
+            # numerator is v (or -2/3 - v where the flow reverses): the difference of two
+            # close roots without their cancellation, which at small v loses the digits a
+            # linearisation needs (and gives Q = 0 for |v| < 1e-17)
+            return [kings_constant * (v if v >= -ONE_THIRD else -v - 2.0 * ONE_THIRD)
+                    / (sqrt(abs(ONE_THIRD + v)) + SQRT_THIRD) for v in v_f_delayed]
         return kings_law
     if variant == "linear_delay":
         slope = _slope(kings_constant)

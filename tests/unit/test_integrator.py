@@ -384,3 +384,23 @@ def test_rollback_returns_to_the_checkpoint_bit_for_bit(variant):
     fresh.step(0.05, np.zeros(2))
     fresh.step(0.05, np.zeros(2))
     assert sim.z.tolist() == fresh.z.tolist()
+
+
+def test_kings_law_keeps_its_digits_at_small_velocities_and_at_the_reversal():
+    """Q = K (sqrt|1/3 + v| - sqrt(1/3)), 1/3 as the law writes it in binary, against
+    50-digit decimal arithmetic: within a few units in the last place, also where the two
+    roots nearly cancel (small v, where the plant's linearisation lives: the difference
+    of the roots as written lost half the digits at v = 1e-8 and gave 0 below 1e-17) and
+    at and past the reversal v = -1/3."""
+    from decimal import Decimal, getcontext
+
+    from rijke_cosim.plant.heat_release import ONE_THIRD, delayed_heat_release
+
+    getcontext().prec = 50
+    kings_constant = 5.299493367566761
+    law = delayed_heat_release("kings_law", kings_constant)
+    third = Decimal(ONE_THIRD)  # the binary value, exactly
+    for v in [1e-30, -1e-22, 3e-17, 1e-12, -1e-8, 1e-3, 0.25, -0.3, -ONE_THIRD + 1e-9, -0.34, -2.0, 5.0]:
+        exact = Decimal(kings_constant) * (abs(third + Decimal(v)).sqrt() - third.sqrt())
+        got = law([v])[0]
+        assert abs(Decimal(got) - exact) <= 8 * abs(exact) * Decimal(2.0**-52), (v, got, exact)
