@@ -15,6 +15,14 @@ shifted-Hankel formula) gives A on its controllable and observable part: every m
 loop's exchanges excite and see, which is every mode that can grow in it. States that
 nothing exchanged moves (a learning gain at rest, a constant) have eigenvalue 1 in the
 full map and are left out, rightly: they do not make the loop unstable.
+
+The responses are recorded for WINDOWS times the length one realisation needs, and the
+realisation is made from the latest window that still stands well above the finite
+differences' noise (TAIL_FLOOR): by then the fastest modes have died out, and a loop
+with a long memory (a component that carries a delay's history in its state) has shown
+it. From the first window alone such a loop can be realised wrongly: a loop with a delay
+of 11 steps and a window of 21 gave a spurious rho = 1.65 where its perturbations decay
+by 0.984 a step.
 """
 from __future__ import annotations
 
@@ -33,6 +41,13 @@ MIN_BLOCKS = 10
 """The block Hankel matrix is at least this many blocks square."""
 MAX_ORDER = 80
 """The realisation is sized to find up to this many modes (blocks x channels)."""
+WINDOWS = 8
+"""The responses span this many realisation windows."""
+TAIL_FLOOR = 1e-4
+"""A window is used while its first response is at least this fraction of the largest."""
+GROWTH_LIMIT = 1e8
+"""The probe stops where a response has grown this much (per unit offset; the unperturbed
+loop: its outputs, against their start)."""
 
 
 @dataclass(frozen=True)
@@ -76,9 +91,9 @@ def impulse_responses(master: Master, state: Mapping[str, object], t: float, h: 
     step = _python_step(master)
     values = exchanged(master)
 
-    def trajectory(offset: tuple[Link, int, float] | None) -> np.ndarray:
+    def trajectory(offset: tuple[Link, int, float] | None, steps: int, base: np.ndarray | None = None) -> np.ndarray:
         master.set_state(state)
-        rows = []
+        rows = [_outputs(master).copy()]  # the start, to size the growth by; dropped
         for k in range(steps):
             if k == 0 and offset is not None:
                 link, index, delta = offset
@@ -90,10 +105,21 @@ def impulse_responses(master: Master, state: Mapping[str, object], t: float, h: 
                 for link, _ in values:
                     link.offset = None
             rows.append(_outputs(master).copy())
-        return np.array(rows)
+            # an unstable loop's long probe would overflow (and its growth is plain by now):
+            # the unperturbed loop grows from round-off, a perturbed one from its offset
+            if base is None or offset is None:
+                grown = np.max(np.abs(rows[-1])) > GROWTH_LIMIT * max(1.0, np.max(np.abs(rows[0])))
+            else:
+                grown = np.max(np.abs(rows[-1] - base[k])) > GROWTH_LIMIT * abs(offset[2])
+            if grown:
+                break
+        return np.array(rows[1:])
 
-    base = trajectory(None)
-    columns = [(trajectory((link, i, delta)) - base) / delta for (link, i), delta in zip(values, offsets, strict=True)]
+    base = trajectory(None, steps)
+    responses = [trajectory((link, i, delta), len(base), base)
+                 for (link, i), delta in zip(values, offsets, strict=True)]
+    length = min(len(r) for r in responses)  # as far as every response went
+    columns = [(r[:length] - base[:length]) / delta for r, delta in zip(responses, offsets, strict=True)]
     master.set_state(state)
     return np.stack(columns, axis=2)
 
@@ -119,10 +145,21 @@ def realise(markov: np.ndarray, tolerance: float = ORDER_TOLERANCE) -> np.ndarra
     return eigenvalues[np.argsort(-np.abs(eigenvalues), kind="stable")]
 
 
-def probe_length(master: Master) -> int:
-    """Steps of each response: 2 r + 1 for r blocks, enough for MAX_ORDER modes."""
+def window_length(master: Master) -> int:
+    """Steps one realisation takes: 2 r + 1 for r blocks, enough for MAX_ORDER modes."""
     channels = max(1, min(len(exchanged(master)), len(_outputs(master))))
     return 2 * max(MIN_BLOCKS, -(-MAX_ORDER // channels)) + 1
+
+
+def tail_window(markov: np.ndarray, window: int) -> np.ndarray:
+    """The latest window of ``window`` responses, starting at a multiple of it, whose first
+    response is at least TAIL_FLOOR of the largest (the first window if none is)."""
+    size = np.max(np.abs(markov), axis=(1, 2))
+    start = 0
+    for k in range(window, len(markov) - window + 1, window):
+        if size[k] >= TAIL_FLOOR * size.max():
+            start = k
+    return markov[start:start + window]
 
 
 def step_stability(master: Master, state: Mapping[str, object], t: float, h: float,
@@ -133,7 +170,9 @@ def step_stability(master: Master, state: Mapping[str, object], t: float, h: flo
         raise ValueError("the step map is realised from the values components exchange; these exchange none")
     master.set_state(state)
     offsets = relative_offset * np.maximum(1.0, np.abs(_outputs(master)))  # the values the inputs take
-    eigenvalues = realise(impulse_responses(master, state, t, h, probe_length(master), offsets))
+    window = window_length(master)
+    markov = impulse_responses(master, state, t, h, WINDOWS * window, offsets)
+    eigenvalues = realise(tail_window(markov, window))
     radius = float(np.abs(eigenvalues[0])) if eigenvalues.size else 0.0
     return StepStability(h, radius, eigenvalues, int(eigenvalues.size))
 

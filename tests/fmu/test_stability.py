@@ -35,13 +35,13 @@ def fixed_map(fixed_gains, fmu_dir):
     return found
 
 
-def measured_decay_per_step(scenario, h: float, fmu_dir: Path) -> float:
+def measured_decay_per_step(scenario, h: float, fmu_dir: Path, floor: float = 1e-13) -> float:
     """exp(slope h) of log ‖η‖ over the run's asymptotic decay (‖η‖ / ‖η(0)‖ in
-    [1e-13, 1e-5]: past the transient, above round-off), fitted by least squares."""
+    [floor, 1e-5]: past the transient, above round-off), fitted by least squares."""
     result = run_cosimulation(scenario.with_overrides(step=h), fmu_dir=fmu_dir)
     assert result.complete, result.error
     norm = np.linalg.norm(result.matrix("plant.eta"), axis=1)
-    window = (norm / norm[0] < 1e-5) & (norm / norm[0] > 1e-13)
+    window = (norm / norm[0] < 1e-5) & (norm / norm[0] > floor)
     assert window.sum() > 100
     slope = np.polyfit(result.rows["time"][window], np.log(norm[window]), 1)[0]
     return float(np.exp(slope * h))
@@ -121,3 +121,20 @@ def test_the_jacobi_step_map_is_measured_alike(fixed_gains, fmu_dir):
     [found] = stability(jacobi, [0.01, 0.1], fmu_dir)
     for h, rho in zip(found.steps, found.spectral_radius, strict=True):
         assert abs(measured_decay_per_step(jacobi, h, fmu_dir) - rho) <= 1e-3, h
+
+
+@pytest.mark.parametrize("variant", ["linear_delay", "kings_law"])
+def test_a_delayed_plant_gives_the_measured_decay_too(fmu_dir, variant):
+    """A plant that carries its delay's history in its state (τ spans 11 steps of 0.01):
+    the step map is realised from the responses' tail, past what one window shows, and
+    again ρ(h) is the decay a long run measures (the LQR: a linear law; King's law
+    linearises, at rest, to the linear_delay plant, and its heat release keeps its
+    digits at the run's small amplitudes). From the first window alone ρ(0.01) came out
+    1.65 for this loop. Its dominant pair turns slowly (a period of 68 steps at 0.05): the
+    decay is fitted over many periods, down to 1e-60 of ‖η(0)‖."""
+    scenario = load_scenario("case1").with_overrides(controller_model="LqrController", plant_variant=variant,
+                                                     stop_time=120.0)
+    steps = [0.01, 0.02, 0.05]
+    [found] = stability(scenario.with_overrides(stop_time=30.0), steps, fmu_dir)
+    for h, rho in zip(steps, found.spectral_radius, strict=True):
+        assert abs(measured_decay_per_step(scenario, h, fmu_dir, floor=1e-60) - rho) <= 1e-4, (h, rho)
