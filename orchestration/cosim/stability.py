@@ -37,6 +37,12 @@ from .master import Master
 ORDER_TOLERANCE = 1e-8
 """Singular values of the Hankel matrix below this fraction of the largest are round-off
 of the finite differences, not modes."""
+LOOSER_TOLERANCES = (1e-7, 1e-6, 1e-5, 1e-4)
+"""Tried in turn when two consecutive windows disagree (AGREEMENT) at ORDER_TOLERANCE: a
+loop that is not quite at rest, or not quite linear there, responds as an LTI map only
+to so many digits, and below them the realisation fits spurious modes."""
+AGREEMENT = 1e-6
+"""Two windows' spectral radii that differ by less (relative) are the same."""
 MIN_BLOCKS = 10
 """The block Hankel matrix is at least this many blocks square."""
 MAX_ORDER = 80
@@ -151,15 +157,32 @@ def window_length(master: Master) -> int:
     return 2 * max(MIN_BLOCKS, -(-MAX_ORDER // channels)) + 1
 
 
-def tail_window(markov: np.ndarray, window: int) -> np.ndarray:
-    """The latest window of ``window`` responses, starting at a multiple of it, whose first
-    response is at least TAIL_FLOOR of the largest (the first window if none is)."""
+def tail_start(markov: np.ndarray, window: int) -> int:
+    """Where the latest window of ``window`` responses starts (a multiple of it) whose
+    first response is at least TAIL_FLOOR of the largest (0 if none is)."""
     size = np.max(np.abs(markov), axis=(1, 2))
     start = 0
     for k in range(window, len(markov) - window + 1, window):
         if size[k] >= TAIL_FLOOR * size.max():
             start = k
-    return markov[start:start + window]
+    return start
+
+
+def tail_eigenvalues(markov: np.ndarray, window: int) -> np.ndarray:
+    """The realisation from the tail window, at the tightest order tolerance at which it
+    and the window before it agree on the spectral radius (an LTI map gives every window
+    the same; the loosest tolerance if none agree)."""
+    start = tail_start(markov, window)
+    earlier = max(0, start - window)
+    for tolerance in (ORDER_TOLERANCE, *LOOSER_TOLERANCES):
+        eigenvalues = realise(markov[start:start + window], tolerance)
+        if start == earlier or eigenvalues.size == 0:
+            return eigenvalues
+        other = realise(markov[earlier:earlier + window], tolerance)
+        radius, other_radius = np.abs(eigenvalues[0]), (np.abs(other[0]) if other.size else 0.0)
+        if abs(radius - other_radius) <= AGREEMENT * max(radius, other_radius):
+            return eigenvalues
+    return eigenvalues
 
 
 def step_stability(master: Master, state: Mapping[str, object], t: float, h: float,
@@ -172,7 +195,7 @@ def step_stability(master: Master, state: Mapping[str, object], t: float, h: flo
     offsets = relative_offset * np.maximum(1.0, np.abs(_outputs(master)))  # the values the inputs take
     window = window_length(master)
     markov = impulse_responses(master, state, t, h, WINDOWS * window, offsets)
-    eigenvalues = realise(tail_window(markov, window))
+    eigenvalues = tail_eigenvalues(markov, window)
     radius = float(np.abs(eigenvalues[0])) if eigenvalues.size else 0.0
     return StepStability(h, radius, eigenvalues, int(eigenvalues.size))
 

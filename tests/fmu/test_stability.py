@@ -138,3 +138,23 @@ def test_a_delayed_plant_gives_the_measured_decay_too(fmu_dir, variant):
     [found] = stability(scenario.with_overrides(stop_time=30.0), steps, fmu_dir)
     for h, rho in zip(steps, found.spectral_radius, strict=True):
         assert abs(measured_decay_per_step(scenario, h, fmu_dir, floor=1e-60) - rho) <= 1e-4, (h, rho)
+
+
+@pytest.mark.parametrize("mass_scale", [0.75, 1.25])
+def test_a_nonlinear_loop_not_quite_at_rest_gets_no_spurious_modes(fmu_dir, mass_scale):
+    """The learning controller with a wrong nominal mass on the King's-law plant: at t = 50
+    the loop still decays (and learns), so it responds as an LTI map to some digits only,
+    below which the realisation at the round-off tolerance fitted spurious modes
+    (ρ(0.01) = 1.011 for s = 0.75, a loop that converges). The tolerance is loosened until
+    two windows agree: ρ(0.01) is then the decay per step a long run measures, within
+    2·10⁻⁴, and ρ at 0.05 is ρ(0.01)⁵ within 10⁻³."""
+    scenario = load_scenario("case1").with_overrides(plant_variant="kings_law",
+                                                     sets={"controller.mass_scale": mass_scale})
+    [found] = stability(scenario, [0.01, 0.05], fmu_dir)
+    rho_01, rho_05 = found.spectral_radius
+    result = run_cosimulation(scenario.with_overrides(stop_time=200.0), fmu_dir=fmu_dir)
+    norm, t = np.linalg.norm(result.matrix("plant.eta"), axis=1), result.rows["time"]
+    late = t >= 100.0
+    measured = float(np.exp(np.polyfit(t[late], np.log(norm[late]), 1)[0] * 0.01))
+    assert rho_01 < 1.0 and abs(rho_01 - measured) <= 2e-4, (rho_01, measured)
+    assert abs(rho_05 - rho_01**5) <= 1e-3
