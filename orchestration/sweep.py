@@ -25,6 +25,16 @@ from .config.study import Study, StudyError, apply
 from .cosim.errors import RunError
 from .rijke.summary import STUDY_METRICS as METRICS
 
+STABILITY_METRICS = ("spectral_radius",)
+"""A study with ``stability = true`` also has, per row, the spectral radius of the coupled
+step at the row's step, linearised about the settled loop at the scenario's own step
+(stability_analysis.py: ``rijke-cosim stability`` for one step)."""
+
+
+def metrics(study: Study) -> tuple[str, ...]:
+    """The columns a study's table has after its keys."""
+    return (*METRICS, *STABILITY_METRICS) if study.stability else METRICS
+
 RETRIES = 2
 """How often a run is started again when its worker dies before it finishes."""
 
@@ -59,9 +69,11 @@ def _quiet_about(keys: set[str] | None):
         config_log.removeFilter(on_purpose)
 
 
-def run_one(scenario: Scenario, run_id: str, values: dict[str, Any], fmu_dir: Path | str | None) -> dict[str, Any]:
+def run_one(scenario: Scenario, run_id: str, values: dict[str, Any], fmu_dir: Path | str | None,
+            stability: bool = False) -> dict[str, Any]:
     """One run of a study (a Dask task): its row, whatever happens. A worker's runs reuse
-    its FMU instances (reset between runs; a reset costs far less than instantiating)."""
+    its FMU instances (reset between runs; a reset costs far less than instantiating).
+    With ``stability``, also the row's spectral radius (STABILITY_METRICS)."""
     global _POOL
     from .cosim.pool import InstancePool
     from .rijke.summary import summarize
@@ -78,7 +90,24 @@ def run_one(scenario: Scenario, run_id: str, values: dict[str, Any], fmu_dir: Pa
     except Exception as exc:  # noqa: BLE001 - a failed run is a row, not the end of the sweep
         row.update({k: None for k in METRICS})
         row.update(status="error", error=f"{type(exc).__name__}: {exc}")
+    if stability:
+        row["spectral_radius"] = _spectral_radius(scenario, values, fmu_dir)
     return row
+
+
+def _spectral_radius(scenario: Scenario, values: dict[str, Any], fmu_dir: Path | str | None) -> float | None:
+    """rho at the row's step, about the loop settled at the scenario's own step; None where
+    that loop cannot be linearised (its run at its own step fails or diverges)."""
+    from .stability_analysis import stability
+
+    at_own_step = apply(scenario, {k: v for k, v in values.items() if k != "step"})
+    step = float(values.get("step", at_own_step.experiment.step))
+    try:
+        with _quiet_about(None):
+            [found] = stability(at_own_step, [step], None if fmu_dir is None else Path(fmu_dir))
+    except (RunError, ScenarioError, ValueError):
+        return None
+    return found.spectral_radius[0]
 
 
 def _finished(table: Path, columns: list[str]) -> tuple[set[str], int]:
@@ -115,9 +144,9 @@ def check_plots(study: Study) -> None:
             if name is not None and name not in study.keys:
                 raise StudyError(f"{where}: plots[{i}].{axis} = {name!r} is not a key the study varies; "
                                  f"its keys: {', '.join(study.keys)}")
-        if plot["value"] not in (*study.keys, *METRICS):
+        if plot["value"] not in (*study.keys, *metrics(study)):
             raise StudyError(f"{where}: plots[{i}].value = {plot['value']!r} is no column of the table; "
-                             f"the metrics: {', '.join(METRICS)}")
+                             f"the metrics: {', '.join(metrics(study))}")
 
 
 def _prepare(study: Study, fmu_dir: Path) -> Scenario:
@@ -178,7 +207,7 @@ def run_study(
     check_plots(study)
     out_dir = Path(out_dir)
     table = out_dir / f"{study.name}.csv"
-    columns = ["run_id", *study.keys, *METRICS]
+    columns = ["run_id", *study.keys, *metrics(study)]
     fmu_dir = Path(fmu_dir or default_fmu_dir()).resolve()
     base = _prepare(study, fmu_dir)
     # the cluster first: a scheduler that is not there leaves the folder and its table as they were
@@ -197,8 +226,9 @@ def run_study(
             writer = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
             if f.tell() == 0:
                 writer.writeheader()
-            futures = {client.submit(run_one, base, run_id, values, str(fmu_dir), key=f"{study.name}-{run_id}",
-                                     pure=False, retries=RETRIES): (run_id, values) for run_id, values in todo}
+            futures = {client.submit(run_one, base, run_id, values, str(fmu_dir), study.stability,
+                                     key=f"{study.name}-{run_id}", pure=False, retries=RETRIES): (run_id, values)
+                       for run_id, values in todo}
             bar = tqdm(total=len(study.runs), initial=len(study.runs) - len(todo), desc=study.name, unit="run",
                        disable=not progress)
             # this client's loop, not the default client's: a program's own client (the
@@ -248,7 +278,7 @@ def _row(future, run_id: str, values: dict[str, Any]) -> dict[str, Any]:
     try:
         return future.result()
     except Exception as exc:  # noqa: BLE001 - e.g. distributed.KilledWorker
-        return {"run_id": run_id, **values, **{k: None for k in METRICS}, "status": "error",
+        return {"run_id": run_id, **values, **{k: None for k in (*METRICS, *STABILITY_METRICS)}, "status": "error",
                 "error": f"{type(exc).__name__}: {exc} (after {RETRIES} retries)"}
 
 

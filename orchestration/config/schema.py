@@ -174,6 +174,7 @@ class StudyFile(_Strict):
     monte_carlo: MonteCarloFile | None = None
     plots: list[PlotFile] = []
     comparison: ComparisonFile | None = None
+    stability: bool = False
 
     @model_validator(mode="after")
     def _a_design(self) -> StudyFile:

@@ -45,6 +45,7 @@ class Study:
     design: str = "grid"  # "grid", "monte_carlo" or "grid x monte_carlo": how its runs were made
     comparison: dict[str, Any] | None = None  # [comparison]: see orchestration/comparison.py
     sampled: tuple[str, ...] = ()  # the keys a Monte Carlo sample draws (the others: the grid's)
+    stability: bool = False  # each row also gets the spectral radius at its step (sweep.run_one)
 
 
 def _check_key(key: str, where: str) -> None:
@@ -126,7 +127,7 @@ def parse_study(data: dict[str, Any], source: Path | None = None) -> Study:
         runs=tuple((f"{prefix}-{i:05d}", p) for i, p in enumerate(points)),
         keys=tuple(points[0]) if points else (), overrides=dict(f.set),
         plots=tuple(plot.model_dump(exclude_none=True) for plot in f.plots), source=source,
-        design=design, comparison=comparison, sampled=tuple(draws[0]),
+        design=design, comparison=comparison, sampled=tuple(draws[0]), stability=f.stability,
     )
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import textwrap
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -16,6 +17,7 @@ matplotlib.use("Agg")  # files only; no display needed
 matplotlib.rcParams["svg.fonttype"] = "none"  # SVG text stays text: editable, searchable
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.colors import TwoSlopeNorm  # noqa: E402
 from matplotlib.ticker import LogFormatterSciNotation  # noqa: E402
 
 from ...controller.performance import GrowthFit  # noqa: E402
@@ -465,6 +467,7 @@ _STUDY_LABELS = {
     "algorithm": "algorithm",
     "plant_variant": "plant",
     "controller_model": "controller",
+    "spectral_radius": "spectral radius ρ of the coupled step [-]",
     "disturbance": "disturbance amplitude d [-]",
     "controller.mass_scale": "mass factor s of the nominal model [-]",
     "plant.tau": "time delay τ [-]",
@@ -494,6 +497,9 @@ def plot_study_map(rows: list[dict], x: str, y: str, value: str, path: Path, fac
                              squeeze=False)
     finite = [r[value] for r in rows if _is_number(r.get(value))]
     vmin, vmax = (min(finite), max(finite)) if finite else (0.0, 1.0)
+    colours: dict[str, Any] = {"cmap": "viridis", "vmin": vmin, "vmax": vmax}
+    if value == "spectral_radius" and vmin < 1.0 < vmax:  # stable blue, unstable red, white at rho = 1
+        colours = {"cmap": "coolwarm", "norm": TwoSlopeNorm(vcenter=1.0, vmin=vmin, vmax=vmax)}
     scatter = None
     for ax, group in zip(axes[0], groups, strict=True):
         mine = [r for r in rows if facet is None or r.get(facet) == group]
@@ -501,7 +507,7 @@ def plot_study_map(rows: list[dict], x: str, y: str, value: str, path: Path, fac
         bad = [r for r in mine if not _is_number(r.get(value))]
         if good:
             scatter = ax.scatter([r[x] for r in good], [r[y] for r in good], c=[r[value] for r in good],
-                                 cmap="viridis", vmin=vmin, vmax=vmax, s=60)
+                                 s=60, **colours)
         if bad:
             ax.scatter([r[x] for r in bad], [r[y] for r in bad], marker="x", color="red", s=50,
                        label="not converged / failed")

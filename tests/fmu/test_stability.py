@@ -158,3 +158,27 @@ def test_a_nonlinear_loop_not_quite_at_rest_gets_no_spurious_modes(fmu_dir, mass
     measured = float(np.exp(np.polyfit(t[late], np.log(norm[late]), 1)[0] * 0.01))
     assert rho_01 < 1.0 and abs(rho_01 - measured) <= 2e-4, (rho_01, measured)
     assert abs(rho_05 - rho_01**5) <= 1e-3
+
+
+def test_a_study_maps_the_spectral_radius_over_its_grid(fmu_dir, tmp_path):
+    """A study with ``stability = true`` (the shipped stability_map, here two steps and
+    one plant) gives each row ρ at its step, the same ρ the stability analysis gives for
+    the scenario with the row's values; ρ < 1 where its run converged, > 1 at a step
+    where it diverged; the map figure is drawn."""
+    from rijke_cosim.orchestration.config.study import load_study, parse_study
+    from rijke_cosim.orchestration.sweep import plot_study, read_table, run_study
+
+    shipped = load_study("stability_map")
+    assert shipped.stability and "spectral_radius" in [p["value"] for p in shipped.plots]
+    study = parse_study({"name": "small", "scenario": "case1", "stability": True,
+                         "grid": {"step": [0.01, 0.4]},
+                         "plots": [{"kind": "map", "x": "step", "y": "step", "value": "spectral_radius"}]})
+    rows = read_table(run_study(study, tmp_path / "out", workers=1, fmu_dir=fmu_dir))
+    [direct] = stability(load_scenario("case1"), [0.01, 0.4], fmu_dir)
+    by_step = {row["step"]: row for row in rows}
+    for h, rho in zip([0.01, 0.4], direct.spectral_radius, strict=True):
+        assert by_step[h]["spectral_radius"] == pytest.approx(rho, rel=1e-9)
+    assert by_step[0.01]["converged_0.1pct"] is True and by_step[0.01]["spectral_radius"] < 1.0
+    assert by_step[0.4]["converged_0.1pct"] is not True and by_step[0.4]["spectral_radius"] > 1.0
+    [figure] = plot_study(study, tmp_path / "out" / "small.csv")
+    assert figure.stat().st_size > 10_000
