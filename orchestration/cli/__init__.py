@@ -31,10 +31,19 @@ COMMANDS = ("build", "run", "max_step", "stability", "export_ssp", "export_fmu",
 made (so with Ctrl-C deferred, as the modules a command requires)."""
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, with a mistake on the command line said in one line (argparse prints its
+    usage first, a dozen lines) that points to --help; exit 2 as argparse's. Its commands'
+    parsers are of this class too (add_subparsers makes them of the parent's)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"rijke-cosim: error: {message} (see {self.prog} --help)\n")
+
+
 def make_parser() -> argparse.ArgumentParser:
     from ... import __version__
 
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="rijke-cosim",
         description="FMI co-simulation of a Rijke-tube thermoacoustic plant and a learning-enabled controller.",
     )

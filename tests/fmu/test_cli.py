@@ -397,3 +397,20 @@ def test_builds_of_other_sizes_sit_beside_the_default_ones_where_runs_find_them(
                        "--set", "shared.actuators=3", "--fmu-dir", str(fmus), "--out", "n3")
     assert code == 0, err
     assert {p: p.stat().st_mtime_ns for p in fmus.glob("*.fmu")} == built  # used as built, not rebuilt
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["run", "case1", "--controller", "PidController"], "invalid choice: 'PidController'"),
+    (["run"], "the following arguments are required: scenario"),
+    (["frobnicate"], "invalid choice: 'frobnicate'"),
+    (["run", "case1", "--step"], "argument --step: expected one argument"),
+    (["build", "--modes", "two"], "--modes"),
+])
+def test_what_argparse_refuses_is_one_line_too(capsys, argv, needle):
+    with pytest.raises(SystemExit) as exit_:
+        main(argv)
+    assert exit_.value.code == 2
+    out, err = capsys.readouterr()
+    assert out == ""
+    assert_one_line_error(err, needle)
+    assert "--help" in err
