@@ -27,8 +27,8 @@ from .config.study import Study, apply
 from .files import atomic_write
 from .logs import errors_only
 
-ROUND_STEP = "step"
-"""The key that ``largest_step`` replaces (the step it searches for)."""
+STEP_KEY = "step"
+"""The key that ``largest_step`` does not split by (the step is what it searches for)."""
 
 
 def _numbers(rows: Sequence[dict], key: str, keep: Callable[[dict], bool]) -> list[float]:
@@ -64,7 +64,8 @@ def largest_steps(study: Study, entries: list[dict[str, Any]],
     values other than the step) of ``entries``, keyed by those values in that order."""
     from .studies import largest_converging_step
 
-    keys = [study.comparison["group"], *(k for k in study.comparison["by"] if k != ROUND_STEP)]  # type: ignore[index]
+    spec = study.comparison or {}
+    keys = [spec["group"], *(k for k in spec.get("by", ()) if k != STEP_KEY)]
     base = load_scenario(study.scenario)
     specs = base.run_specs()
     if len(specs) > 1:
@@ -87,7 +88,7 @@ def comparison(study: Study, rows: Sequence[dict[str, Any]], fmu_dir: Path | Non
     entries = compare(rows, group, by)
     if spec.get("largest_step", True):
         steps = largest_steps(study, entries, fmu_dir)
-        keys = [group, *(k for k in by if k != ROUND_STEP)]
+        keys = [group, *(k for k in by if k != STEP_KEY)]
         for entry in entries:
             entry["largest_step"] = steps[tuple(entry[k] for k in keys)]
     return {"study": study.name, "scenario": study.scenario, "group": group, "by": by, "runs": len(rows),
