@@ -6,12 +6,24 @@ parser took a third of a short run's figure time (pyparsing and font look-ups, b
 cProfile), and the text reads the same."""
 from __future__ import annotations
 
+import logging
 import textwrap
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import matplotlib
+
+
+def _cache_not_saved(record: logging.LogRecord) -> bool:
+    """False for matplotlib's note that it could not save its font cache: processes that
+    import it at once on a machine without that cache (the figure workers start together)
+    may find its lock taken; the cache is then built again next time, which costs time,
+    not figures, and is no news to a user."""
+    return not record.getMessage().startswith("Could not save font_manager cache")
+
+
+logging.getLogger("matplotlib.font_manager").addFilter(_cache_not_saved)
 
 matplotlib.use("Agg")  # files only; no display needed
 matplotlib.rcParams["svg.fonttype"] = "none"  # SVG text stays text: editable, searchable

@@ -134,3 +134,23 @@ def test_the_paper_comparison_names_each_run_its_settling_and_the_disturbance(tm
     assert "case2: plant.disturbance = 10 on [10, 11)" in svg
     assert "gauss-seidel" in svg and "plant expanded" in svg  # the settings the runs share
     assert (tmp_path / "case1_modes.svg").is_file() and not list(tmp_path.glob("*.png"))
+
+
+def test_a_font_cache_another_process_holds_costs_no_message(tmp_path):
+    """On a machine without matplotlib's font cache, processes that import it at once
+    (the figure workers start together) may find its lock taken: matplotlib then says it
+    could not save the cache, five lines on stderr that a refusal's one line was buried
+    in. Held here on purpose, the figure is drawn and nothing is said."""
+    import os
+
+    from matplotlib.font_manager import FontManager
+
+    cache = tmp_path / "matplotlib"  # MPLCONFIGDIR: its configuration and its cache
+    cache.mkdir()
+    (cache / f"fontlist-v{FontManager.__version__}.json.matplotlib-lock").touch()
+    (tmp_path / "r.csv").write_text('"time","x[1]"\n0,1\n1,2\n')
+    env = {**os.environ, "MPLCONFIGDIR": str(cache)}
+    proc = subprocess.run([str(EXE), "plot", "r.csv"], cwd=tmp_path, env=env, capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    assert (tmp_path / "r.png").is_file()
