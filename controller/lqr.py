@@ -57,9 +57,8 @@ class LqrWeights:
 
 
 def default_weights(n_modes: int, n_actuators: int) -> LqrWeights:
-    """Q = I, R = 1e-3 I: on the default duct's nominal model the slowest closed-loop
-    pole at about -1.6 1/time and gains up to about 28, the learning law's order of
-    settling without its peak command (docs/controllers.md)."""
+    """Q = I, R = 1e-3 I: on the default duct's nominal model closed-loop poles at
+    -1.58 +- 1.81i and -4.06 +- 5.62i, gains up to 27.6 (docs/controllers.md)."""
     return LqrWeights((1.0,) * n_modes, (1.0,) * n_modes, (1e-3,) * n_actuators)
 
 
