@@ -22,8 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from .config.scenario import load_scenario
-from .config.study import Study, apply
+from .config.study import Study, apply, base_scenario
 from .files import atomic_write
 from .logs import errors_only
 
@@ -66,11 +65,7 @@ def largest_steps(study: Study, entries: list[dict[str, Any]],
 
     spec = study.comparison or {}
     keys = [spec["group"], *(k for k in spec.get("by", ()) if k != STEP_KEY)]
-    base = load_scenario(study.scenario)
-    specs = base.run_specs()
-    if len(specs) > 1:
-        base = base.with_values(specs[0].sets)
-    base = apply(base, study.overrides) if study.overrides else base
+    base = base_scenario(study)
     found: dict[tuple, float | None] = {}
     for entry in entries:
         key = tuple(entry[k] for k in keys)

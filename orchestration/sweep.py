@@ -16,12 +16,11 @@ import os
 import signal
 from collections.abc import Iterable
 from contextlib import contextmanager
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from .config.scenario import Scenario, ScenarioError, load_scenario
-from .config.study import Study, StudyError, apply
+from .config.scenario import Scenario, ScenarioError
+from .config.study import Study, StudyError, apply, base_scenario
 from .cosim.errors import RunError
 from .rijke.summary import STUDY_METRICS as METRICS
 
@@ -155,17 +154,7 @@ def _prepare(study: Study, fmu_dir: Path) -> Scenario:
     component has): a study that cannot run a row does not start."""
     from .run import prepare_system
 
-    base = load_scenario(study.scenario)
-    specs = base.run_specs()
-    if len(specs) > 1:  # one scenario a row: the study must say every value its runs differ in
-        uncovered = sorted({key for spec in specs for key in spec.sets} - set(study.keys) - set(study.overrides))
-        if uncovered:
-            raise StudyError(
-                f"{study.source or study.name}: scenario {base.name} has {len(specs)} runs "
-                f"({', '.join(spec.name for spec in specs)}), which differ in {', '.join(uncovered)}; a study "
-                f"runs one scenario a row: give {', '.join(uncovered)} in its grid, monte_carlo or set")
-        base = replace(base.with_values(specs[0].sets), runs=())
-    base = apply(base, study.overrides) if study.overrides else base
+    base = base_scenario(study)
     checked: dict[tuple, Scenario] = {}
     for run_id, values in study.runs:
         try:

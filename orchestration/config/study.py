@@ -22,7 +22,7 @@ import numpy as np
 
 from ..cosim.errors import CosimError
 from .choices import RUN_OVERRIDES
-from .scenario import Scenario, ScenarioError, read_toml
+from .scenario import Scenario, ScenarioError, load_scenario, read_toml
 from .schema import SchemaError, StudyFile, check
 
 
@@ -148,6 +148,23 @@ def load_study(name_or_path: str | Path) -> Study:
             raise StudyError(f"unknown study {str(name_or_path)!r}; shipped: {', '.join(shipped)} (or a .toml path)")
         path = shipped[str(name_or_path)]
     return parse_study(read_toml(path, StudyError), path)
+
+
+def base_scenario(study: Study) -> Scenario:
+    """The study's scenario as the one run every row starts from, with the study's fixed
+    values (``set``). A scenario of several runs gives its first run's values, and must
+    differ in nothing the study does not give (StudyError naming it otherwise)."""
+    base = load_scenario(study.scenario)
+    specs = base.run_specs()
+    if len(specs) > 1:  # one scenario a row: the study must say every value its runs differ in
+        uncovered = sorted({key for spec in specs for key in spec.sets} - set(study.keys) - set(study.overrides))
+        if uncovered:
+            raise StudyError(
+                f"{study.source or study.name}: scenario {base.name} has {len(specs)} runs "
+                f"({', '.join(spec.name for spec in specs)}), which differ in {', '.join(uncovered)}; a study "
+                f"runs one scenario a row: give {', '.join(uncovered)} in its grid, monte_carlo or set")
+        base = replace(base.with_values(specs[0].sets), runs=())
+    return apply(base, study.overrides) if study.overrides else base
 
 
 def apply(scenario: Scenario, values: dict[str, Any]) -> Scenario:
