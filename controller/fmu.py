@@ -28,6 +28,7 @@ from .estimation import ModalEstimator, modal_estimator
 from .learning import (
     CONTROLLER_OUTPUTS,
     CONTROLLER_VALUE_NAMES,
+    LEARNING_RATES,
     START_DEFAULTS,
     LearningSettings,
     learning_controller_from_values,
@@ -193,8 +194,6 @@ class SampledControllerSlave(DuctParameterSlave):
         self._update_outputs()
 
 
-LEARNING_RATES = {"alpha1": "k1", "alpha2": "k2", "alpha_d": "d_hat"}
-"""The learning rates and what each one learns."""
 
 
 class LearningController(SampledControllerSlave):

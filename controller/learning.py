@@ -116,7 +116,12 @@ class LearningSettings:
 
     def fixed_gain(self) -> LearningSettings:
         """The same settings with learning off (alpha = 0): the baseline controller."""
-        return replace(self, alpha1=0.0, alpha2=0.0, alpha_d=0.0)
+        return replace(self, **dict.fromkeys(LEARNING_RATES, 0.0))
+
+
+LEARNING_RATES = {"alpha1": "k1", "alpha2": "k2", "alpha_d": "d_hat"}
+"""LearningSettings' learning rates, each with what it learns: the settings that are 0 in
+the fixed-gain controller (fixed_gain, FixedGainController)."""
 
 
 @dataclass

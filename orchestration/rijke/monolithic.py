@@ -15,7 +15,12 @@ from typing import Any
 import numpy as np
 
 from ...controller.closed_loop import ClosedLoop
-from ...controller.learning import CONTROLLER_OUTPUTS, CONTROLLER_VALUE_NAMES, learning_controller_from_values
+from ...controller.learning import (
+    CONTROLLER_OUTPUTS,
+    CONTROLLER_VALUE_NAMES,
+    LEARNING_RATES,
+    learning_controller_from_values,
+)
 from ...fmi_adapter.names import element_names
 from ...plant.dynamics import PLANT_OUTPUTS, SIMULATION_VALUE_NAMES, duct_simulation_from_values, plant_outputs
 from ..config.scenario import RunSpec, Scenario
@@ -100,12 +105,11 @@ def _fixed_rates(scenario: Scenario, values: dict) -> dict:
     no monolithic counterpart of any other controller."""
     component = scenario.components[scenario.roles["controller"]]
     if component.model == "FixedGainController":
-        rates = ("alpha1", "alpha2", "alpha_d")
-        given = [name for name in rates if name in values]
+        given = [name for name in LEARNING_RATES if name in values]
         if given:
             raise ValueError(f"monolithic mode: {component.name}.{given[0]}: the FixedGainController has no "
                              "learning rates to set")
-        return dict.fromkeys(rates, 0.0)
+        return dict.fromkeys(LEARNING_RATES, 0.0)
     if component.model != "LearningController":
         raise ValueError(f"monolithic mode runs the learning law (LearningController, FixedGainController); "
                          f"{component.name} is {component.model or component.fmu}")
