@@ -1,10 +1,14 @@
 """FMU state: the slave's whole state as a dict of numpy values (every settable
 variable, and the model's internal state once initialised), checked as a whole against
 this FMU before anything is applied, and serialised as ``.npz`` (bit-exact, no pickle).
+A state given back to the slave that saved it, as it saved it, needs no checks
+(:class:`SavedState`): masters that roll back every step (step doubling, linearisation)
+restore their own states far more often than anything else.
 """
 from __future__ import annotations
 
 import io
+import weakref
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -22,6 +26,34 @@ def snapshot(model: str, initialized: bool, saved: Mapping[str, Any],
     if initialized:
         state.update({f"internal:{k}": np.array(v, copy=True) for k, v in internal_state().items()})
     return state
+
+
+class SavedState(dict):
+    """A state as :func:`snapshot` made it, marked with the slave that saved it. The host
+    holds it only as an opaque handle and cannot change it, so given back to that slave
+    it is as it was made; a deserialised state is a plain dict, checked in full."""
+
+    __slots__ = ("_owner",)
+
+    def __init__(self, owner: object, entries: dict[str, Any]):
+        super().__init__(entries)
+        self._owner = weakref.ref(owner)
+
+    def saved_by(self, slave: object) -> bool:
+        return self._owner() is slave
+
+
+def saved_by(state: object, slave: object) -> bool:
+    """Whether ``state`` is a :class:`SavedState` that ``slave`` saved."""
+    return isinstance(state, SavedState) and state.saved_by(slave)
+
+
+def unpacked(state: Mapping[str, Any]) -> tuple[dict, dict, bool]:
+    """(variable values, internal arrays, initialized) of a state as :func:`snapshot` made
+    it (the parts :func:`checked` returns, without the checks)."""
+    values = {k[4:]: v for k, v in state.items() if k.startswith("var:")}
+    internal = {k[9:]: v for k, v in state.items() if k.startswith("internal:")}
+    return values, internal, bool(state["initialized"])
 
 
 def checked(state: Any, model: str, saved: Mapping[str, Any],

@@ -256,19 +256,21 @@ class GuardedSlave(VariablesModel):
 
     @guarded("getFMUstate", lambda self: {})
     def _get_fmu_state(self) -> dict[str, Any]:
-        return self._snapshot()
+        return fmu_state.SavedState(self, self._snapshot())
 
     @guarded("setFMUstate")
     def _set_fmu_state(self, state: dict[str, Any]) -> None:
-        values, internal, initialized = self._checked_state(state)
+        own = fmu_state.saved_by(state, self)  # then it fits this slave as it is
+        parts = fmu_state.unpacked(state) if own else self._checked_state(state)
         before = self._snapshot()
         try:
-            self._apply_state(values, internal, initialized)
+            self._apply_state(*parts, check=not own)
         except BaseException:
-            self._apply_state(*self._checked_state(before))  # refused as a whole
+            self._apply_state(*fmu_state.unpacked(before), check=False)  # refused as a whole
             raise
 
-    def _apply_state(self, values: dict[str, Any], internal: dict, initialized: bool) -> None:
+    def _apply_state(self, values: dict[str, Any], internal: dict, initialized: bool, check: bool) -> None:
+        # check: the model state against the model's own, unless this slave saved it
         rebuild = not self._initialized or any(self._by_name[n].getter() != values[n] for n in self._saved_parameters)
         for name, value in values.items():
             self._by_name[name].setter(value)
@@ -276,14 +278,10 @@ class GuardedSlave(VariablesModel):
         if initialized:
             if rebuild:  # the model as the restored parameters define it
                 self.initialize()
-            fmu_state.check_internal(self.internal_state(), internal, self.variable_length_state)
+            if check:
+                fmu_state.check_internal(self.internal_state(), internal, self.variable_length_state)
             self.restore_internal_state(internal)
             self._ports.publish(self)
 
-    @staticmethod
-    def _fmu_state_to_bytes(state: dict[str, Any]) -> bytes:
-        return fmu_state.to_bytes(state)
-
-    @staticmethod
-    def _fmu_state_from_bytes(data: bytes) -> dict[str, Any]:
-        return fmu_state.from_bytes(data)
+    _fmu_state_to_bytes = staticmethod(fmu_state.to_bytes)
+    _fmu_state_from_bytes = staticmethod(fmu_state.from_bytes)
