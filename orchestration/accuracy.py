@@ -4,11 +4,13 @@ and what it assumes). The two extra runs cost half and a quarter of the run itse
 
 What is estimated: the plant role's state (``eta``, ``eta_dot``) and the controller role's
 commands (``actuator``); in a scenario without these roles, every recorded Real output.
+The adaptive algorithm (cosim/adaptive.py) chooses its steps from the same outputs
+(:func:`watched_outputs`).
 """
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +26,8 @@ from .results import numeric, read_result_csv
 
 STATE_AND_COMMANDS = (("plant", "eta"), ("plant", "eta_dot"), ("controller", "actuator"))
 """(role, array variable) whose error is estimated."""
+ACCUMULATING = frozenset({("plant", "eta"), ("plant", "eta_dot")})
+"""Of those, the states the loop integrates (their errors carry on: cosim/adaptive.py)."""
 ERROR_PREFIX = "coupling_error."
 """The CSV columns of the estimate over time: ``coupling_error.plant.eta[1]``, ..."""
 
@@ -52,6 +56,17 @@ def error_columns(result: RunResult) -> list[str]:
         return columns
     names = result.rows.dtype.names or ()
     return [n for n in names if n != "time" and result.rows.dtype[n] == np.float64]
+
+
+def watched_outputs(roles: Mapping[str, str], real_outputs: Mapping[str, Sequence[str]]) -> list[tuple[str, str, bool]]:
+    """(component, output, accumulating) of every output whose error the adaptive
+    algorithm holds to its tolerance: the STATE_AND_COMMANDS of the roles, or without
+    them every Real output of every component (``real_outputs``: component -> names),
+    held per step."""
+    watched = [(name, output, (role, array) in ACCUMULATING)
+               for role, array in STATE_AND_COMMANDS if (name := roles.get(role)) is not None
+               for output in real_outputs.get(name, ()) if output.startswith(f"{array}[")]
+    return watched or [(name, output, False) for name, outputs in real_outputs.items() for output in outputs]
 
 
 def all_rows(result: RunResult) -> np.ndarray:

@@ -14,17 +14,20 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .accuracy import add_error_columns, all_rows, coarser_scenarios, estimate_run
+import numpy as np
+
+from .accuracy import add_error_columns, all_rows, coarser_scenarios, estimate_run, watched_outputs
 from .build import fmu_paths
 from .config.scenario import RunSpec, Scenario
-from .config.system import System, resolve
+from .config.system import System, require_fmu_state, resolve
+from .cosim.adaptive import AdaptiveExecution, ErrorNorm, StepControl
 from .cosim.errors import ComponentError, RunError, StructureError
 from .cosim.execution import COMPLETE, INTERRUPTED, Execution, run_to_end
 from .cosim.fmu import FMUComponent, open_component
 from .cosim.interrupts import deferred_interrupt
 from .cosim.manipulators import EventSchedule
 from .cosim.master import Master
-from .cosim.observers import STREAM_BLOCK, DivergenceGuard, Progress, Recorder
+from .cosim.observers import STREAM_BLOCK, DivergenceGuard, Progress, Recorder, RowLimit
 from .cosim.pool import InstancePool
 from .cosim.result import RunResult
 from .figure_workers import FigureWorkers
@@ -55,7 +58,7 @@ def start_master(system: System, pool: InstancePool | None = None) -> Master:
             for name, path in system.fmus.items():
                 components[name] = (open_component(name, path, system.models[name]) if pool is None
                                     else pool.take(name, path, system.models[name]))
-            master = Master(components, system.structure, e.algorithm, e.initial_exchange)
+            master = Master(components, system.structure, e.coupling, e.initial_exchange)
             master.initialize(e.start_time, e.stop_time, system.values)
         if interrupt.requested:
             raise KeyboardInterrupt
@@ -72,8 +75,8 @@ def _settings(system: System, master: Master) -> dict:
     scenario, e = system.scenario, system.scenario.experiment
     return {
         "step": e.step, "output_interval": e.output_interval or e.step, "stop_time": e.stop_time,
-        "algorithm": e.algorithm, "max_state_norm": e.max_state_norm, "order": master.order,
-        "mode": "cosimulation",
+        "algorithm": e.algorithm, **({"tolerance": e.step_tolerance} if e.adaptive else {}),
+        "max_state_norm": e.max_state_norm, "order": master.order, "mode": "cosimulation",
         "plant_variant": plant_variant(scenario.roles, master.components),
         "parameters": {n: dict(s.parameters) for n, s in scenario.components.items()},
         "models": {n: s.model for n, s in scenario.components.items()},  # None: an FMU file
@@ -84,16 +87,20 @@ def _settings(system: System, master: Master) -> dict:
 
 def run_cosimulation(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: Path | None = None,
                      progress: bool = False, stream_to: Path | None = None,
-                     pool: InstancePool | None = None) -> RunResult:
+                     pool: InstancePool | None = None, max_rows: int = DEFAULT_MAX_ROWS) -> RunResult:
     """Co-simulate one run of ``scenario`` through FMI. Never raises for a failure that
     happens after the start: the result says ``failed``, ``diverged`` or
     ``interrupted`` and keeps every row up to the last completed communication point.
     With ``stream_to`` (a CSV path) the rows go there as they are recorded and the result
     keeps those its figures need (results.ResultStream): memory does not grow with the run.
-    With ``pool`` the instances come from it and go back to it (a sweep's worker)."""
+    With ``pool`` the instances come from it and go back to it (a sweep's worker). An
+    adaptive run, whose rows are not known before it starts, fails when it has recorded
+    ``max_rows``."""
     spec = spec or scenario.run_specs()[0]
     system = prepare_system(scenario, spec, fmu_dir)
     scenario, e = system.scenario, system.scenario.experiment
+    if e.adaptive:
+        require_fmu_state(system, "the adaptive algorithm")
     master = start_master(system, pool)
     settings = _settings(system, master)
 
@@ -111,9 +118,15 @@ def run_cosimulation(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: P
     state, label = state_columns(scenario.roles, [q for q, _, _ in system.recorded])
     if state:
         observers.append(DivergenceGuard(recorder, state, e.max_state_norm, label))
-    bar = Progress(e.n_steps, spec.name, progress)
-    execution = Execution(master, e.start_time, e.step, e.n_steps, observers + [bar],
-                          [EventSchedule(system.actions, master.components)])
+    bar = Progress(e.n_steps, spec.name, progress, span=(e.start_time, e.stop_time) if e.adaptive else None)
+    schedule = EventSchedule(system.actions, master.components)
+    execution: Execution | AdaptiveExecution
+    if e.adaptive:
+        execution = AdaptiveExecution(master, e.start_time, e.stop_time, StepControl(e.step_tolerance, e.step),
+                                      error_norm(system, master), [*observers, RowLimit(recorder, max_rows), bar],
+                                      [schedule])
+    else:
+        execution = Execution(master, e.start_time, e.step, e.n_steps, observers + [bar], [schedule])
     status = None
     try:
         status, error, wall = run_to_end(execution, lambda: recorder.last_time, (ComponentError,))
@@ -124,8 +137,24 @@ def run_cosimulation(scenario: Scenario, spec: RunSpec | None = None, fmu_dir: P
         else:
             master.free()
         rows, figures, csv = recorder.finish(status == COMPLETE)  # also when something escaped: nothing is lost
+    if isinstance(execution, AdaptiveExecution):
+        settings["adaptive"] = execution.record.summary()
     return RunResult(spec.name, scenario.name, rows, status, error, wall, execution.steps, settings,
                      dict(scenario.roles), figures, csv)
+
+
+def error_norm(system: System, master: Master) -> ErrorNorm:
+    """What the adaptive algorithm holds to its tolerance (accuracy.watched_outputs), read
+    from the components' outputs."""
+    watched = watched_outputs(system.scenario.roles, {n: c.real_outputs for n, c in master.components.items()})
+    by_component: dict[str, list[tuple[str, bool]]] = {}
+    for component, output, accumulating in watched:
+        by_component.setdefault(component, []).append((output, accumulating))
+    parts = [(master.components[name], master.components[name].output_indices([o for o, _ in outputs]))
+             for name, outputs in by_component.items()]
+    accumulating_flags = [flag for outputs in by_component.values() for _, flag in outputs]
+    return ErrorNorm(lambda: np.concatenate([comp.output_values()[indices] for comp, indices in parts]),
+                     accumulating_flags)
 
 
 def run(scenario: Scenario, out_dir: Path | None = None, mode: str = "cosimulation", fmu_dir: Path | None = None,
@@ -145,13 +174,18 @@ def run(scenario: Scenario, out_dir: Path | None = None, mode: str = "cosimulati
     estimating = error_estimate or error_columns
     if error_columns and out_dir is None:
         raise ValueError("error_columns writes the estimate into the run's CSV: give out_dir")
+    if scenario.experiment.adaptive and (estimating or mode != "cosimulation"):
+        raise RunError("the adaptive algorithm " + ("estimates its own error and chooses its steps by it; "
+                       "--error-estimate is for fixed steps" if estimating else
+                       "steps the FMUs through their FMU state; a monolithic run has none"))
     if estimating:
         if mode != "cosimulation":
             raise RunError("--error-estimate estimates the coupling error of a co-simulation; "
                            "a monolithic run has no coupling")
         coarser_scenarios(scenario)  # refused now if it cannot be estimated
     figures = {"plots": plots, "fmt": figure_format, "dpi": dpi, "workers": figure_workers}  # for write_results
-    options = {"progress": progress, "figures": figures, "estimate": estimating, "columns": error_columns}
+    options = {"progress": progress, "figures": figures, "estimate": estimating, "columns": error_columns,
+               "max_rows": max_rows}
     if out_dir is None:
         return _runs(scenario, None, mode, fmu_dir, options)
     try:
@@ -176,7 +210,7 @@ def _runs(scenario: Scenario, out_dir: Path | None, mode: str, fmu_dir: Path | N
                 path, recorder, capacity, scenario.roles))
             result = run_monolithic(scenario, spec, progress, stream)
         else:
-            result = run_cosimulation(scenario, spec, fmu_dir, progress, stream_to)
+            result = run_cosimulation(scenario, spec, fmu_dir, progress, stream_to, max_rows=options["max_rows"])
         result.summary = summarize(result)
         if options["estimate"] and result.complete:
             rows = all_rows(result)  # a long streamed run's CSV is read back once, for both

@@ -13,7 +13,7 @@ width writes about 0.5 KB of CSV a row, so the default allows some 5 GB."""
 
 def recorded_rows(scenario: Scenario) -> int:
     """The rows a run of ``scenario`` records: its start and every ``output_every``-th
-    communication point after it."""
+    communication point after it (an adaptive run: at least this, at its largest step)."""
     e = scenario.experiment
     return e.n_steps // e.output_every + 1
 
@@ -24,6 +24,7 @@ def check_size(scenario: Scenario, max_rows: int) -> None:
     if rows > max_rows:
         e = scenario.experiment
         raise RunError(
-            f"{scenario.where}: a run would record {rows:,} rows ({e.n_steps:,} steps of {e.step:g}, a row every "
+            f"{scenario.where}: a run would record {'at least ' if e.adaptive else ''}{rows:,} rows "
+            f"({e.n_steps:,} steps of {e.step:g}, a row every "
             f"{e.output_every} step{'s' if e.output_every > 1 else ''}), more than the {max_rows:,} allowed: "
             "record fewer (--output-interval, a longer step or a shorter stop time) or allow more (--max-rows)")

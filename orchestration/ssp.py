@@ -24,7 +24,7 @@ from xml.etree import ElementTree as ET
 
 from .build import BuildOptions, build_fmu
 from .config.scenario import Scenario, ScenarioError
-from .config.system import System, require_fmi2
+from .config.system import System, require_fixed_steps, require_fmi2
 from .cosim.variables import value_text
 from .files import atomic_write
 from .run import prepare_system
@@ -56,6 +56,7 @@ def export_ssp(scenario: Scenario, path: Path, run: str | None = None, fmu_dir: 
     with the values baked in, carrying their Python runtime if ``standalone``."""
     if scenario.events:
         raise ScenarioError(f"scenario {scenario.name} has timed events, which SSP 1.0 cannot express")
+    require_fixed_steps(scenario, "export-ssp")
     spec = scenario.one_run(run)
     path = Path(path)
     if path.is_dir():

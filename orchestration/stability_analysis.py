@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from .config.scenario import RunSpec, Scenario, ScenarioError
+from .config.system import require_fixed_steps, require_fmu_state
 from .cosim.errors import ComponentError, RunError
 from .cosim.execution import Execution
 from .cosim.manipulators import EventSchedule
@@ -84,11 +85,7 @@ def check_states(system) -> None:
     if not system.connections:
         raise RunError(f"stability: scenario {system.scenario.name} connects no components; the step map is "
                        "realised from the values they exchange (cosim/stability.py), and there are none")
-    for name, model in system.models.items():
-        cs = model.model_description.coSimulation
-        if not (getattr(cs, "canGetAndSetFMUstate", False) or getattr(cs, "canGetAndSetFMUState", False)):
-            raise RunError(f"stability needs canGetAndSetFMUstate, which component {name} "
-                           f"({system.fmus[name].name}) does not declare")
+    require_fmu_state(system, "stability")
 
 
 def stability(scenario: Scenario, steps: Sequence[float] | None = None, fmu_dir: Path | None = None,
@@ -96,6 +93,7 @@ def stability(scenario: Scenario, steps: Sequence[float] | None = None, fmu_dir:
     """ρ(h) at every step of ``steps`` (default: default_steps) for every run of ``scenario``."""
     from .run import prepare_system, start_master  # run.py: the same start as every run
 
+    require_fixed_steps(scenario, "stability")
     steps = check_steps(scenario, default_steps(scenario) if steps is None else steps)
     maps = []
     for spec in scenario.run_specs():

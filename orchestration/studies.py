@@ -5,6 +5,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from .config.scenario import Scenario
+from .config.system import require_fixed_steps
 from .rijke.roles import state_norm
 from .run import run
 
@@ -37,6 +38,7 @@ def largest_converging_step(scenario: Scenario, fmu_dir: Path | None = None, min
     ``growth`` times the last, down to ``min_steps`` steps; the first failure and the
     success before it are then bisected to one step count.
     """
+    require_fixed_steps(scenario, "max-step")
     limits = []
     horizon = scenario.experiment.stop_time - scenario.experiment.start_time
     for spec in scenario.run_specs():

@@ -81,12 +81,16 @@ def add_figure_options(p: argparse.ArgumentParser, dpi: int = 120) -> None:
 
 def scenario_options() -> dict[str, dict]:
     """The options of the commands that take a scenario, by name (one help text each)."""
-    from ..config.choices import ALGORITHM_NAMES, CONTROLLER_MODELS, FMI_VERSIONS, PLANT_VARIANTS
+    from ..config.choices import ALGORITHM_NAMES, CONTROLLER_MODELS, DEFAULT_TOLERANCE, FMI_VERSIONS, PLANT_VARIANTS
 
     return {
         "step": dict(type=float, help="communication step h (nondimensional; default: the scenario's)"),
         "stop-time": dict(type=float, help="stop time (nondimensional; default: the scenario's)"),
-        "algorithm": dict(choices=list(ALGORITHM_NAMES), help="co-simulation algorithm (default: the scenario's)"),
+        "algorithm": dict(choices=list(ALGORITHM_NAMES),
+                          help="co-simulation algorithm (default: the scenario's); adaptive: steps chosen by their "
+                               "error, at most --step"),
+        "tolerance": dict(type=float, help="the adaptive algorithm's tolerance: the error relative to each output's "
+                                           f"peak (default {DEFAULT_TOLERANCE:g})"),
         "plant-variant": dict(choices=list(PLANT_VARIANTS),
                               help="heat-release model of the plant role (default: the scenario's)"),
         "controller": dict(choices=list(CONTROLLER_MODELS), dest="controller_model",
@@ -142,7 +146,7 @@ def scenario_of(args):
         algorithm=getattr(args, "algorithm", None), plant_variant=getattr(args, "plant_variant", None),
         controller_model=getattr(args, "controller_model", None), sets=parse_sets(getattr(args, "set", [])),
         fmi_version=getattr(args, "fmi_version", None),
-        output_interval=getattr(args, "output_interval", None))
+        output_interval=getattr(args, "output_interval", None), tolerance=getattr(args, "tolerance", None))
 
 
 def print_result(result, out_dir: Path, figure_format: str = "png") -> None:
@@ -150,6 +154,11 @@ def print_result(result, out_dir: Path, figure_format: str = "png") -> None:
     from ..rijke.summary import summary_line
 
     print(summary_line(result))
+    taken = result.settings.get("adaptive")
+    if taken and taken["accepted_steps"]:
+        print(f"  adaptive, TOL {result.settings['tolerance']:g}: {taken['accepted_steps']:,} accepted steps "
+              f"({taken['rejected_steps']:,} rejected), h from {taken['shortest_step']:.3g} to "
+              f"{taken['longest_step']:.3g}")
     error = (result.summary or {}).get("coupling_error")
     if error is not None:
         print(f"  coupling error (estimated): {coupling_error_line(error)}")

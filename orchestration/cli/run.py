@@ -28,8 +28,8 @@ DRAWS = "..rijke.plots"
 def register(commands) -> None:
     r = commands.add_parser("run", help="co-simulate a scenario; write CSV, JSON and PNG results",
                             description="Co-simulate every run of a scenario; write CSV, JSON and PNG results.")
-    add_scenario_options(r, "step", "stop-time", "output-interval", "algorithm", "plant-variant", "controller", "set",
-                         "fmi-version")
+    add_scenario_options(r, "step", "stop-time", "output-interval", "algorithm", "tolerance", "plant-variant",
+                         "controller", "set", "fmi-version")
     r.add_argument("--max-rows", type=positive_int, default=DEFAULT_MAX_ROWS,
                    help=f"refuse a run that would record more rows (default {DEFAULT_MAX_ROWS:,})")
     r.add_argument("--out", help="output folder (default results/<scenario>)")

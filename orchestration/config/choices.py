@@ -6,8 +6,15 @@ from __future__ import annotations
 from ...plant.parameters import HEAT_RELEASE_VARIANTS
 from ..cosim.algorithms import ALGORITHMS
 
-ALGORITHM_NAMES: tuple[str, ...] = tuple(ALGORITHMS)
+ADAPTIVE = "adaptive"
+"""The error-controlled master (cosim/adaptive.py): Gauss-Seidel steps, each of a length
+chosen from its own error estimate."""
+
+ALGORITHM_NAMES: tuple[str, ...] = (*ALGORITHMS, ADAPTIVE)
 """``experiment.algorithm``, ``--algorithm``."""
+
+DEFAULT_TOLERANCE = 1e-3
+"""``experiment.tolerance`` of the adaptive algorithm when none is given."""
 
 MODEL_NAMES: tuple[str, ...] = ("RijkePlant", "LearningController", "FixedGainController", "LqrController")
 """``components.NAME.model``: the FMUs ``rijke-cosim build`` makes (see build.RECIPES)."""
@@ -29,7 +36,8 @@ EVENT_ALIGNMENTS: tuple[str, ...] = ("next", "exact")
 BUILD_KEYS: tuple[str, ...] = ("modes", "actuators", "sensors")
 """``shared`` keys that size the built-in FMUs (N, K, S) instead of setting a parameter."""
 
-RUN_OVERRIDES: tuple[str, ...] = ("step", "stop_time", "algorithm", "plant_variant", "controller_model")
+RUN_OVERRIDES: tuple[str, ...] = ("step", "stop_time", "algorithm", "tolerance", "plant_variant",
+                                  "controller_model")
 """What a run of a study or the command line may override besides variable values."""
 
 ROLE_NAMES: tuple[str, ...] = ("plant", "controller")

@@ -18,9 +18,11 @@ from typing import Any, TypedDict
 from ..cosim.errors import CosimError, StructureError
 from ..cosim.structure import check_order
 from .choices import (
+    ADAPTIVE,
     ALGORITHM_NAMES,
     BUILD_KEYS,
     CONTROLLER_MODELS,
+    DEFAULT_TOLERANCE,
     EVENT_ALIGNMENTS,
     FMI_VERSIONS,
     MODEL_NAMES,
@@ -79,6 +81,23 @@ class Experiment:
     initial_exchange: bool = True  # False: inputs keep start values until the first step (fmpy's SSP runner)
     # an event between communication points acts at the next one (warned), or "exact": refused
     event_alignment: str = "next"
+    tolerance: float | None = None  # the adaptive algorithm's (default DEFAULT_TOLERANCE); no other takes one
+
+    @property
+    def adaptive(self) -> bool:
+        """True if the steps are chosen by their error (``algorithm = "adaptive"``): then
+        ``step`` is the largest step and the first one tried, and events act at their times."""
+        return self.algorithm == ADAPTIVE
+
+    @property
+    def coupling(self) -> str:
+        """The algorithm of each communication step (an adaptive run's steps are Gauss-Seidel's)."""
+        return "gauss-seidel" if self.adaptive else self.algorithm
+
+    @property
+    def step_tolerance(self) -> float:
+        """The adaptive algorithm's tolerance (its default if the scenario gives none)."""
+        return DEFAULT_TOLERANCE if self.tolerance is None else self.tolerance
 
     @property
     def n_steps(self) -> int:
@@ -142,13 +161,15 @@ class Scenario:
         sets: dict[str, Any] | None = None,
         fmi_version: str | None = None,
         output_interval: float | None = None,
+        tolerance: float | None = None,
     ) -> Scenario:
         """A copy with command-line overrides applied and validated.
 
         ``sets`` maps 'component.variable' (or 'shared.name') to a value; ``fmi_version``
         is given to every built-in model's component; ``output_interval`` records every
         k-th communication point (a whole multiple of the step); ``controller_model`` is
-        the built-in model of the controller role (config/choices.py's CONTROLLER_MODELS).
+        the built-in model of the controller role (config/choices.py's CONTROLLER_MODELS);
+        ``tolerance`` is the adaptive algorithm's.
         """
         experiment = self.experiment
         if step is not None:
@@ -161,6 +182,8 @@ class Scenario:
             experiment = replace(experiment, stop_time=float(stop_time))
         if algorithm is not None:
             experiment = replace(experiment, algorithm=algorithm)
+        if tolerance is not None:
+            experiment = replace(experiment, tolerance=tolerance)
         if output_interval is not None:
             experiment = replace(experiment, output_interval=float(output_interval))
         scenario = replace(self, experiment=experiment)
@@ -256,7 +279,9 @@ def _validate_experiment(e: Experiment) -> None:
         raise ScenarioError(f"stop_time must be finite and after start_time = {e.start_time}, got {e.stop_time!r}")
     if step > horizon:
         raise ScenarioError(f"step = {step} is larger than the horizon stop_time - start_time = {horizon}")
-    if abs(horizon / step - round(horizon / step)) > 1e-6:
+    if e.adaptive or e.tolerance is not None:
+        _validate_adaptive(e)
+    elif abs(horizon / step - round(horizon / step)) > 1e-6:
         raise ScenarioError(f"step = {step} does not divide the horizon {horizon} into whole steps")
     if e.output_interval is not None:
         interval = _positive_finite("output_interval", e.output_interval)
@@ -272,6 +297,19 @@ def _validate_experiment(e: Experiment) -> None:
     if e.event_alignment not in EVENT_ALIGNMENTS:
         raise ScenarioError(f"experiment.event_alignment must be {' or '.join(EVENT_ALIGNMENTS)}, "
                             f"got {e.event_alignment!r}")
+
+
+def _validate_adaptive(e: Experiment) -> None:
+    """An adaptive experiment's own keys; its step need not divide the horizon (the
+    last step ends at stop_time), and it records every step it takes."""
+    if not e.adaptive:
+        raise ScenarioError(f"experiment.tolerance = {e.tolerance!r} is the adaptive algorithm's; algorithm = "
+                            f"{e.algorithm!r} takes none (give algorithm = \"{ADAPTIVE}\" or leave tolerance out)")
+    if e.tolerance is not None:
+        _positive_finite("experiment.tolerance", e.tolerance)
+    if e.output_interval is not None:
+        raise ScenarioError(f"experiment.output_interval = {e.output_interval:g}: the adaptive algorithm records "
+                            "every step it takes, whose times it chooses; leave output_interval out")
 
 
 def _validate_components(s: Scenario) -> None:
@@ -312,7 +350,7 @@ def _validate_events(s: Scenario) -> None:
         if ev.until is not None and not ev.time < ev.until <= e.stop_time:
             raise ScenarioError(f"{where}: until = {ev.until} must lie after time = {ev.time} and "
                                 f"no later than stop_time = {e.stop_time}")
-        if e.event_alignment == "exact":
+        if e.event_alignment == "exact" and not e.adaptive:  # an adaptive run's events act at their times
             for label, t in (("time", ev.time), ("until", ev.until)):
                 if t is not None and not on_grid(t, e.start_time, e.step):
                     raise ScenarioError(f"{where}: {label} = {t} is no communication point of step = {e.step} "

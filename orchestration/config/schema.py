@@ -79,6 +79,7 @@ class ExperimentFile(_Strict):
     max_state_norm: PositiveNumber = 1e6
     initial_exchange: bool = True
     event_alignment: EventAlignment = "next"
+    tolerance: PositiveNumber | None = None
 
 
 class ComponentFile(_Strict):

@@ -69,8 +69,27 @@ def resolve(scenario: Scenario, fmus: Mapping[str, Path], spec: RunSpec | None =
         recorded = recorded_outputs(scenario, models)
     except (ComponentError, StructureError, ScenarioError) as exc:
         raise RunError(f"{scenario.where}: {exc}") from exc
-    timing = event_timing(scenario.events, e.start_time, e.step)
+    timing = event_timing(scenario.events, e.start_time, None if e.adaptive else e.step)
     return System(scenario, dict(fmus), models, structure, values, actions, recorded, timing)
+
+
+def require_fmu_state(system: System, what: str) -> None:
+    """Refuse (RunError, naming the component) a system with a component that cannot save
+    and restore its FMU state, for a ``what`` that rolls the components back."""
+    for name, model in system.models.items():
+        cs = model.model_description.coSimulation
+        if not (getattr(cs, "canGetAndSetFMUstate", False) or getattr(cs, "canGetAndSetFMUState", False)):
+            raise RunError(f"{what} needs canGetAndSetFMUstate, which component {name} ({system.fmus[name].name}) "
+                           "does not declare (stability and the adaptive algorithm roll components back through "
+                           "their FMU state)")
+
+
+def require_fixed_steps(scenario: Scenario, what: str) -> None:
+    """Refuse (ScenarioError) a scenario of the adaptive algorithm for a ``what`` that
+    works at a fixed communication step."""
+    if scenario.experiment.adaptive:
+        raise ScenarioError(f"{what}: {scenario.where} uses the adaptive algorithm, which chooses its own steps; "
+                            f"{what} works at fixed steps (algorithm = \"gauss-seidel\" or \"jacobi\")")
 
 
 def require_fmi2(system: System, what: str, why: str) -> None:
@@ -143,9 +162,10 @@ def event_actions(scenario: Scenario, models: dict[str, ModelVariables]) -> list
             v = model.variables[name]
             if not (v.causality == "input" or v.variability == "tunable"):
                 raise RunError(f"event {ev.target}: {comp_name}.{name} is neither an input nor a tunable parameter")
-            actions.append(Action(event_step(ev.time, e.start_time, e.step), comp_name, name, value))
+            actions.append(Action(event_step(ev.time, e.start_time, e.step), comp_name, name, value, time=ev.time))
             if ev.until is not None:
-                actions.append(Action(event_step(ev.until, e.start_time, e.step), comp_name, name, None, restore=True))
+                actions.append(Action(event_step(ev.until, e.start_time, e.step), comp_name, name, None, restore=True,
+                                      time=ev.until))
     return sorted(actions, key=lambda a: a.step)
 
 

@@ -27,18 +27,23 @@ def event_step(time: float, start_time: float, step: float) -> int:
     return math.ceil(n - _rounding(n))
 
 
-def event_timing(events, start_time: float, step: float) -> list[dict[str, Any]]:
+def event_timing(events, start_time: float, step: float | None) -> list[dict[str, Any]]:
     """Per event (``time``, ``until``, ``target``, ``value``), the times it was asked for
     and the communication points at which it acts (``acts_at``, ``ends_at``): they
     differ when the step does not divide them, and each such event is logged as a
-    warning once (the run's JSON summary lists them all)."""
+    warning once (the run's JSON summary lists them all). With no ``step`` (an adaptive
+    run, whose steps end at the events) every event acts at its asked times."""
     timing = []
     for ev in events:
-        acts_at = start_time + event_step(ev.time, start_time, step) * step
-        ends_at = None if ev.until is None else start_time + event_step(ev.until, start_time, step) * step
+        if step is None:
+            acts_at, ends_at = ev.time, ev.until
+        else:
+            acts_at = start_time + event_step(ev.time, start_time, step) * step
+            ends_at = None if ev.until is None else start_time + event_step(ev.until, start_time, step) * step
         timing.append({"set": ev.target, "value": _json_safe(ev.value), "time": ev.time, "acts_at": acts_at,
                        "until": ev.until, "ends_at": ends_at})
-        if not on_grid(ev.time, start_time, step) or (ev.until is not None and not on_grid(ev.until, start_time, step)):
+        if step is not None and (not on_grid(ev.time, start_time, step)
+                                 or (ev.until is not None and not on_grid(ev.until, start_time, step))):
             asked = f"[{ev.time:g}, {ev.until:g})" if ev.until is not None else f"at t = {ev.time:g}"
             actual = f"[{acts_at:g}, {ends_at:g})" if ends_at is not None else f"at t = {acts_at:g}"
             log.warning("event on %s asked for %s acts %s, at communication points of step = %g "

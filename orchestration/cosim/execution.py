@@ -84,7 +84,11 @@ class Execution:
                         observer.observe(steps, start + steps * h)
 
 
-def run_to_end(execution: Execution, last_time: Callable[[], float],
+class Runnable(Protocol):
+    def run(self) -> None: ...
+
+
+def run_to_end(execution: Runnable, last_time: Callable[[], float],
                failures: tuple[type[Exception], ...] = ()) -> tuple[str, str, float]:
     """Run ``execution`` and say how it ended: (status, error, wall time in s). The status
     is complete, an observer's StopRun status, failed (one of ``failures``, e.g. an FMU's

@@ -3,6 +3,8 @@
 - :class:`Recorder`: every output to record, at every ``interval``-th communication
   point, into a preallocated float matrix (one FMI read per component and type);
 - :class:`DivergenceGuard`: ends the run when the norm of a recorded array exceeds a bound;
+- :class:`RowLimit`: ends a run whose rows are not known before it starts (adaptive) at
+  the most rows allowed;
 - :class:`Progress`: a tqdm bar on stderr for runs longer than a second.
 """
 from __future__ import annotations
@@ -15,7 +17,7 @@ import numpy as np
 from tqdm import tqdm
 
 from .errors import StopRun
-from .execution import DIVERGED
+from .execution import DIVERGED, FAILED
 from .fmu import FMUComponent, contiguous_run
 
 RECORDED_TYPES = {"Real": np.float64, "Integer": np.int32, "Boolean": np.bool_}
@@ -42,7 +44,8 @@ class Recorder:
     With a ``sink`` the matrix holds a block of ``capacity`` rows only: each full block
     (and the last, at :meth:`flush`) goes to ``sink(times, data)`` (shapes (n,), (n,
     columns), the recorder's column order; reused after the call), so a run of any length
-    takes the same memory."""
+    takes the same memory. Without one, a full matrix doubles (a run whose rows are not
+    known before it starts)."""
 
     def __init__(self, columns: list[tuple[str, type]], readers: list[tuple[Callable, int, int]], capacity: int,
                  interval: int = 1, fields: list[str] | None = None,
@@ -84,9 +87,13 @@ class Recorder:
 
     def observe(self, steps: int, t: float) -> None:
         n = self.n_rows
-        if n == len(self.times) and self.sink is not None:
-            self.flush()
-            n = 0
+        if n == len(self.times):
+            if self.sink is not None:
+                self.flush()
+                n = 0
+            else:
+                self.times = np.resize(self.times, 2 * n + 1)
+                self.data = np.resize(self.data, (2 * n + 1, self.data.shape[1]))
         self.times[n] = t
         row = self.row = self.data[n]
         for read, columns in self._readers:
@@ -154,22 +161,48 @@ class DivergenceGuard:
                                       f"{self.bound:g} at t = {self.recorder.last_time:g}")
 
 
-class Progress:
-    """A progress bar (tqdm) that appears after a second, updated every ``interval`` steps;
-    when not ``enabled``, no bar at all: a tqdm, even a disabled one, makes a
-    multiprocessing lock (a POSIX semaphore) that a sweep worker killed at the sweep's
-    end would leave behind, warned about at exit."""
+class RowLimit:
+    """Ends the run (status ``failed``) when ``recorder`` holds ``max_rows`` rows and more
+    are to come: the size guard of a run whose rows are not known before it starts."""
 
-    def __init__(self, n_steps: int, label: str, enabled: bool, interval: int = 100):
-        self.interval = max(1, min(interval, n_steps))
-        self._bar = tqdm(total=n_steps, desc=label, unit="step", delay=1.0, leave=False) if enabled else None
+    interval = 1
+
+    def __init__(self, recorder: Recorder, max_rows: int):
+        self.recorder, self.max_rows = recorder, max_rows
 
     def start(self, t: float) -> None:
         pass
 
     def observe(self, steps: int, t: float) -> None:
-        if self._bar is not None:
+        if self.recorder.rows_recorded >= self.max_rows:
+            raise StopRun(FAILED, f"stopped at t = {t:g} with {self.max_rows:,} rows recorded, the most allowed: "
+                                  "raise the tolerance or allow more rows (--max-rows)")
+
+
+class Progress:
+    """A progress bar (tqdm) that appears after a second, updated every ``interval`` steps
+    of ``n_steps``, or by time over ``span`` (start, stop) when the steps are not known
+    before the run; when not ``enabled``, no bar at all: a tqdm, even a disabled one, makes
+    a multiprocessing lock (a POSIX semaphore) that a sweep worker killed at the sweep's
+    end would leave behind, warned about at exit."""
+
+    def __init__(self, n_steps: int, label: str, enabled: bool, interval: int = 100,
+                 span: tuple[float, float] | None = None):
+        self.interval = max(1, min(interval, n_steps))
+        self.span = span
+        total, unit = (n_steps, "step") if span is None else (span[1] - span[0], "time")
+        self._bar = tqdm(total=total, desc=label, unit=unit, delay=1.0, leave=False) if enabled else None
+
+    def start(self, t: float) -> None:
+        pass
+
+    def observe(self, steps: int, t: float) -> None:
+        if self._bar is None:
+            return
+        if self.span is None:
             self._bar.update(self.interval)
+        else:
+            self._bar.update(t - self.span[0] - self._bar.n)
 
     def close(self) -> None:
         if self._bar is not None:

@@ -126,6 +126,8 @@ def run_monolithic(scenario: Scenario, spec: RunSpec | None = None, progress: bo
     if set(scenario.roles) != {"plant", "controller"}:
         raise ValueError("monolithic mode needs a scenario with a plant and a controller role")
     e = scenario.experiment
+    if e.adaptive:
+        raise ValueError("monolithic mode steps at a fixed step; the adaptive algorithm is a co-simulation's")
     n, k, s = (scenario.build_options[key] for key in ("modes", "actuators", "sensors"))
     plant_values = _library_values(scenario, "plant", SIMULATION_VALUE_NAMES)
     ctl_values = _library_values(scenario, "controller", CONTROLLER_VALUE_NAMES, ignore=("feedback", "on_bad_input"))

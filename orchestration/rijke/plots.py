@@ -104,12 +104,14 @@ def _caption(result) -> str:
     """What a reader needs to place a figure: scenario, run, step, plant variant, algorithm."""
     s = result.settings
     parts = [f"scenario {result.scenario}" + (f", run {result.name}" if result.name != result.scenario else "")]
+    adaptive = s.get("tolerance") is not None  # steps chosen by their error, the scenario's step the largest
     if s.get("step") is not None:
-        parts.append(f"h = {s['step']:g}")
+        parts.append(f"h {'≤' if adaptive else '='} {s['step']:g}")
     if s.get("plant_variant"):
         parts.append(f"plant {s['plant_variant']}")
     if s.get("algorithm"):
-        parts.append(f"{s['algorithm']}" + (" (monolithic, no FMI)" if s.get("mode") == "monolithic" else ""))
+        parts.append(f"{s['algorithm']}" + (f" (TOL {s['tolerance']:g})" if adaptive else "")
+                     + (" (monolithic, no FMI)" if s.get("mode") == "monolithic" else ""))
     status = "" if result.complete else f"; {result.status} at t = {result.rows['time'][-1]:g}"
     second = [part for part in (_controller_settings(result), _start_and_disturbance(result)) if part]
     return ", ".join(parts) + status + ("\n" + "; ".join(second) if second else "")

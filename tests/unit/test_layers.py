@@ -127,12 +127,12 @@ def test_the_allowed_choices_are_listed_once():
     # build.RECIPES builds the models config/choices.py lists; the CLI offers the plant's variants
     from rijke_cosim.orchestration.build import RECIPES
     from rijke_cosim.orchestration.cli.common import scenario_options
-    from rijke_cosim.orchestration.config.choices import ALGORITHM_NAMES, MODEL_NAMES, PLANT_VARIANTS
+    from rijke_cosim.orchestration.config.choices import ADAPTIVE, ALGORITHM_NAMES, MODEL_NAMES, PLANT_VARIANTS
     from rijke_cosim.orchestration.cosim.algorithms import ALGORITHMS
     from rijke_cosim.plant import HEAT_RELEASE_VARIANTS
 
     assert tuple(RECIPES) == MODEL_NAMES
-    assert ALGORITHM_NAMES == tuple(ALGORITHMS) == ("gauss-seidel", "jacobi")
+    assert ALGORITHM_NAMES == (*ALGORITHMS, ADAPTIVE) == ("gauss-seidel", "jacobi", "adaptive")
     assert PLANT_VARIANTS == tuple(HEAT_RELEASE_VARIANTS)
     assert scenario_options()["plant-variant"]["choices"] == list(PLANT_VARIANTS)
 
