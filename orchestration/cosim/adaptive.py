@@ -202,14 +202,17 @@ class AdaptiveExecution:
         after the halves if accepted, else back at t. (error ratio, its order)."""
         master, norm = self.master, self.norm
         before = master.get_state()
-        master.step(t, h)
-        one_step = norm.read()
-        master.set_state(before)
-        master.step(t, h / 2)
-        master.step(t + h / 2, h / 2)
-        ratio, order = norm.ratio(one_step, norm.read(), h, self.control.tolerance)
-        if ratio > 1.0:
+        try:
+            master.step(t, h)
+            one_step = norm.read()
             master.set_state(before)
+            master.step(t, h / 2)
+            master.step(t + h / 2, h / 2)
+            ratio, order = norm.ratio(one_step, norm.read(), h, self.control.tolerance)
+            if ratio > 1.0:
+                master.set_state(before)
+        finally:
+            master.free_state(before)  # else the components hold every step's state to the end
         return ratio, order
 
     def _accepted(self, h: float) -> None:

@@ -73,6 +73,11 @@ class Master:
         for name, comp in self.components.items():
             comp.set_state(state[name])
 
+    def free_state(self, state: Mapping[str, object]) -> None:
+        """Free a state of :meth:`get_state`: each holds a copy of every component's state."""
+        for name, comp in self.components.items():
+            comp.free_state(state[name])
+
     def free(self) -> None:
         for comp in self.components.values():
             comp.free()

@@ -50,6 +50,7 @@ class MockSlave:
         self._step = step or (lambda t, h, u, state: {})
         self.fail_at = fail_at
         self.calls = calls if calls is not None else []
+        self.states_freed = 0
 
     # the model description's side (what structure.py reads)
     def names(self, causality: str) -> list[str]:
@@ -110,6 +111,9 @@ class MockSlave:
     def set_state(self, state) -> None:
         inputs, kept, outputs = state
         self.inputs, self.state, self._outputs[:] = dict(inputs), dict(kept), outputs
+
+    def free_state(self, state) -> None:
+        self.states_freed += 1
 
     def free(self) -> None:
         self.calls.append(("free", self.name))

@@ -92,6 +92,12 @@ def test_events_act_at_their_asked_times_and_steps_lie_on_the_ladder():
     assert record.accepted == len(times) - 1 and record.component_steps == 3 * (record.accepted + record.rejected)
 
 
+def test_every_state_saved_for_a_step_is_freed():
+    execution, _ = loop(1e-3)
+    taken = execution.record.accepted + execution.record.rejected
+    assert [c.states_freed for c in execution.master.components.values()] == [taken, taken]
+
+
 def test_the_steps_grow_where_the_loop_has_settled():
     _, rows = loop(1e-3, stop_time=8.0)
     steps = np.diff(rows["time"])

@@ -120,7 +120,7 @@ class FMUComponent:
     """
 
     STATE_CALLS: dict[str, str] = {}
-    """The version's names of fmpy's get, set, serialize and deserialize state calls."""
+    """The version's names of fmpy's get, set, free, serialize and deserialize state calls."""
 
     def __init__(self, name: str, path: Path, model: ModelVariables | None = None):
         self.name = name
@@ -334,6 +334,11 @@ class FMUComponent:
 
     def set_state(self, state) -> None:
         name = self.STATE_CALLS["set"]
+        self._call(name, getattr(self.fmu, name), state)
+
+    def free_state(self, state) -> None:
+        """Free a state of :meth:`get_state` (the FMU holds each until it is freed)."""
+        name = self.STATE_CALLS["free"]
         self._call(name, getattr(self.fmu, name), state)
 
     def serialize_state(self, state) -> bytes:

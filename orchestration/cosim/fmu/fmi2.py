@@ -94,8 +94,8 @@ def logging_callbacks(log_message: Callable) -> fmi2CallbackFunctions:
 class FMU2Component(FMUComponent):
     """An instantiated FMI 2.0 co-simulation FMU (see :class:`~.base.FMUComponent`)."""
 
-    STATE_CALLS = {"get": "getFMUstate", "set": "setFMUstate", "serialize": "serializeFMUstate",
-                   "deserialize": "deSerializeFMUstate"}
+    STATE_CALLS = {"get": "getFMUstate", "set": "setFMUstate", "free": "freeFMUstate",
+                   "serialize": "serializeFMUstate", "deserialize": "deSerializeFMUstate"}
 
     def _instantiate(self) -> None:
         md = self.model_description

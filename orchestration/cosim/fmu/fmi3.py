@@ -134,8 +134,8 @@ class FMU3Component(FMUComponent):
     """An instantiated FMI 3.0 co-simulation FMU, addressed by element names (see the
     module docstring and :class:`~.base.FMUComponent`)."""
 
-    STATE_CALLS = {"get": "getFMUState", "set": "setFMUState", "serialize": "serializeFMUState",
-                   "deserialize": "deserializeFMUState"}
+    STATE_CALLS = {"get": "getFMUState", "set": "setFMUState", "free": "freeFMUState",
+                   "serialize": "serializeFMUState", "deserialize": "deserializeFMUState"}
 
     def _instantiate(self) -> None:
         md = self.model_description
