@@ -84,6 +84,7 @@ class GuardedSlave(VariablesModel):
         # what an FMU state saves (every variable with a setter), and its parameters
         self._saved_variables = {v.name: v for v in self.vars.values() if v.setter is not None}
         self._saved_parameters = [n for n, v in self._saved_variables.items() if v.causality.name == "parameter"]
+        self._state_shapes = {self.vars[vr].name: (kind, size) for vr, kind, _, size in self._port_layout()}
 
     def binary_path(self, model: str):
         """Where the FMU's binary of this platform is (the glue's BINARY_FOLDER), or None
@@ -250,10 +251,6 @@ class GuardedSlave(VariablesModel):
     def _snapshot(self) -> dict[str, Any]:
         return fmu_state.snapshot(type(self).__name__, self._initialized, self._saved_variables, self.internal_state)
 
-    def _checked_state(self, state: Any) -> tuple[dict, dict, bool]:
-        sizes = {v.name: (self._declared.kinds[vr], self._declared.sizes[vr]) for vr, v in self.vars.items()}
-        return fmu_state.checked(state, type(self).__name__, self._saved_variables, sizes)
-
     @guarded("getFMUstate", lambda self: {})
     def _get_fmu_state(self) -> dict[str, Any]:
         return fmu_state.SavedState(self, self._snapshot())
@@ -261,22 +258,27 @@ class GuardedSlave(VariablesModel):
     @guarded("setFMUstate")
     def _set_fmu_state(self, state: dict[str, Any]) -> None:
         own = fmu_state.saved_by(state, self)  # then it fits this slave as it is
-        parts = fmu_state.unpacked(state) if own else self._checked_state(state)
-        before = self._snapshot()
+        values, internal, initialized = (fmu_state.unpacked(state) if own else fmu_state.checked(
+            state, type(self).__name__, self._saved_variables, self._state_shapes))
+        rebuild = not self._initialized or any(self._by_name[n].getter() != values[n] for n in self._saved_parameters)
+        # a state of its own is refused only where the model is rebuilt: else no copy to go back to
+        before = None if own and not rebuild else self._snapshot()
         try:
-            self._apply_state(*parts, check=not own)
+            self._apply_state(values, internal, initialized, rebuild, check=not own)
         except BaseException:
-            self._apply_state(*fmu_state.unpacked(before), check=False)  # refused as a whole
+            if before is None:  # half applied: no step until a state is set or the FMU reset
+                self._initialized = False
+            else:
+                self._apply_state(*fmu_state.unpacked(before), rebuild=True, check=False)  # refused as a whole
             raise
 
-    def _apply_state(self, values: dict[str, Any], internal: dict, initialized: bool, check: bool) -> None:
-        # check: the model state against the model's own, unless this slave saved it
-        rebuild = not self._initialized or any(self._by_name[n].getter() != values[n] for n in self._saved_parameters)
+    def _apply_state(self, values: dict, internal: dict, initialized: bool, rebuild: bool, check: bool) -> None:
+        # rebuild: the model, from the state's parameters; check: its model state (not one it saved)
         for name, value in values.items():
             self._by_name[name].setter(value)
         self._initialized = initialized
         if initialized:
-            if rebuild:  # the model as the restored parameters define it
+            if rebuild:
                 self.initialize()
             if check:
                 fmu_state.check_internal(self.internal_state(), internal, self.variable_length_state)
