@@ -123,11 +123,9 @@ class FMUComponent:
     """The version's names of fmpy's get, set, free, serialize and deserialize state calls."""
 
     def __init__(self, name: str, path: Path, model: ModelVariables | None = None):
-        self.name = name
-        self.path = Path(path)
-        self.model = model or ModelVariables(name, self.path)
-        self.model_description = self.model.model_description
-        self.variables, self.feedthrough = self.model.variables, self.model.feedthrough
+        self.name, self.path = name, Path(path)
+        self.model = m = model or ModelVariables(name, self.path)
+        self.model_description, self.variables, self.feedthrough = m.model_description, m.variables, m.feedthrough
         self.messages: list[tuple[int, str]] = []
         try:
             self._instantiate()
@@ -328,30 +326,27 @@ class FMUComponent:
     def exit_initialization(self) -> None:
         self._call("exitInitializationMode", self.fmu.exitInitializationMode)
 
+    def _state_call(self, kind: str, *args):
+        name = self.STATE_CALLS[kind]  # fmpy's name of the call in this version
+        return self._call(name, getattr(self.fmu, name), *args)
+
     def get_state(self):
-        name = self.STATE_CALLS["get"]
-        return self._call(name, getattr(self.fmu, name))
+        return self._state_call("get")
 
     def set_state(self, state) -> None:
-        name = self.STATE_CALLS["set"]
-        self._call(name, getattr(self.fmu, name), state)
+        self._state_call("set", state)
 
-    def free_state(self, state) -> None:
-        """Free a state of :meth:`get_state` (the FMU holds each until it is freed)."""
-        name = self.STATE_CALLS["free"]
-        self._call(name, getattr(self.fmu, name), state)
+    def free_state(self, state) -> None:  # the FMU holds every state it saved until it is freed
+        self._state_call("free", state)
 
     def serialize_state(self, state) -> bytes:
-        name = self.STATE_CALLS["serialize"]
-        return bytes(self._call(name, getattr(self.fmu, name), state))
+        return bytes(self._state_call("serialize", state))
 
     def deserialize_state(self, data: bytes):
-        name = self.STATE_CALLS["deserialize"]
-        return self._call(name, getattr(self.fmu, name), data)
+        return self._state_call("deserialize", data)
 
     def reset(self) -> None:
-        """Back to the state right after instantiation, so that another run can use the
-        instance (pool.py); ComponentError if the FMU refuses."""
+        """Back to the state after instantiation, for another run (pool.py); ComponentError if refused."""
         self._call("reset", self.fmu.reset)
         self.messages.clear()
 
