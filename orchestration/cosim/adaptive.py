@@ -36,8 +36,8 @@ from typing import Protocol
 
 import numpy as np
 
-from .errors import RunError
-from .execution import Observer
+from .errors import RunError, StopRun
+from .execution import FAILED, Observer
 from .interrupts import deferred_interrupt
 from .master import Master
 
@@ -47,7 +47,7 @@ LARGEST_GROWTH, LARGEST_CUT = 2.0, 0.2
 """Bounds on the ratio of one step to the one before it."""
 SMALLEST_STEP_FRACTION = 1e-10
 """A step shorter than this fraction of the horizon is refused (the tolerance cannot be
-met: the run fails saying so), before t + h/2 rounds to t."""
+met: the run ends ``failed`` saying so, with what it reached), before t + h/2 rounds to t."""
 
 
 @dataclass(frozen=True)
@@ -183,9 +183,9 @@ class AdaptiveExecution:
                 self._act(t, ends)
                 until = ends[0] if ends else self.stop_time
                 step = until - t if until - t <= h * (1 + 1e-9) else h  # a step ends at the next event
-                if step < smallest:
-                    raise RunError(f"the step the tolerance {self.control.tolerance:g} asks for fell below "
-                                   f"{smallest:.3g} at t = {t:g}: raise the tolerance")
+                if step < smallest:  # the run fails here, keeping what it reached
+                    raise StopRun(FAILED, f"the step the tolerance {self.control.tolerance:g} asks for fell "
+                                          f"below {smallest:.3g} at t = {t:g}: raise the tolerance")
                 ratio, order = self._try(t, step)
                 if ratio <= 1.0:
                     t = self.time = until if step == until - t else t + step

@@ -95,6 +95,16 @@ def test_a_run_past_its_row_limit_stops_failed_keeping_its_rows(fmu_dir):
     assert len(result.rows) == 6000 and result.rows["time"][-1] < 50.0
 
 
+def test_a_tolerance_that_cannot_be_met_ends_the_run_failed_keeping_its_files(tmp_path, fmu_dir):
+    out = tmp_path / "out"
+    done = subprocess.run([EXE, "run", "case1", "--algorithm", "adaptive", "--tolerance", "1e-30", "--stop-time", "1",
+                           "--out", str(out), "--fmu-dir", str(fmu_dir)], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 1, done.stderr
+    summary = json.loads((out / "case1.json").read_text())
+    assert summary["status"] == "failed" and "the step the tolerance 1e-30 asks for fell below" in summary["error"]
+    assert (out / "case1.csv").read_text().count("\n") >= 2  # the header and the start
+
+
 def test_fmus_that_cannot_save_their_state_are_refused_by_name(third_party, tmp_path, fmu_dir):
     toml = tmp_path / "sine.toml"
     toml.write_text(f'name = "sine"\n[experiment]\nstop_time = 1.0\nstep = 0.1\nalgorithm = "adaptive"\n'

@@ -10,7 +10,8 @@ import pytest
 from helpers.mock_slave import MockSlave
 
 from rijke_cosim.orchestration.cosim.adaptive import AdaptiveExecution, ErrorNorm, StepControl
-from rijke_cosim.orchestration.cosim.errors import RunError
+from rijke_cosim.orchestration.cosim.errors import RunError, StopRun
+from rijke_cosim.orchestration.cosim.execution import FAILED
 from rijke_cosim.orchestration.cosim.manipulators import Action, EventSchedule
 from rijke_cosim.orchestration.cosim.master import Master
 from rijke_cosim.orchestration.cosim.observers import Recorder
@@ -105,8 +106,9 @@ def test_the_steps_grow_where_the_loop_has_settled():
 
 
 def test_a_tolerance_that_cannot_be_met_fails_naming_it():
-    with pytest.raises(RunError, match=r"the step the tolerance 1e-30 asks for fell below"):
+    with pytest.raises(StopRun, match=r"the step the tolerance 1e-30 asks for fell below") as stop:
         loop(1e-30)
+    assert stop.value.status == FAILED
 
 
 @pytest.mark.parametrize("tolerance", [0.0, -1e-3, math.nan, math.inf])
