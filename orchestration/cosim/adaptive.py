@@ -99,11 +99,13 @@ class ErrorNorm:
         relative = np.abs(two_steps - one_step) / scale
         allowed = np.where(self.accumulating, tolerance * h, tolerance)
         ratios = relative / allowed
+        if not ratios.size:
+            return 0.0, 2.0
         if not np.all(np.isfinite(ratios)):
             return math.inf, 2.0
-        worst = int(np.argmax(ratios)) if ratios.size else 0
+        worst = int(np.argmax(ratios))
         # the local error is of order 2 in h; per unit step, one order less is asked of it
-        return (float(ratios[worst]) if ratios.size else 0.0), (1.0 if self.accumulating[worst] else 2.0)
+        return float(ratios[worst]), (1.0 if self.accumulating[worst] else 2.0)
 
 
 class TimedManipulator(Protocol):
@@ -141,8 +143,7 @@ class StepRecord:
 class AdaptiveExecution:
     """Steps ``master`` from ``start_time`` to ``stop_time``, each step chosen by
     ``control`` from ``norm`` (see the module docstring), with observers and timed
-    manipulators. ``steps`` counts the accepted steps, also after :meth:`run` raised (as
-    execution.Execution's), ``record`` what was taken."""
+    manipulators. ``record`` says what was taken, also after :meth:`run` raised."""
 
     def __init__(self, master: Master, start_time: float, stop_time: float, control: StepControl,
                  norm: ErrorNorm, observers: Iterable[Observer] = (),
@@ -154,9 +155,12 @@ class AdaptiveExecution:
         for manipulator in manipulators:
             for time in manipulator.times():
                 self.acting.setdefault(max(time, start_time), []).append(manipulator)
-        self.steps = 0
         self.record = StepRecord()
-        self.time = start_time
+
+    @property
+    def steps(self) -> int:
+        """The accepted steps (as execution.Execution's ``steps``)."""
+        return self.record.accepted
 
     def _act(self, t: float, ends: list[float]) -> None:
         """Run the manipulators whose time has come (at t, to rounding); drop them from ``ends``."""
@@ -171,7 +175,7 @@ class AdaptiveExecution:
         smallest = SMALLEST_STEP_FRACTION * horizon
         ends = sorted(time for time in self.acting if time < self.stop_time - self._rounding)
         watching = [(observer, observer.interval) for observer in self.observers]
-        t = self.time = self.start_time
+        t = self.start_time
         for observer in self.observers:
             observer.start(t)
         self.norm.start()
@@ -188,7 +192,7 @@ class AdaptiveExecution:
                                           f"below {smallest:.3g} at t = {t:g}: raise the tolerance")
                 ratio, order = self._try(t, step)
                 if ratio <= 1.0:
-                    t = self.time = until if step == until - t else t + step
+                    t = until if step == until - t else t + step
                     self._accepted(step)
                     for observer, interval in watching:
                         if self.steps % interval == 0:
@@ -217,5 +221,5 @@ class AdaptiveExecution:
 
     def _accepted(self, h: float) -> None:
         record = self.record
-        record.accepted = self.steps = self.steps + 1
+        record.accepted += 1
         record.shortest, record.longest = min(record.shortest, h), max(record.longest, h)
