@@ -194,8 +194,6 @@ class SampledControllerSlave(DuctParameterSlave):
         self._update_outputs()
 
 
-
-
 class LearningController(SampledControllerSlave):
     """Learning-enabled robust controller (Reyhanoglu & Jafari 2025): feedback
     linearisation with gains k1, k2 and disturbance estimate d_hat learnt online."""
