@@ -6,12 +6,14 @@ its wall time, its peak memory, and what its results cost, for T = 50, 5000, 200
 For each T it measures, each in a fresh process:
   - the command line run: wall time and peak resident memory (ru_maxrss of its process
     tree: the largest of the command line and the processes it waited for, its figure
-    worker and CSV writer);
+    worker);
   - the co-simulation loop alone: ``wall_time_s`` of the run's JSON (stepping, recording
-    and, for a streamed run, writing its rows);
+    and writing its rows), and per step;
   - the same run through the Python API without an output folder (no files, no figures):
-    its wall time. The results' cost is the command line's wall time minus this one (the
-    files, the summary, the figures and the imports they need), given beside the loop's.
+    its wall time, and its loop's per step (rows kept in memory); their ratio is what a
+    step costs through the command line against in process. The results' cost is the
+    command line's wall time minus this one (the files, the summary, the figures and the
+    imports they need), given beside the loop's.
 With ``--baseline`` the same rows are measured for another checkout of the project (e.g.
 ``git worktree add /tmp/start <commit>``), alternating with this one, so the two are
 compared in one run on one machine state. Compare rows of one run, not runs of other days.
@@ -36,7 +38,7 @@ CLI = ("import sys; from rijke_cosim.orchestration import cli; "
 API = ("import sys; from rijke_cosim.orchestration.config.scenario import load_scenario; "
        "from rijke_cosim.orchestration.run import run_cosimulation; "
        "r = run_cosimulation(load_scenario('case1').with_overrides(stop_time=float(sys.argv[1]))); "
-       "assert r.complete, r.error")
+       "assert r.complete, r.error; open('api_loop.txt', 'w').write(repr(r.wall_time))")
 MEASURE = ("import resource, subprocess, sys, time; t = time.perf_counter(); "
            "p = subprocess.run(sys.argv[1:], stdout=subprocess.DEVNULL); "
            "print(time.perf_counter() - t, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, p.returncode)")
@@ -68,7 +70,9 @@ class Tree:
         wall, rss = self.measure("-c", CLI, "run", "case1", "--stop-time", str(stop_time), "--out", "out")
         loop = json.loads((self.work / "out" / "case1.json").read_text())["wall_time_s"]
         api, _ = self.measure("-c", API, str(stop_time))
-        return {"wall": wall, "rss": rss, "loop": loop, "api": api, "results": wall - api}
+        api_loop = float((self.work / "api_loop.txt").read_text())
+        return {"wall": wall, "rss": rss, "loop": loop, "api": api, "results": wall - api,
+                "cli_us": loop / round(stop_time / 0.01) * 1e6, "api_us": api_loop / round(stop_time / 0.01) * 1e6}
 
 
 def main() -> None:
@@ -91,11 +95,12 @@ def main() -> None:
     print(f"# {platform.machine()}, CPython {platform.python_version()}, case1, h = 0.01, "
           f"median of {args.repeats}")
     print(f"{'tree':9s} {'T':>7s} {'steps':>8s} {'wall s':>8s} {'loop s':>8s} {'results s':>10s} "
-          f"{'results/loop':>13s} {'peak MB':>8s}")
+          f"{'results/loop':>13s} {'peak MB':>8s} {'us/step':>8s} {'in proc':>8s} {'ratio':>6s}")
     for (label, t), runs in rows.items():
         med = {k: statistics.median(r[k] for r in runs) for k in runs[0]}
         print(f"{label:9s} {t:7g} {round(t / 0.01):8d} {med['wall']:8.2f} {med['loop']:8.2f} {med['results']:10.2f} "
-              f"{med['results'] / med['loop']:13.2f} {med['rss']:8.0f}")
+              f"{med['results'] / med['loop']:13.2f} {med['rss']:8.0f} {med['cli_us']:8.1f} {med['api_us']:8.1f} "
+              f"{med['cli_us'] / med['api_us']:6.2f}")
 
 
 if __name__ == "__main__":

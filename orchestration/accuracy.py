@@ -14,15 +14,15 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
-from fmpy.util import write_csv
 
 from .config.scenario import RunSpec, Scenario, ScenarioError
 from .cosim.errors import RunError
 from .cosim.result import RunResult
 from .cosim.richardson import CouplingError, estimate
+from .csv_rows import write_table
 from .files import atomic_write
 from .logs import errors_only
-from .results import numeric, read_result_csv
+from .results import read_result_csv
 
 STATE_AND_COMMANDS = (("plant", "eta"), ("plant", "eta_dot"), ("controller", "actuator"))
 """(role, array variable) whose error is estimated."""
@@ -124,4 +124,4 @@ def add_error_columns(rows: np.ndarray, error: CouplingError, csv: Path) -> None
         table[n] = rows[n]
     for name, values in zip(names, error.over_time.values(), strict=True):
         table[name] = np.interp(rows["time"], error.times, values)
-    atomic_write(csv, lambda p: write_csv(str(p), numeric(table)))
+    atomic_write(csv, lambda p: write_table(p, table))

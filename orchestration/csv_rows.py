@@ -1,40 +1,56 @@
-"""A run's rows as CSV text in fmpy's result format (what ``fmpy.util.write_csv`` writes:
-each float as Python's repr, the shortest text that reads back to the same double;
-Integers and Booleans as integers), block by block as the run records them.
+"""A run's rows as CSV text in fmpy's result format (a header of quoted names, then each
+row: every Real as the shortest text that reads back to the same double, Integers and
+Booleans as integers), written block by block as the run records them, or at once.
 
-Formatting a double as its shortest repr costs as much as a good part of a macro step
-for a row of case1's width, so a long run has it done by a writer process beside it
-(:class:`RowWriterProcess`, on another core), fed the raw doubles through a pipe; a short
-one writes in its own process (:class:`RowWriter`). Both append to a file whose header
-the caller wrote.
+The text of a double is orjson's (the Ryu algorithm): the same digits as Python's repr,
+which costs as much as a good part of a macro step for a row of case1's width, at a
+tenth of the cost; only the spelling of some exponents differs (``0.00001`` for repr's
+``1e-05``). orjson writes NaN and infinities as ``null``, so a block holding one is
+written with repr instead.
 """
 from __future__ import annotations
 
-import signal
-import struct
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
+import orjson
 
-_COUNT = struct.Struct("<q")
+
+def header(names: list[str]) -> str:
+    """The header line of a CSV whose columns are ``names``."""
+    return ",".join(f'"{n}"' for n in names) + "\n"
 
 
-def format_rows(times: np.ndarray, block: np.ndarray, integral: list[int]) -> str:
+def format_rows(times: np.ndarray, block: np.ndarray, integral: list[int]) -> bytes:
     """The CSV lines of ``block`` (shape (rows, columns)) at ``times``; the columns in
     ``integral`` are written as integers."""
     columns = [times.tolist(), *(block[:, j].tolist() for j in range(block.shape[1]))]
     for j in integral:
         columns[j + 1] = block[:, j].astype(np.int64).tolist()
-    return "".join(",".join(map(repr, row)) + "\n" for row in zip(*columns, strict=True))
+    rows = list(zip(*columns, strict=True))
+    if not rows:
+        return b""
+    if np.isfinite(times).all() and np.isfinite(block).all():
+        return orjson.dumps(rows)[2:-2].replace(b"],[", b"\n") + b"\n"
+    return "".join(",".join(map(repr, row)) + "\n" for row in rows).encode()
+
+
+def write_table(path: Path | str, rows: np.ndarray) -> None:
+    """Write the structured array ``rows`` (its first field the time) as a whole CSV."""
+    names = list(rows.dtype.names or ())
+    integral = [j - 1 for j, n in enumerate(names) if j > 0 and rows.dtype[n].kind in "biu"]
+    block = np.column_stack([rows[n].astype(np.float64) for n in names[1:]]) if len(names) > 1 \
+        else np.zeros((len(rows), 0))
+    with open(path, "wb") as out:
+        out.write(header(names).encode())
+        out.write(format_rows(rows[names[0]].astype(np.float64), block, integral))
 
 
 class RowWriter:
-    """Appends formatted rows to ``path`` in this process."""
+    """Appends formatted rows to ``path``, whose header the caller wrote."""
 
     def __init__(self, path: Path | str, integral: list[int]):
-        self._file = open(path, "a")
+        self._file = open(path, "ab", buffering=1 << 20)
         self._integral = integral
 
     def write(self, times: np.ndarray, block: np.ndarray) -> None:
@@ -42,43 +58,3 @@ class RowWriter:
 
     def close(self) -> None:
         self._file.close()
-
-
-class RowWriterProcess:
-    """Appends formatted rows to ``path`` from a writer process (this module run as a
-    script), fed each block's doubles through its stdin. It runs in its own session, so
-    the Ctrl-C that stops a run does not stop it before it has written every row."""
-
-    def __init__(self, path: Path | str, n_columns: int, integral: list[int]):
-        self._process = subprocess.Popen(
-            [sys.executable, __file__, str(path), str(n_columns), *map(str, integral)],
-            stdin=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
-
-    def write(self, times: np.ndarray, block: np.ndarray) -> None:
-        data = np.ascontiguousarray(block, dtype=np.float64)
-        assert self._process.stdin is not None  # opened with a pipe
-        self._process.stdin.write(_COUNT.pack(len(times)) + np.ascontiguousarray(times).tobytes() + data.tobytes())
-
-    def close(self) -> None:
-        """Wait until every row is written; OSError if the writer failed."""
-        assert self._process.stdin is not None and self._process.stderr is not None  # opened with pipes
-        self._process.stdin.close()
-        error = self._process.stderr.read().decode(errors="replace").strip()
-        if self._process.wait() != 0:
-            raise OSError(f"the CSV writer process failed: {error.splitlines()[-1] if error else 'no message'}")
-
-
-def _serve(path: str, n_columns: int, integral: list[int]) -> None:
-    """The writer process: blocks from stdin (a row count, then the times and the rows
-    as doubles), appended to ``path`` as CSV lines until stdin ends."""
-    source = sys.stdin.buffer
-    with open(path, "a", buffering=1 << 20) as out:
-        while header := source.read(_COUNT.size):
-            (n,) = _COUNT.unpack(header)
-            raw = np.frombuffer(source.read(n * 8 * (1 + n_columns)), dtype=np.float64)
-            out.write(format_rows(raw[:n], raw[n:].reshape(n, n_columns), integral))
-
-
-if __name__ == "__main__":
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the run it writes for decides when it ends
-    _serve(sys.argv[1], int(sys.argv[2]), [int(j) for j in sys.argv[3:]])

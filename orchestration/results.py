@@ -20,12 +20,11 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
-from fmpy.util import write_csv
 
 from .cosim.errors import CosimError
 from .cosim.observers import Recorder
 from .cosim.result import RunResult
-from .csv_rows import RowWriter, RowWriterProcess
+from .csv_rows import RowWriter, header, write_table
 from .figure_workers import FigureWorkers
 from .files import atomic_write, new_file_mode
 from .rijke.summary import RunFigures, summarize
@@ -162,11 +161,9 @@ class ResultStream:
         self.rows = 0
         self.path.parent.mkdir(parents=True, exist_ok=True)
         fd, self._tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", dir=self.path.parent)
-        with os.fdopen(fd, "w") as header:
-            header.write(",".join(f'"{n}"' for n in ["time", *self.fields]) + "\n")
-        # a long run has its rows formatted beside it, on another core (csv_rows.py)
-        self._writer = (RowWriter(self._tmp, self._integral) if capacity <= KEEP_ALL_ROWS
-                        else RowWriterProcess(self._tmp, len(self.fields), self._integral))
+        with os.fdopen(fd, "w") as start:
+            start.write(header(["time", *self.fields]))
+        self._writer = RowWriter(self._tmp, self._integral)
         recorder.sink = self
 
     def __call__(self, times: np.ndarray, data: np.ndarray) -> None:
@@ -220,7 +217,7 @@ def write_results(result: RunResult, out_dir: Path, plots: bool = True, fmt: str
     csv_path = out_dir / f"{result.name}.csv"
     files = [
         csv_path if result.csv == csv_path else
-        atomic_write(csv_path, lambda p: write_csv(str(p), numeric(result.rows))),
+        atomic_write(csv_path, lambda p: write_table(p, result.rows)),
         atomic_write(out_dir / f"{result.name}.json",
                 lambda p: p.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")),
     ]
