@@ -20,7 +20,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import scipy.linalg
 
 from ..plant.modes import modal_matrices
 from ..plant.parameters import DUCT_VALUE_NAMES, DuctParameters, duct_parameters_from_values
@@ -91,6 +90,8 @@ def lqr_gain(a: np.ndarray, b: np.ndarray, weights: LqrWeights) -> np.ndarray:
     q = np.diag(np.concatenate([weights.q_eta, weights.q_eta_dot]))
     r = np.diag(np.asarray(weights.r_actuator, dtype=float))
     try:
+        import scipy.linalg  # here: the figures and the learning law import this module, not scipy
+
         p = scipy.linalg.solve_continuous_are(a, b, q, r)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise ValueError(f"the Riccati equation of the nominal model has no stabilising solution: {exc}") from None
