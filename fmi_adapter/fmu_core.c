@@ -84,9 +84,20 @@ int token_matches(const char *token, char *error, size_t size) {
     return 0;
 }
 
+double *fmi_adapter_block(size_t slots);
+void fmi_adapter_step_function(PyObject *step, PyObject *refuse_step);
+void fmi_adapter_setup_function(PyObject *setup);
+
 int start_runtime(const char *resources, char *error, size_t size) {
+    static int published = 0; /* this binary's functions, for a slave in the runtime's namespace */
     pthread_mutex_lock(&load_lock);
+    enter_runtime_thread();
     int ok = ensure_python(resources, error, size) && load_real_library(error, size);
+    if (ok && !published && in_runtime_namespace()) {
+        ok = publish_binary_functions((void *)fmi_adapter_block, (void *)fmi_adapter_step_function,
+                                      (void *)fmi_adapter_setup_function, error, size);
+        published = ok;
+    }
     if (ok && n_real_inputs < 0) {
         n_real_inputs = real_port_slots(VARIABLES, N_VARIABLES, CAUSALITY_INPUT, real_inputs);
         n_real_outputs = real_port_slots(VARIABLES, N_VARIABLES, CAUSALITY_OUTPUT, real_outputs);

@@ -141,9 +141,11 @@ Status refuse(const Instance *inst, const char *call, const char *format, ...) _
 /* The worse of a forwarded call's status and the one the slave wrote into the block. */
 Status with_slave_status(const Instance *inst, Status status);
 #define FORWARD(inst, call) ((inst)->block[BLOCK_STATUS] = 0, with_slave_status((inst), (Status)(call)))
-/* Every call on an instance starts here: a NULL instance is refused, not dereferenced. */
+/* Every call on an instance starts here: a NULL instance is refused, not dereferenced;
+ * the calling thread readied for a runtime in its own namespace (fmu_runtime.h). */
 #define INSTANCE(c, error)                                                                                             \
     Instance *inst = (Instance *)(c);                                                                                  \
+    enter_runtime_thread();                                                                                            \
     if (!inst) return error
 
 int allowed(const Instance *inst, const char *call, int modes);

@@ -5,7 +5,9 @@
 #include <dlfcn.h>
 #include <errno.h>
 #include <gnu/libc-version.h>
+#include <link.h>
 #include <math.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -212,6 +214,175 @@ static int load_bundled(const char *resources, const EnvironmentRecord *record, 
     return py->Py_IsInitialized() || start_bundled(py, record, runtime, path, error, size);
 }
 
+/* ---- a standalone FMU in a host that runs a Python of its own ---------------------------
+ * Its slave must not run in the host's interpreter (the host's numpy, or none, is not the
+ * one the FMU was built and checked with), so the bundled runtime starts in a link-map
+ * namespace of its own (dlmopen): its libpython, libc and numpy are copies that share no
+ * symbol with the host's. Two things of a namespace's libc are not separate, and are
+ * handled here: the threads' key slots (pthread keys index one array in each thread, so
+ * the host's and the namespace's keys are kept apart: the namespace's take
+ * [KEYS_SPLIT, KEYS_END), the host's the rest), and the ctype tables of a thread that the
+ * namespace's libc did not start (set by enter_runtime_thread on each host thread). */
+#define KEYS_SPLIT 256
+#define KEYS_END 512
+static Lmid_t runtime_namespace = LM_ID_BASE;
+static void (*namespace_ctype_init)(void) = NULL;
+
+void enter_runtime_thread(void) {
+    static __thread int ready = 0;
+    if (namespace_ctype_init && !ready) namespace_ctype_init(), ready = 1;
+}
+
+int in_runtime_namespace(void) { return runtime_namespace != LM_ID_BASE; }
+
+/* Fill the namespace libc's key slots below KEYS_SPLIT, and hold the host's slots from
+ * KEYS_SPLIT to KEYS_END, so that neither hands out a slot the other uses. */
+static int separate_thread_keys(void *libc, char *error, size_t size) {
+    int (*create)(pthread_key_t *, void (*)(void *)) = (int (*)(pthread_key_t *, void (*)(void *)))dlsym(libc, "pthread_key_create");
+    pthread_key_t key = 0, held[KEYS_END];
+    int n = 0, reserved = 0;
+    if (!create) return snprintf(error, size, "the runtime's libc lacks pthread_key_create"), 0;
+    do {
+        if (create(&key, NULL)) return snprintf(error, size, "the runtime's libc has no thread keys left"), 0;
+    } while (key < KEYS_SPLIT - 1);
+    do {
+        if (pthread_key_create(&key, NULL)) break;
+        held[n++] = key;
+    } while (key < KEYS_END - 1 && n < KEYS_END);
+    for (int i = 0; i < n; i++) {
+        if (held[i] < KEYS_SPLIT) pthread_key_delete(held[i]);
+        else reserved += held[i] < KEYS_END;
+    }
+    if (reserved != KEYS_END - KEYS_SPLIT) {
+        snprintf(error, size, "the host uses thread keys %d..%d, which the FMU's Python runtime needs for itself",
+                 KEYS_SPLIT, KEYS_END - 1);
+        return 0;
+    }
+    return 1;
+}
+
+/* A libpython named ``file`` that is mapped in this process but loaded in a namespace
+ * other than the host's (another standalone FMU's runtime): its namespace and path.
+ * dl_iterate_phdr sees the caller's namespace only, so the mappings are read instead. */
+static int namespace_of(const char *file, Lmid_t *lmid, char *path, size_t size) {
+    FILE *maps = fopen("/proc/self/maps", "r");
+    char line[4600];
+    int found = 0;
+    while (maps && !found && fgets(line, sizeof line, maps)) {
+        trim(line);
+        size_t n = strlen(line), mark = strlen(" (deleted)"); /* a host removed the first FMU's files */
+        if (n > mark && !strcmp(line + n - mark, " (deleted)")) line[n - mark] = '\0';
+        char *name = strchr(line, '/'), *slash = strrchr(line, '/');
+        unsigned long start = strtoul(line, NULL, 16);
+        if (!name || strcmp(slash + 1, file)) continue;
+        Dl_info info;
+        struct link_map *map = NULL;
+        if (dladdr1((void *)start, &info, (void **)&map, RTLD_DL_LINKMAP) && map &&
+            dlinfo(map, RTLD_DI_LMID, lmid) == 0 && *lmid != LM_ID_BASE) {
+            snprintf(path, size, "%s", name);
+            found = 1;
+        }
+    }
+    if (maps) fclose(maps);
+    return found;
+}
+
+/* The namespace's libc: its thread keys kept apart from the host's (when ``fresh``) and
+ * its ctype set-up for the host's threads. */
+static int adopt_namespace(Lmid_t lmid, int fresh, char *error, size_t size) {
+    void *libc = dlmopen(lmid, "libc.so.6", RTLD_NOW | RTLD_NOLOAD);
+    if (!libc) return snprintf(error, size, "the FMU's Python runtime has no libc in its namespace"), 0;
+    if (fresh && !separate_thread_keys(libc, error, size)) return 0;
+    namespace_ctype_init = (void (*)(void))dlsym(libc, "__ctype_init");
+    if (!namespace_ctype_init) return snprintf(error, size, "the runtime's libc lacks __ctype_init"), 0;
+    runtime_namespace = lmid;
+    enter_runtime_thread();
+    return 1;
+}
+
+/* The running runtime also searches this FMU's runtime folders, after its own: a host
+ * may remove the first FMU's files (fmpy's simulate_fmu does) while its runtime runs. */
+static int extend_path(const PythonApi *py, const EnvironmentRecord *record, const char *runtime, char *error,
+                       size_t size) {
+    char hex[9000], code[9600];
+    size_t n = 0;
+    for (const unsigned char *c = (const unsigned char *)runtime; *c && n + 3 < sizeof hex; c++)
+        n += (size_t)snprintf(hex + n, sizeof hex - n, "%02x", *c);
+    snprintf(code, sizeof code,
+             "import sys\nroot = bytes.fromhex('%s').decode('utf-8', 'surrogateescape') + '/lib/python%s'\n"
+             "sys.path.extend(p for p in (root, root + '/lib-dynload', root + '/site-packages') if p not in sys.path)\n",
+             hex, record->version);
+    PyGILState_STATE gil = py->PyGILState_Ensure();
+    int failed = py->PyRun_SimpleStringFlags(code, NULL);
+    py->PyGILState_Release(gil);
+    if (failed) return snprintf(error, size, "the running Python runtime did not take %s's folders", runtime), 0;
+    return 1;
+}
+
+/* A standalone FMU in a host with a Python of its own: the runtime that another
+ * standalone FMU started in a namespace (one per process: their thread keys would
+ * clash), else this one's, started in a new namespace. */
+static int load_in_namespace(const char *resources, const EnvironmentRecord *record, const char *path,
+                             PythonApi *py, char *error, size_t size) {
+    char runtime[4200], library[8400];
+    snprintf(runtime, sizeof runtime, "%s/%s", resources, record->runtime);
+    snprintf(library, sizeof library, "%s/%s", resources, record->library);
+    const char *file = strrchr(library, '/') ? strrchr(library, '/') + 1 : library;
+    Lmid_t lmid;
+    char running_path[4096];
+    if (namespace_of(file, &lmid, running_path, sizeof running_path)) {
+        void *running = dlmopen(lmid, running_path, RTLD_NOW | RTLD_NOLOAD);
+        if (!running || !resolve_python(running, py) || !py->Py_IsInitialized())
+            return snprintf(error, size, "the Python runtime %s of another FMU in this process is unusable",
+                            running_path), 0;
+        return adopt_namespace(lmid, 0, error, size) && extend_path(py, record, runtime, error, size);
+    }
+    if (!check_host(record, path, error, size) || !check_manifest(runtime, error, size)) return 0;
+    void *handle = dlmopen(LM_ID_NEWLM, library, RTLD_NOW);
+    if (!handle || dlinfo(handle, RTLD_DI_LMID, &lmid) != 0 || !resolve_python(handle, py)) {
+        snprintf(error, size, "cannot load the FMU's Python library %s in a namespace of its own (%s)", library,
+                 handle ? "it lacks the Python C API" : dlerror());
+        return 0;
+    }
+    if (!same_version(py->Py_GetVersion(), record->version)) {
+        snprintf(error, size, "the FMU's Python library %s is Python %.20s, not %s as %s says", library,
+                 py->Py_GetVersion(), record->version, path);
+        return 0;
+    }
+    return adopt_namespace(lmid, 1, error, size) && start_bundled(py, record, runtime, path, error, size);
+}
+
+/* Is the Python that ``py`` resolved a standalone FMU's runtime (loaded globally by the
+ * first standalone FMU in a host without Python)? */
+static int is_bundled_runtime(const PythonApi *py, const EnvironmentRecord *record) {
+    Dl_info info;
+    const char *tail = record->library;
+    size_t n = strlen(tail);
+    if (!dladdr((void *)py->Py_IsInitialized, &info) || !info.dli_fname) return 0;
+    size_t m = strlen(info.dli_fname);
+    return m > n && info.dli_fname[m - n - 1] == '/' && !strcmp(info.dli_fname + m - n, tail);
+}
+
+int publish_binary_functions(void *block, void *step, void *setup, char *error, size_t size) {
+    char binary[4096], real[4096], hex[8200], code[9000];
+    Dl_info info;
+    if (!dladdr(block, &info) || !info.dli_fname || !realpath(info.dli_fname, real))
+        return snprintf(error, size, "the FMU's binary cannot find its own path"), 0;
+    snprintf(binary, sizeof binary, "%s", real);
+    size_t n = 0;
+    for (const unsigned char *c = (const unsigned char *)binary; *c && n + 3 < sizeof hex; c++)
+        n += (size_t)snprintf(hex + n, sizeof hex - n, "%02x", *c);
+    snprintf(code, sizeof code,
+             "import sys\nsys.__dict__.setdefault('_rijke_cosim_binaries', {})"
+             "[bytes.fromhex('%s').decode('utf-8', 'surrogateescape')] = (%lu, %lu, %lu)\n",
+             hex, (unsigned long)block, (unsigned long)step, (unsigned long)setup);
+    PyGILState_STATE gil = python.PyGILState_Ensure();
+    int failed = python.PyRun_SimpleStringFlags(code, NULL);
+    python.PyGILState_Release(gil);
+    if (failed) return snprintf(error, size, "the FMU's binary could not register itself with its runtime"), 0;
+    return 1;
+}
+
 static int python_ready = 0;
 PythonApi python; /* resolved once Python is ready */
 
@@ -299,8 +470,11 @@ int ensure_python(const char *resources, char *error, size_t size) {
     const char *fix = "rebuild the FMU (rijke-cosim build) in the environment it should run in, or edit that file";
     PythonApi py;
     void *handle = RTLD_DEFAULT;
-    if (!resolve_python(RTLD_DEFAULT, &py) && record.runtime[0]) { /* a standalone FMU, no Python yet */
-        if (!load_bundled(resources, &record, path, &py, error, size)) return 0;
+    int host_python = resolve_python(RTLD_DEFAULT, &py);
+    if (record.runtime[0] && (!host_python || !is_bundled_runtime(&py, &record))) { /* a standalone FMU */
+        int started = host_python ? load_in_namespace(resources, &record, path, &py, error, size)
+                                  : load_bundled(resources, &record, path, &py, error, size);
+        if (!started) return 0;
         python = py;
         python_ready = 1;
         return 1;
@@ -390,7 +564,8 @@ void *open_library_beside(const char *name, char *error, size_t size) {
         snprintf(error, size, "the FMU's binary cannot find its own path");
         return NULL;
     }
-    void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    /* in the runtime's namespace, if it has one: the library calls that runtime's Python */
+    void *lib = in_runtime_namespace() ? dlmopen(runtime_namespace, path, RTLD_NOW) : dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!lib) {
         snprintf(error, size, "cannot load %s: %s", path, dlerror());
         return NULL;

@@ -10,10 +10,12 @@
  * for another of the same version that imports numpy and scipy ($RIJKE_COSIM_PYTHON,
  * then pythonX.Y on PATH). A running interpreter (fmpy, libcosimpy) is used as it is.
  * A standalone FMU's record names the runtime it carries instead (resources/runtime,
- * orchestration/standalone.py): with no interpreter in the process, the binary checks the
- * host's glibc and system libraries and the runtime's files, and starts that runtime
- * isolated from the host's environment. The first standalone FMU in a process starts its
- * runtime; the later ones use it (two libpython copies loaded globally would clash).
+ * orchestration/standalone.py): the binary checks the host's glibc and system libraries
+ * and the runtime's files, and starts that runtime isolated from the host's environment:
+ * loaded globally where no interpreter runs, else (a Python host) in a link-map namespace
+ * of its own, beside the host's. The first standalone FMU in a process starts its
+ * runtime; the later ones use it (two libpython copies loaded globally would clash, and
+ * two namespaces' thread keys would).
  */
 #ifndef FMU_RUNTIME_H
 #define FMU_RUNTIME_H
@@ -46,7 +48,7 @@ typedef struct {
     X(PyGILState_Ensure) X(PyGILState_Release) X(PyFloat_FromDouble) X(PyObject_CallFunctionObjArgs) \
     X(PyLong_AsLong) X(PyLong_FromLong) X(Py_DecRef) X(PyErr_Clear) \
     X(PyPreConfig_InitIsolatedConfig) X(Py_PreInitialize) X(PyConfig_InitIsolatedConfig) \
-    X(Py_DecodeLocale) X(PyWideStringList_Append) X(PyMem_RawFree) X(PyStatus_NoMemory)
+    X(Py_DecodeLocale) X(PyWideStringList_Append) X(PyMem_RawFree) X(PyStatus_NoMemory) X(PyRun_SimpleStringFlags)
 
 typedef struct {
 #define DECLARE_PY(name) __typeof__(name) *name;
@@ -59,6 +61,17 @@ extern PythonApi python; /* the running interpreter's C API, once ensure_python 
 /* Make sure an interpreter runs in this process (once; callers hold one lock around it).
  * 0 with a message in ``error`` if none can. */
 int ensure_python(const char *resources, char *error, size_t size);
+
+/* A standalone FMU in a host with a Python of its own runs its runtime in a link-map
+ * namespace of its own (fmu_runtime.c). Every call from the host that may enter Python
+ * first calls enter_runtime_thread() (it readies the namespace's libc for the calling
+ * thread, once per thread; nothing without a namespace). */
+void enter_runtime_thread(void);
+int in_runtime_namespace(void);
+/* There, the slave cannot load this binary by its path (it would get a copy of its own in
+ * the namespace): the binary registers its functions for the slave in its runtime's sys
+ * (sys._rijke_cosim_binaries[real path] = (block, step, setup) addresses). */
+int publish_binary_functions(void *block, void *step, void *setup, char *error, size_t size);
 
 /* "file:///a%20b/resources" -> "/a b/resources"; 0 if it is no file URI. A plain
  * absolute path is taken as it is if ``plain_paths`` (FMI 3.0 passes paths). */

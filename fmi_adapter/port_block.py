@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import ctypes
 import math
+import os
+import sys
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
@@ -61,27 +63,39 @@ def binary_memory(binary: Path | None, n_slots: int, step: Callable, refuse: Cal
     the slave's ``step`` and ``refuse`` functions, which it then calls for doStep, and
     (the FMI 3.0 binary, which passes the start time on itself) ``setup``; the caller
     keeps them alive (the binary's references are borrowed)."""
-    if binary is None:
+    functions = None if binary is None else binary_functions(binary)
+    if functions is None:
         return None
-    try:
-        library = ctypes.CDLL(str(binary))
-        get_block, take_step_function = library.fmi_adapter_block, library.fmi_adapter_step_function
-    except (OSError, AttributeError):
-        return None
-    get_block.restype = ctypes.POINTER(ctypes.c_double)
-    get_block.argtypes = [ctypes.c_size_t]
+    get_block, take_step_function, take_setup_function = functions
     pointer = get_block(n_slots)
     if not pointer:
         return None
-    take_step_function.restype = None
-    take_step_function.argtypes = [ctypes.py_object, ctypes.py_object]
     take_step_function(step, refuse)
-    take_setup_function = getattr(library, "fmi_adapter_setup_function", None)
-    if take_setup_function is not None:
-        take_setup_function.restype = None
-        take_setup_function.argtypes = [ctypes.py_object]
-        take_setup_function(setup)
+    take_setup_function(setup)
     return np.ctypeslib.as_array(pointer, shape=(block_size(n_slots),))
+
+
+_GET_BLOCK = ctypes.CFUNCTYPE(ctypes.POINTER(ctypes.c_double), ctypes.c_size_t)
+_TAKE_STEP = ctypes.CFUNCTYPE(None, ctypes.py_object, ctypes.py_object)
+_TAKE_SETUP = ctypes.CFUNCTYPE(None, ctypes.py_object)
+
+
+def binary_functions(binary: Path) -> tuple[Callable, Callable, Callable] | None:
+    """The binary's fmi_adapter_block, fmi_adapter_step_function and
+    fmi_adapter_setup_function, or None if it has none. A binary whose slave runs in a
+    standalone runtime's namespace of its own (fmu_runtime.c) registered their addresses
+    in this interpreter's sys, since loading it by its path here would load a copy;
+    otherwise the binary is the one loaded in this process by that path."""
+    registered = getattr(sys, "_rijke_cosim_binaries", {}).get(os.path.realpath(binary))
+    if registered is not None:
+        block, step, setup = registered
+        return _GET_BLOCK(block), _TAKE_STEP(step), _TAKE_SETUP(setup)
+    try:
+        library = ctypes.CDLL(str(binary))
+        return (_GET_BLOCK(("fmi_adapter_block", library)), _TAKE_STEP(("fmi_adapter_step_function", library)),
+                _TAKE_SETUP(("fmi_adapter_setup_function", library)))
+    except (OSError, AttributeError):
+        return None
 
 
 class PortBlock:

@@ -186,12 +186,3 @@ def test_a_damaged_runtime_is_named_by_its_missing_file(threaded_host, build, tm
     proc = threaded_run(threaded_host, folder, fmu)
     assert proc.returncode > 0
     assert f"{removed} is missing" in proc.stdout + proc.stderr, (proc.stdout + proc.stderr)[-2000:]
-
-
-def test_a_python_host_runs_a_standalone_fmu_in_its_own_interpreter_like_the_normal_one(build):
-    """fmpy runs Python already: the FMU uses that interpreter (and its numpy) as a normal
-    FMU does, and computes the same."""
-    normal = fmpy.simulate_fmu(str(build("RijkePlant")), stop_time=5.0, output_interval=0.01)
-    standalone = fmpy.simulate_fmu(str(build("RijkePlant", standalone=True)), stop_time=5.0, output_interval=0.01)
-    for name in normal.dtype.names:
-        np.testing.assert_array_equal(standalone[name], normal[name], err_msg=name)
