@@ -10,11 +10,15 @@ import json
 import subprocess
 import sys
 import venv
+from dataclasses import replace
 from pathlib import Path
 
 import fmpy
 import numpy as np
 import pytest
+
+from rijke_cosim.orchestration.config.scenario import load_scenario
+from rijke_cosim.orchestration.run import run_cosimulation
 
 HOST_SCRIPT = Path(__file__).resolve().parent.parent / "helpers" / "python_host.py"
 OLD_NUMPY = "1.26.4"
@@ -60,6 +64,7 @@ def test_an_fmpy_host_with_numpy_126_and_no_scipy_runs_standalone_fmus_like_the_
     report = json.loads(proc.stdout.splitlines()[-1])
     assert report["before"] == report["after"] and report["before"][0] == OLD_NUMPY
     assert not report["scipy"] and not report["registry"] and report["slave_modules"] == []
+    assert report["children"] == 0  # the runtime runs in the host's process: no child to orphan
     runs = np.load(out)
     for i, normal in enumerate(normals):
         assert_identical(runs[f"r{i}"], normal_run(normal), fmus[i].name)
@@ -74,3 +79,21 @@ def test_this_interpreter_runs_a_standalone_fmu_in_the_runtime_not_in_itself(bui
     assert_identical(standalone, normal, "standalone in this interpreter")
     assert (np.__version__, np.__file__) == numpy_before
     assert not hasattr(sys, "_rijke_cosim_binaries")  # registered in the runtime's own sys only
+
+
+def with_fmus(scenario, fmus: dict[str, Path]):
+    """``scenario`` with its built-in models replaced by these FMU files."""
+    return replace(scenario, components={name: replace(spec, model=None, fmu=fmus.get(name, spec.fmu))
+                                         for name, spec in scenario.components.items()})
+
+
+def test_this_projects_master_runs_case1_with_standalone_fmus_like_the_normal_ones(build, fmu_dir):
+    case1 = load_scenario("case1").with_overrides(stop_time=20.0)
+    normal = run_cosimulation(case1, fmu_dir=fmu_dir)
+    plant, controller = case1.roles["plant"], case1.roles["controller"]
+    standalone = run_cosimulation(with_fmus(case1, {plant: build("RijkePlant", standalone=True),
+                                                    controller: build("LearningController", standalone=True)}))
+    assert standalone.complete and normal.complete
+    assert standalone.rows.dtype.names == normal.rows.dtype.names
+    for name in normal.rows.dtype.names:
+        np.testing.assert_array_equal(standalone.rows[name], normal.rows[name], err_msg=name)
