@@ -49,20 +49,22 @@ def coarser_scenarios(scenario: Scenario) -> tuple[Scenario, Scenario]:
 
 
 def error_columns(result: RunResult) -> list[str]:
-    """The recorded columns whose error is estimated."""
-    columns = [c for role, variable in STATE_AND_COMMANDS if (name := result.roles.get(role)) is not None
-               for c in result.columns(f"{name}.{variable}")]
-    if columns:
-        return columns
-    names = result.rows.dtype.names or ()
-    return [n for n in names if n != "time" and result.rows.dtype[n] == np.float64]
+    """The recorded columns whose error is estimated: :func:`watched_outputs` of the
+    result's Real columns."""
+    real_outputs: dict[str, list[str]] = {}
+    for column in result.rows.dtype.names or ():
+        component, dot, output = column.partition(".")
+        if dot and result.rows.dtype[column] == np.float64:
+            real_outputs.setdefault(component, []).append(output)
+    return [f"{component}.{output}" for component, output, _ in watched_outputs(result.roles, real_outputs)]
 
 
 def watched_outputs(roles: Mapping[str, str], real_outputs: Mapping[str, Sequence[str]]) -> list[tuple[str, str, bool]]:
-    """(component, output, accumulating) of every output whose error the adaptive
-    algorithm holds to its tolerance: the STATE_AND_COMMANDS of the roles, or without
-    them every Real output of every component (``real_outputs``: component -> names),
-    held per step."""
+    """(component, output, accumulating) of every output whose error is estimated (and
+    which the adaptive algorithm holds to its tolerance): the STATE_AND_COMMANDS of the
+    roles, or without them every Real output of every component (``real_outputs``:
+    component -> names, an array's values as ``name[i]``); accumulating: an integrated
+    state, whose error is held per unit step."""
     watched = [(name, output, (role, array) in ACCUMULATING)
                for role, array in STATE_AND_COMMANDS if (name := roles.get(role)) is not None
                for output in real_outputs.get(name, ()) if output.startswith(f"{array}[")]
