@@ -8,6 +8,7 @@
 #include <link.h>
 #include <math.h>
 #include <pthread.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -235,10 +236,35 @@ void enter_runtime_thread(void) {
 
 int in_runtime_namespace(void) { return runtime_namespace != LM_ID_BASE; }
 
+/* Run ``format`` (Python code in which one %s is a path, given as ``text``, and the rest
+ * printf's ``...``) in the interpreter of ``py``; the path goes in as a str decoded from
+ * hex, so no character of it can break the code. 0 if the code failed. */
+static int run_with_path(const PythonApi *py, const char *text, const char *format, ...)
+    __attribute__((format(printf, 3, 4)));
+static int run_with_path(const PythonApi *py, const char *text, const char *format, ...) {
+    char hex[8200], code[9600], literal[8300];
+    size_t n = 0;
+    for (const unsigned char *c = (const unsigned char *)text; *c && n + 3 < sizeof hex; c++)
+        n += (size_t)snprintf(hex + n, sizeof hex - n, "%02x", *c);
+    hex[n] = '\0';
+    snprintf(literal, sizeof literal, "bytes.fromhex('%s').decode('utf-8', 'surrogateescape')", hex);
+    char pattern[2000];
+    va_list args;
+    va_start(args, format);
+    vsnprintf(pattern, sizeof pattern, format, args);
+    va_end(args);
+    snprintf(code, sizeof code, pattern, literal);
+    PyGILState_STATE gil = py->PyGILState_Ensure();
+    int failed = py->PyRun_SimpleStringFlags(code, NULL);
+    py->PyGILState_Release(gil);
+    return !failed;
+}
+
 /* Fill the namespace libc's key slots below KEYS_SPLIT, and hold the host's slots from
  * KEYS_SPLIT to KEYS_END, so that neither hands out a slot the other uses. */
 static int separate_thread_keys(void *libc, char *error, size_t size) {
-    int (*create)(pthread_key_t *, void (*)(void *)) = (int (*)(pthread_key_t *, void (*)(void *)))dlsym(libc, "pthread_key_create");
+    typedef int KeyCreate(pthread_key_t *, void (*)(void *));
+    KeyCreate *create = (KeyCreate *)dlsym(libc, "pthread_key_create");
     pthread_key_t key = 0, held[KEYS_END];
     int n = 0, reserved = 0;
     if (!create) return snprintf(error, size, "the runtime's libc lacks pthread_key_create"), 0;
@@ -304,19 +330,11 @@ static int adopt_namespace(Lmid_t lmid, int fresh, char *error, size_t size) {
  * may remove the first FMU's files (fmpy's simulate_fmu does) while its runtime runs. */
 static int extend_path(const PythonApi *py, const EnvironmentRecord *record, const char *runtime, char *error,
                        size_t size) {
-    char hex[9000], code[9600];
-    size_t n = 0;
-    for (const unsigned char *c = (const unsigned char *)runtime; *c && n + 3 < sizeof hex; c++)
-        n += (size_t)snprintf(hex + n, sizeof hex - n, "%02x", *c);
-    snprintf(code, sizeof code,
-             "import sys\nroot = bytes.fromhex('%s').decode('utf-8', 'surrogateescape') + '/lib/python%s'\n"
-             "sys.path.extend(p for p in (root, root + '/lib-dynload', root + '/site-packages') if p not in sys.path)\n",
-             hex, record->version);
-    PyGILState_STATE gil = py->PyGILState_Ensure();
-    int failed = py->PyRun_SimpleStringFlags(code, NULL);
-    py->PyGILState_Release(gil);
-    if (failed) return snprintf(error, size, "the running Python runtime did not take %s's folders", runtime), 0;
-    return 1;
+    if (run_with_path(py, runtime,
+                      "import sys\nroot = %%s + '/lib/python%s'\nsys.path.extend(p for p in (root, root + "
+                      "'/lib-dynload', root + '/site-packages') if p not in sys.path)\n", record->version))
+        return 1;
+    return snprintf(error, size, "the running Python runtime did not take %s's folders", runtime), 0;
 }
 
 /* A standalone FMU in a host with a Python of its own: the runtime that another
@@ -364,23 +382,14 @@ static int is_bundled_runtime(const PythonApi *py, const EnvironmentRecord *reco
 }
 
 int publish_binary_functions(void *block, void *step, void *setup, char *error, size_t size) {
-    char binary[4096], real[4096], hex[8200], code[9000];
+    char real[4096];
     Dl_info info;
     if (!dladdr(block, &info) || !info.dli_fname || !realpath(info.dli_fname, real))
         return snprintf(error, size, "the FMU's binary cannot find its own path"), 0;
-    snprintf(binary, sizeof binary, "%s", real);
-    size_t n = 0;
-    for (const unsigned char *c = (const unsigned char *)binary; *c && n + 3 < sizeof hex; c++)
-        n += (size_t)snprintf(hex + n, sizeof hex - n, "%02x", *c);
-    snprintf(code, sizeof code,
-             "import sys\nsys.__dict__.setdefault('_rijke_cosim_binaries', {})"
-             "[bytes.fromhex('%s').decode('utf-8', 'surrogateescape')] = (%lu, %lu, %lu)\n",
-             hex, (unsigned long)block, (unsigned long)step, (unsigned long)setup);
-    PyGILState_STATE gil = python.PyGILState_Ensure();
-    int failed = python.PyRun_SimpleStringFlags(code, NULL);
-    python.PyGILState_Release(gil);
-    if (failed) return snprintf(error, size, "the FMU's binary could not register itself with its runtime"), 0;
-    return 1;
+    if (run_with_path(&python, real, "import sys\nsys.__dict__.setdefault('_rijke_cosim_binaries', {})[%%s] = "
+                      "(%lu, %lu, %lu)\n", (unsigned long)block, (unsigned long)step, (unsigned long)setup))
+        return 1;
+    return snprintf(error, size, "the FMU's binary could not register itself with its runtime"), 0;
 }
 
 static int python_ready = 0;

@@ -51,15 +51,11 @@ def jacobi_case1(fmu_dir):
     return run(load_scenario("case1").with_overrides(algorithm="jacobi"), fmu_dir=fmu_dir)[0]
 
 
-@pytest.mark.parametrize("model", CONTROLLER_MODELS)
-def test_libcosim_with_our_fmus_matches_our_jacobi_master(cosim, plant_fmu, build, fmu_dir, jacobi_case1, model):
-    if model != "LearningController":
-        jacobi_case1 = run(load_scenario("case1").with_overrides(algorithm="jacobi", controller_model=model),
-                           fmu_dir=fmu_dir)[0]
-    watch = [name for name in WATCH if name in jacobi_case1.rows.dtype.names]  # the LQR learns no k1
+def libcosim_case1(cosim, plant_fmu, controller_fmu, watch):
+    """case1's loop in libcosim (its fixed-step Jacobi algorithm), the watched rows."""
     execution = cosim.CosimExecution.from_step_size(round(H * NS_PER_UNIT))
     plant = execution.add_local_slave(cosim.CosimLocalSlave(str(plant_fmu), "plant"))
-    controller = execution.add_local_slave(cosim.CosimLocalSlave(str(build(model)), "controller"))
+    controller = execution.add_local_slave(cosim.CosimLocalSlave(str(controller_fmu), "controller"))
     pv = {v.name.decode(): v.reference for v in execution.slave_variables(plant)}
     cv = {v.name.decode(): v.reference for v in execution.slave_variables(controller)}
     execution.string_initial_value(plant, pv["heat_release"], "expanded")
@@ -68,11 +64,26 @@ def test_libcosim_with_our_fmus_matches_our_jacobi_master(cosim, plant_fmu, buil
             execution.connect_real_variables(plant, pv[name], controller, cv[name])
         if name.startswith("actuator["):
             execution.connect_real_variables(controller, cv[name], plant, pv[name])
-    theirs = libcosim_rows(cosim, execution, watch)
-    ours = our_rows(jacobi_case1, watch)
-    difference = np.max(np.abs(theirs - ours))
+    return libcosim_rows(cosim, execution, watch)
+
+
+@pytest.mark.parametrize("model", CONTROLLER_MODELS)
+def test_libcosim_with_our_fmus_matches_our_jacobi_master(cosim, plant_fmu, build, fmu_dir, jacobi_case1, model):
+    if model != "LearningController":
+        jacobi_case1 = run(load_scenario("case1").with_overrides(algorithm="jacobi", controller_model=model),
+                           fmu_dir=fmu_dir)[0]
+    watch = [name for name in WATCH if name in jacobi_case1.rows.dtype.names]  # the LQR learns no k1
+    theirs = libcosim_case1(cosim, plant_fmu, build(model), watch)
+    difference = np.max(np.abs(theirs - our_rows(jacobi_case1, watch)))
     print(f"libcosim vs our Jacobi master, case1 with {model}, h = {H}: max |difference| = {difference:.3g}")
     assert difference < 1e-9
+
+
+def test_libcosim_with_standalone_fmus_matches_our_jacobi_master(cosim, build, jacobi_case1):
+    """libcosimpy is a Python host: the standalone FMUs run their runtime beside it."""
+    theirs = libcosim_case1(cosim, build("RijkePlant", standalone=True), build("LearningController", standalone=True),
+                            WATCH)
+    assert np.max(np.abs(theirs - our_rows(jacobi_case1))) < 1e-9
 
 
 @pytest.fixture(scope="module")
