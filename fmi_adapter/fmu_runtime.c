@@ -193,6 +193,24 @@ static int start_bundled(const PythonApi *py, const EnvironmentRecord *record, c
     return 1;
 }
 
+/* Load the FMU's bundled libpython ``library``, globally or (``lmid`` given) in a new
+ * link-map namespace, whose id goes to ``lmid``, and check that it is the recorded version. */
+static int open_bundled(const EnvironmentRecord *record, const char *library, const char *path, PythonApi *py,
+                        Lmid_t *lmid, char *error, size_t size) {
+    void *handle = lmid ? dlmopen(LM_ID_NEWLM, library, RTLD_NOW) : dlopen(library, RTLD_NOW | RTLD_GLOBAL);
+    if (!handle || (lmid && dlinfo(handle, RTLD_DI_LMID, lmid) != 0) || !resolve_python(handle, py)) {
+        snprintf(error, size, "cannot load the FMU's Python library %s%s (%s)", library,
+                 lmid ? " in a namespace of its own" : "", handle ? "it lacks the Python C API" : dlerror());
+        return 0;
+    }
+    if (!same_version(py->Py_GetVersion(), record->version)) {
+        snprintf(error, size, "the FMU's Python library %s is Python %.20s, not %s as %s says", library,
+                 py->Py_GetVersion(), record->version, path);
+        return 0;
+    }
+    return 1;
+}
+
 /* A standalone FMU in a host with no Python: check the host and the runtime, load its
  * libpython globally (numpy's extensions find the Py* symbols there) and start it. */
 static int load_bundled(const char *resources, const EnvironmentRecord *record, const char *path, PythonApi *py,
@@ -201,17 +219,7 @@ static int load_bundled(const char *resources, const EnvironmentRecord *record, 
     snprintf(runtime, sizeof runtime, "%s/%s", resources, record->runtime);
     snprintf(library, sizeof library, "%s/%s", resources, record->library);
     if (!check_host(record, path, error, size) || !check_manifest(runtime, error, size)) return 0;
-    void *handle = dlopen(library, RTLD_NOW | RTLD_GLOBAL);
-    if (!handle || !resolve_python(handle, py)) {
-        snprintf(error, size, "cannot load the FMU's Python library %s (%s)", library,
-                 handle ? "it lacks the Python C API" : dlerror());
-        return 0;
-    }
-    if (!same_version(py->Py_GetVersion(), record->version)) {
-        snprintf(error, size, "the FMU's Python library %s is Python %.20s, not %s as %s says", library,
-                 py->Py_GetVersion(), record->version, path);
-        return 0;
-    }
+    if (!open_bundled(record, library, path, py, NULL, error, size)) return 0;
     return py->Py_IsInitialized() || start_bundled(py, record, runtime, path, error, size);
 }
 
@@ -355,18 +363,9 @@ static int load_in_namespace(const char *resources, const EnvironmentRecord *rec
                             running_path), 0;
         return adopt_namespace(lmid, 0, error, size) && extend_path(py, record, runtime, error, size);
     }
-    if (!check_host(record, path, error, size) || !check_manifest(runtime, error, size)) return 0;
-    void *handle = dlmopen(LM_ID_NEWLM, library, RTLD_NOW);
-    if (!handle || dlinfo(handle, RTLD_DI_LMID, &lmid) != 0 || !resolve_python(handle, py)) {
-        snprintf(error, size, "cannot load the FMU's Python library %s in a namespace of its own (%s)", library,
-                 handle ? "it lacks the Python C API" : dlerror());
+    if (!check_host(record, path, error, size) || !check_manifest(runtime, error, size) ||
+        !open_bundled(record, library, path, py, &lmid, error, size))
         return 0;
-    }
-    if (!same_version(py->Py_GetVersion(), record->version)) {
-        snprintf(error, size, "the FMU's Python library %s is Python %.20s, not %s as %s says", library,
-                 py->Py_GetVersion(), record->version, path);
-        return 0;
-    }
     return adopt_namespace(lmid, 1, error, size) && start_bundled(py, record, runtime, path, error, size);
 }
 
