@@ -16,6 +16,7 @@ import argparse
 import gc
 import importlib
 import logging
+import os
 import sys
 from typing import TYPE_CHECKING, NoReturn
 
@@ -148,6 +149,11 @@ def program() -> NoReturn:
     never collected: harmless in a
     process about to end, which is why :func:`main` (called by tests and scripts that
     go on) does it only when told."""
+    # Before numpy is imported: the co-simulation's matrices are a few rows wide, so
+    # OpenBLAS's threads never speed a run up, yet they spin on the core where the figure
+    # worker imports matplotlib beside the run, and slow both (benchmarks/end_to_end.py).
+    # A user's own setting stays.
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     sys.exit(main(ends_process=True))
 
 

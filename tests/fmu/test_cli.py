@@ -1,6 +1,7 @@
 """The command line: every error is one line and a non-zero exit; runs write their files."""
 import gc
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -414,3 +415,17 @@ def test_what_argparse_refuses_is_one_line_too(capsys, argv, needle):
     assert out == ""
     assert_one_line_error(err, needle)
     assert "--help" in err
+
+
+@pytest.mark.parametrize("given, expected", [(None, "1"), ("3", "3")])
+def test_the_program_keeps_openblas_to_one_thread_unless_the_user_says(tmp_path, given, expected):
+    """Its threads only spin beside a run's tiny matrices (docs/benchmarks.md); a user's
+    own OPENBLAS_NUM_THREADS is kept."""
+    script = ("import os, sys\nfrom rijke_cosim.orchestration import cli\nsys.argv = ['rijke-cosim', 'list']\n"
+              "try:\n    cli.program()\nexcept SystemExit:\n    print(os.environ.get('OPENBLAS_NUM_THREADS'))\n")
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    if given is not None:
+        env["OPENBLAS_NUM_THREADS"] = given
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, cwd=tmp_path,
+                          check=True)
+    assert done.stdout.splitlines()[-1] == expected
