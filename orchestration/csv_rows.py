@@ -16,11 +16,6 @@ import numpy as np
 import orjson
 
 
-def header(names: list[str]) -> str:
-    """The header line of a CSV whose columns are ``names``."""
-    return ",".join(f'"{n}"' for n in names) + "\n"
-
-
 def format_rows(times: np.ndarray, block: np.ndarray, integral: list[int]) -> bytes:
     """The CSV lines of ``block`` (shape (rows, columns)) at ``times``; the columns in
     ``integral`` are written as integers."""
@@ -41,16 +36,21 @@ def write_table(path: Path | str, rows: np.ndarray) -> None:
     integral = [j - 1 for j, n in enumerate(names) if j > 0 and rows.dtype[n].kind in "biu"]
     block = np.column_stack([rows[n].astype(np.float64) for n in names[1:]]) if len(names) > 1 \
         else np.zeros((len(rows), 0))
-    with open(path, "wb") as out:
-        out.write(header(names).encode())
-        out.write(format_rows(rows[names[0]].astype(np.float64), block, integral))
+    writer = RowWriter(path, names, integral)
+    try:
+        writer.write(rows[names[0]].astype(np.float64), block)
+    finally:
+        writer.close()
 
 
 class RowWriter:
-    """Appends formatted rows to ``path``, whose header the caller wrote."""
+    """Writes a CSV to ``target`` (a path, or a file descriptor it then owns): the header
+    of the columns ``names`` (the time first), then the rows as they are written; the
+    columns in ``integral`` (indices after the time) as integers."""
 
-    def __init__(self, path: Path | str, integral: list[int]):
-        self._file = open(path, "ab", buffering=1 << 20)
+    def __init__(self, target: Path | str | int, names: list[str], integral: list[int]):
+        self._file = open(target, "wb", buffering=1 << 20)
+        self._file.write((",".join(f'"{n}"' for n in names) + "\n").encode())
         self._integral = integral
 
     def write(self, times: np.ndarray, block: np.ndarray) -> None:

@@ -24,7 +24,7 @@ import numpy as np
 from .cosim.errors import CosimError
 from .cosim.observers import Recorder
 from .cosim.result import RunResult
-from .csv_rows import RowWriter, header, write_table
+from .csv_rows import RowWriter, write_table
 from .figure_workers import FigureWorkers
 from .files import atomic_write, new_file_mode
 from .rijke.summary import RunFigures, summarize
@@ -161,9 +161,7 @@ class ResultStream:
         self.rows = 0
         self.path.parent.mkdir(parents=True, exist_ok=True)
         fd, self._tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", dir=self.path.parent)
-        with os.fdopen(fd, "w") as start:
-            start.write(header(["time", *self.fields]))
-        self._writer = RowWriter(self._tmp, self._integral)
+        self._writer = RowWriter(fd, ["time", *self.fields], self._integral)
         recorder.sink = self
 
     def __call__(self, times: np.ndarray, data: np.ndarray) -> None:

@@ -9,7 +9,8 @@ import json
 
 import numpy as np
 import pytest
-from fmpy.util import read_csv, write_csv
+from fmpy.util import write_csv
+from helpers.fmu_helpers import same_csv_table
 
 from rijke_cosim.orchestration import results
 from rijke_cosim.orchestration.config.scenario import load_scenario
@@ -30,15 +31,6 @@ def in_memory(case1, fmu_dir):
     return run_cosimulation(case1, fmu_dir=fmu_dir)
 
 
-def same_table(ours, fmpys) -> bool:
-    """The two CSVs have one header and read back to the same bits, column by column."""
-    if ours.read_text().splitlines()[0] != fmpys.read_text().splitlines()[0]:
-        return False
-    a, b = read_csv(str(ours)), read_csv(str(fmpys))
-    return a.dtype.names == b.dtype.names and len(a) == len(b) and all(
-        np.array_equal(a[n].view(np.uint64), b[n].view(np.uint64)) for n in a.dtype.names)
-
-
 @pytest.mark.parametrize("mode", ["cosimulation", "monolithic"])
 def test_a_streamed_csv_is_what_fmpys_writer_writes_of_the_whole_run(case1, fmu_dir, tmp_path, mode):
     [streamed] = run(case1, tmp_path / "out", mode=mode, fmu_dir=fmu_dir, plots=False)
@@ -49,7 +41,7 @@ def test_a_streamed_csv_is_what_fmpys_writer_writes_of_the_whole_run(case1, fmu_
 
         whole = run_monolithic(case1)
     write_csv(str(tmp_path / "fmpy.csv"), numeric(whole.rows))
-    assert same_table(tmp_path / "out" / "case1.csv", tmp_path / "fmpy.csv")
+    assert same_csv_table(tmp_path / "out" / "case1.csv", tmp_path / "fmpy.csv")
     assert len(whole.rows) == 6001 > STREAM_BLOCK  # more than one block went through the stream
     assert streamed.rows.tolist() == whole.rows.tolist()  # short enough to keep every row
     assert streamed.figures is None
@@ -65,7 +57,7 @@ def test_a_long_run_keeps_its_figures_envelope_and_computes_its_summary_on_the_w
     [streamed] = run(case1, tmp_path, fmu_dir=fmu_dir, plots=False)
     whole = in_memory.rows
     write_csv(str(tmp_path / "fmpy.csv"), numeric(whole))
-    assert same_table(tmp_path / "case1.csv", tmp_path / "fmpy.csv")
+    assert same_csv_table(tmp_path / "case1.csv", tmp_path / "fmpy.csv")
 
     summary = json.loads((tmp_path / "case1.json").read_text())
     expected = summarize(in_memory)

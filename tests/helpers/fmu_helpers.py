@@ -11,6 +11,7 @@ import shutil
 import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.simulation import instantiate_fmu
+from fmpy.util import read_csv
 
 
 def read_fmpy_csv(path) -> dict[str, np.ndarray]:
@@ -22,6 +23,15 @@ def read_fmpy_csv(path) -> dict[str, np.ndarray]:
         values = np.array([[{"True": 1.0, "False": 0.0}[x] if x in ("True", "False") else float(x) for x in row]
                            for row in reader])
     return {name: values[:, i] for i, name in enumerate(names)}
+
+
+def same_csv_table(ours, fmpys) -> bool:
+    """The two CSVs (``fmpys`` written by fmpy's write_csv) have one header line and read
+    back by fmpy's read_csv to the same columns, of one type, bit for bit."""
+    if ours.read_text().splitlines()[0] != fmpys.read_text().splitlines()[0]:
+        return False
+    a, b = read_csv(str(ours)), read_csv(str(fmpys))
+    return a.dtype == b.dtype and len(a) == len(b) and all(a[n].tobytes() == b[n].tobytes() for n in a.dtype.names)
 
 
 class LoadedFMU:

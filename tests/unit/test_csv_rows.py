@@ -3,9 +3,10 @@ parser and repr and against fmpy's CSV writer and reader."""
 from __future__ import annotations
 
 import numpy as np
-from fmpy.util import read_csv, write_csv
+from fmpy.util import write_csv
+from helpers.fmu_helpers import same_csv_table
 
-from rijke_cosim.orchestration.csv_rows import RowWriter, format_rows, header, write_table
+from rijke_cosim.orchestration.csv_rows import RowWriter, format_rows, write_table
 from rijke_cosim.orchestration.results import numeric
 
 
@@ -50,17 +51,12 @@ def test_a_whole_table_reads_back_as_fmpys_writer_writes_it(tmp_path):
     rows["b[1]"][7] = -np.inf
     write_table(tmp_path / "ours.csv", rows)
     write_csv(str(tmp_path / "fmpy.csv"), numeric(rows))
-    ours, theirs = read_csv(str(tmp_path / "ours.csv")), read_csv(str(tmp_path / "fmpy.csv"))
-    assert (tmp_path / "ours.csv").read_text().splitlines()[0] == (tmp_path / "fmpy.csv").read_text().splitlines()[0]
-    assert ours.dtype.names == theirs.dtype.names
-    for name in rows.dtype.names:
-        assert np.array_equal(ours[name].astype(np.float64), theirs[name].astype(np.float64)), name
+    assert same_csv_table(tmp_path / "ours.csv", tmp_path / "fmpy.csv")
 
 
-def test_a_row_writer_appends_after_the_callers_header(tmp_path):
+def test_a_row_writer_writes_the_header_then_every_block(tmp_path):
     path = tmp_path / "r.csv"
-    path.write_text(header(["time", "x"]))
-    writer = RowWriter(path, [])
+    writer = RowWriter(path, ["time", "x"], [])
     writer.write(np.array([0.0, 0.1]), np.array([[1.0], [2.0]]))
     writer.write(np.array([0.2]), np.array([[3.0]]))
     writer.close()
