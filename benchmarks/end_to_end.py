@@ -71,8 +71,9 @@ class Tree:
         loop = json.loads((self.work / "out" / "case1.json").read_text())["wall_time_s"]
         api, _ = self.measure("-c", API, str(stop_time))
         api_loop = float((self.work / "api_loop.txt").read_text())
+        steps = round(stop_time / 0.01)
         return {"wall": wall, "rss": rss, "loop": loop, "api": api, "results": wall - api,
-                "cli_us": loop / round(stop_time / 0.01) * 1e6, "api_us": api_loop / round(stop_time / 0.01) * 1e6}
+                "cli_us": loop / steps * 1e6, "api_us": api_loop / steps * 1e6}
 
 
 def main() -> None:

@@ -244,24 +244,23 @@ void enter_runtime_thread(void) {
 
 int in_runtime_namespace(void) { return runtime_namespace != LM_ID_BASE; }
 
-/* Run ``format`` (Python code in which one %s is a path, given as ``text``, and the rest
- * printf's ``...``) in the interpreter of ``py``; the path goes in as a str decoded from
- * hex, so no character of it can break the code. 0 if the code failed. */
+/* Run the Python code ``format`` (printf's, with ``...``) in the interpreter of ``py``,
+ * with ``path`` bound to ``text``: it goes in as a str decoded from hex, so no character
+ * of it can break the code. 0 if the code failed. */
 static int run_with_path(const PythonApi *py, const char *text, const char *format, ...)
     __attribute__((format(printf, 3, 4)));
 static int run_with_path(const PythonApi *py, const char *text, const char *format, ...) {
-    char hex[8200], code[9600], literal[8300];
+    char hex[8200], body[2000], code[11000];
     size_t n = 0;
+    hex[0] = '\0';
     for (const unsigned char *c = (const unsigned char *)text; *c && n + 3 < sizeof hex; c++)
         n += (size_t)snprintf(hex + n, sizeof hex - n, "%02x", *c);
-    hex[n] = '\0';
-    snprintf(literal, sizeof literal, "bytes.fromhex('%s').decode('utf-8', 'surrogateescape')", hex);
-    char pattern[2000];
     va_list args;
     va_start(args, format);
-    vsnprintf(pattern, sizeof pattern, format, args);
+    vsnprintf(body, sizeof body, format, args);
     va_end(args);
-    snprintf(code, sizeof code, pattern, literal);
+    snprintf(code, sizeof code, "path = bytes.fromhex('%s').decode('utf-8', 'surrogateescape')\n%sdel path\n", hex,
+             body);
     PyGILState_STATE gil = py->PyGILState_Ensure();
     int failed = py->PyRun_SimpleStringFlags(code, NULL);
     py->PyGILState_Release(gil);
@@ -339,7 +338,7 @@ static int adopt_namespace(Lmid_t lmid, int fresh, char *error, size_t size) {
 static int extend_path(const PythonApi *py, const EnvironmentRecord *record, const char *runtime, char *error,
                        size_t size) {
     if (run_with_path(py, runtime,
-                      "import sys\nroot = %%s + '/lib/python%s'\nsys.path.extend(p for p in (root, root + "
+                      "import sys\nroot = path + '/lib/python%s'\nsys.path.extend(p for p in (root, root + "
                       "'/lib-dynload', root + '/site-packages') if p not in sys.path)\n", record->version))
         return 1;
     return snprintf(error, size, "the running Python runtime did not take %s's folders", runtime), 0;
@@ -385,7 +384,7 @@ int publish_binary_functions(void *block, void *step, void *setup, char *error, 
     Dl_info info;
     if (!dladdr(block, &info) || !info.dli_fname || !realpath(info.dli_fname, real))
         return snprintf(error, size, "the FMU's binary cannot find its own path"), 0;
-    if (run_with_path(&python, real, "import sys\nsys.__dict__.setdefault('_rijke_cosim_binaries', {})[%%s] = "
+    if (run_with_path(&python, real, "import sys\nsys.__dict__.setdefault('_rijke_cosim_binaries', {})[path] = "
                       "(%lu, %lu, %lu)\n", (unsigned long)block, (unsigned long)step, (unsigned long)setup))
         return 1;
     return snprintf(error, size, "the FMU's binary could not register itself with its runtime"), 0;
